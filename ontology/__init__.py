@@ -1,0 +1,1 @@
+"""The bundled robot_semantics ontology (RDF/XML), found through rsk.kb.resources."""

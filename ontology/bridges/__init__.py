@@ -1,0 +1,1 @@
+"""Bridge ontologies mapping rsk terms to other ontologies by IRI (no owl:imports)."""

@@ -1,0 +1,1 @@
+"""The bundled SHACL shapes (Turtle), found through rsk.kb.resources."""
