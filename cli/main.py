@@ -65,4 +65,7 @@ for _module, _function, _name in COMMANDS:
         if _exc.name != f"rsk.cli.{_module}":
             raise
         continue
-    app.command(_name)(getattr(_mod, _function))
+    _fn = getattr(_mod, _function)
+    # Every --help states the exit codes; commands that explain their own keep theirs.
+    _epilog = None if "Exit codes" in (_fn.__doc__ or "") else EXIT_CODES_HELP
+    app.command(_name, epilog=_epilog)(_fn)

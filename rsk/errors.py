@@ -57,6 +57,12 @@ class ParseError(RskError):
     exit_code = EXIT_PROBLEMS
 
 
+class UnknownEntityError(RskError):
+    """A word or IRI that no term of the ontology matches (exact or close); a result, exit 1."""
+
+    exit_code = EXIT_PROBLEMS
+
+
 class VideoError(RskError):
     """A video, camera, bag or frame folder could not be opened or decoded."""
 
@@ -67,3 +73,7 @@ class DatasetError(RskError):
 
 class CheckpointError(RskError):
     """A checkpoint file is missing, of the wrong kind, or does not match the model."""
+
+
+class RenderError(RskError):
+    """A picture could not be made: Graphviz missing, failing or too slow."""
