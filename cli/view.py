@@ -1,0 +1,29 @@
+"""`rsk view`: one self-contained HTML report of a dynamic graph (timeline, graph per moment, answers).
+
+    rsk view examples/demo_graph.trig -o report.html
+"""
+from __future__ import annotations
+
+import inspect
+from pathlib import Path
+from typing import Optional, Tuple
+
+import typer
+
+from rsk.cli.common import EXIT_CODES_HELP, command, write_output
+
+
+@command
+def view(
+    source: str = typer.Argument(..., help="A saved graph (.trig, .nq, .ttl), a store directory or an endpoint URL."),
+    output: Path = typer.Option(..., "-o", "--output", help="The HTML file to write (one file, works offline)."),
+    between: Optional[Tuple[float, float]] = typer.Option(None, "--between", help="Only the clips overlapping [A, B] seconds."),
+    title: Optional[str] = typer.Option(None, "--title", help="Page title (default: the source's name)."),
+) -> None:
+    """Write an HTML viewer: clips with captions and confidence, the graph at each moment, attention maps."""
+    from rsk.kb.viewer import build_report
+
+    write_output(build_report(source, title=title, between=between), output)
+
+
+view.__doc__ = inspect.cleandoc(view.__doc__ or "") + "\n\n" + EXIT_CODES_HELP
