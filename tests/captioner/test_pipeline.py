@@ -1,0 +1,135 @@
+"""Streaming inference end to end on real videos with a tiny random captioner built from the model config."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from rsk.captioner.attention_video import AttentionVideo, overlay
+from rsk.captioner.backbone import load_backbone
+from rsk.captioner.pipeline import caption_stream
+from rsk.captioner.stream import open_source
+from rsk.errors import CheckpointError, VideoError
+
+from ._media import frame_image, tiny_model, write_video
+
+
+@pytest.fixture(scope="module")
+def backbone():
+    return load_backbone()  # onnxruntime, exported once into the cache
+
+
+@pytest.fixture(scope="module")
+def model():
+    return tiny_model()
+
+
+def test_clips_captions_and_times(tmp_path: Path, backbone, model):
+    video = write_video(tmp_path / "v.mp4", n=75, fps=25)
+    before = backbone.frames_seen
+    out = list(caption_stream(open_source(video), model, backbone=backbone))
+    assert [(c.start_frame, c.end_frame) for c in out] == [(0, 29), (15, 44), (30, 59), (45, 74)]
+    assert [c.index for c in out] == [0, 1, 2, 3]
+    # each frame through the CNN once: 75 frames, not 4 clips x 30
+    assert backbone.frames_seen - before == 75
+    c = out[1]
+    assert (c.start_seconds, c.end_seconds, c.fps) == (pytest.approx(15 / 25), pytest.approx(44 / 25), 25.0)
+    assert c.caption.attention.shape == (30, 7, 7)
+    np.testing.assert_allclose(c.caption.attention.sum(axis=(1, 2)), 1.0, atol=1e-5)
+    assert all(w in model.vocab for w in c.caption.tokens)
+    assert len(c.caption.probs) == len(c.caption.tokens)
+    assert c.captioned >= c.captured
+    assert c.frames == ()  # nothing but the caption is kept unless asked
+
+
+def test_reused_features_give_the_same_caption_as_a_fresh_clip(tmp_path: Path, backbone, model):
+    video = write_video(tmp_path / "v.mp4", n=45)
+    streamed = list(caption_stream(open_source(video), model, backbone=backbone))[1]  # frames 15..44
+    frames = [f.image for f in open_source(video)][15:45]
+    direct = model.caption(backbone(frames), 15, 44)
+    assert streamed.caption.tokens == direct.tokens
+    np.testing.assert_allclose(streamed.caption.probs, direct.probs, atol=1e-5)
+
+
+def test_frames_a_strided_model_never_reads_skip_the_cnn(tmp_path: Path, backbone):
+    model = tiny_model(frame_stride=3)  # reads frames 0, 3, ..., 27 of each clip, as the shipped preset
+    video = write_video(tmp_path / "v.mp4", n=80)
+    before = backbone.frames_seen
+    out = list(caption_stream(open_source(video), model, backbone=backbone, tail=True))
+    assert backbone.frames_seen - before == 27  # frames 0, 3, ..., 78
+    assert [(c.start_frame, c.end_frame) for c in out] == [(0, 29), (15, 44), (30, 59), (45, 74), (51, 79)]
+    images = [f.image for f in open_source(video)]
+    for clip in (out[1], out[-1]):
+        every_frame = backbone(images[clip.start_frame : clip.end_frame + 1])  # all frames, computed
+        direct = model.caption(every_frame, clip.start_frame, clip.end_frame)
+        assert clip.caption.tokens == direct.tokens
+        np.testing.assert_allclose(clip.caption.probs, direct.probs, atol=1e-5)
+        np.testing.assert_allclose(clip.caption.attention, direct.attention, atol=1e-5)
+
+
+def test_short_video_needs_tail(tmp_path: Path, backbone, model):
+    video = write_video(tmp_path / "short.mp4", n=20)
+    with pytest.raises(VideoError, match="20 frames, shorter than one window of 30.*--tail"):
+        list(caption_stream(open_source(video), model, backbone=backbone))
+    (only,) = caption_stream(open_source(video), model, backbone=backbone, tail=True)
+    assert (only.start_frame, only.end_frame) == (0, 19)
+    assert only.caption.attention.shape == (20, 7, 7)
+
+
+def test_tail_clip_after_the_last_full_one(tmp_path: Path, backbone, model):
+    video = write_video(tmp_path / "v.mp4", n=50)
+    ends = [c.end_frame for c in caption_stream(open_source(video), model, backbone=backbone, tail=True)]
+    assert ends == [29, 44, 49]
+
+
+def test_window_is_the_checkpoint_clip_length_unless_given(tmp_path: Path, backbone):
+    video = write_video(tmp_path / "v.mp4", n=30)
+    ends = [c.end_frame for c in caption_stream(open_source(video), tiny_model(clip_len=10), backbone=backbone)]
+    assert ends == [9, 14, 19, 24, 29]
+    ends = [c.end_frame for c in caption_stream(open_source(video), tiny_model(), backbone=backbone, window=20)]
+    assert ends == [19, 29]
+
+
+def test_checkpoint_of_another_backbone(tmp_path: Path, backbone):
+    video = write_video(tmp_path / "v.mp4", n=30)
+    with pytest.raises(CheckpointError, match="trained on resnet50 features"):
+        list(caption_stream(open_source(video), tiny_model(backbone="resnet50"), backbone=backbone))
+
+
+def test_attention_video_writes_each_frame_once(tmp_path: Path, backbone, model):
+    video = write_video(tmp_path / "v.mp4", n=50)
+    out = tmp_path / "att.mp4"
+    source = open_source(video)
+    with AttentionVideo(out, fps=source.fps) as writer:
+        for clip in caption_stream(source, model, backbone=backbone, tail=True, keep_images=True):
+            assert len(clip.frames) == 30 and clip.frames[0].image is not None
+            writer.write(clip)
+    assert writer.frames_written == 50
+    assert out.exists() and not list(tmp_path.glob(".att*"))
+    cap = cv2.VideoCapture(str(out))
+    assert int(cap.get(cv2.CAP_PROP_FRAME_COUNT)) == 50
+    ok, first = cap.read()
+    assert ok and first.shape == (48, 64, 3)
+
+
+def test_overlay_marks_the_attention_peak():
+    image = np.full((70, 70, 3), 128, np.uint8)
+    att = np.zeros((7, 7), np.float32)
+    att[1, 5] = 1.0
+    bgr = overlay(image, att, "wam grasp glass_cup")
+    # JET maps the peak to red: the peak's cell is redder than the opposite corner
+    assert bgr[15, 55, 2] > bgr[15, 55, 0] and bgr[15, 55, 2] > bgr[5, 5, 2] - 1
+    assert not np.array_equal(bgr[5, 5], bgr[15, 55])
+
+
+def test_model_without_attention_streams_too(tmp_path: Path, backbone):
+    video = write_video(tmp_path / "v.mp4", n=30)
+    (clip,) = caption_stream(open_source(video), tiny_model(attention=False), backbone=backbone)
+    assert clip.caption.attention is None
+
+
+def test_frame_images_are_resized_from_any_size(backbone):
+    feats = backbone([frame_image(0, (640, 480)), frame_image(0, (1280, 720))])
+    assert feats.shape == (2, 1280, 7, 7)

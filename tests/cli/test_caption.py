@@ -1,0 +1,237 @@
+"""`rsk caption` end to end: video -> captions -> dynamic graph in every output, validation, bad inputs."""
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import cv2
+import pytest
+import torch
+from rdflib import Dataset, Graph, Literal, URIRef
+from rdflib.compare import isomorphic
+from typer.testing import CliRunner
+
+from rsk.cli.main import app
+from tests.captioner._media import ROOT, sentence_checkpoint, write_gif, write_rgbd_folder, write_video
+
+RS = "https://w3id.org/rsk/onto#"
+PROV = "http://www.w3.org/ns/prov#"
+BASE = "urn:rsk:run:test/"
+runner = CliRunner()
+
+
+@pytest.fixture(scope="module")
+def media(tmp_path_factory) -> dict[str, Path]:
+    root = tmp_path_factory.mktemp("caption")
+    return {
+        "ckpt": sentence_checkpoint(root / "grasp.pt", "wam grasp glass_cup"),
+        "video": write_video(root / "v.mp4", n=75),
+        "short": write_video(root / "short.mp4", n=20),
+    }
+
+
+def caption(*args: str):
+    return runner.invoke(app, ["caption", *map(str, args)])
+
+
+def without_run_times(g: Graph) -> Graph:
+    """The run's start/end times differ between two runs; everything else must not."""
+    out = Graph()
+    for t in g:
+        if t[1] not in (URIRef(PROV + "startedAtTime"), URIRef(PROV + "endedAtTime")):
+            out.add(t)
+    return out
+
+
+def test_ttl_holds_every_clip_with_time_and_event(media, tmp_path):
+    out = tmp_path / "run.ttl"
+    result = caption(media["video"], "--checkpoint", media["ckpt"], "--out", out, "--base", BASE)
+    assert result.exit_code == 0, result.output
+    assert "captioned 4 clips (75 frames)" in result.output
+    g = Graph().parse(out, format="turtle")
+    clips = sorted(
+        (int(g.value(c, URIRef(RS + "startFrame"))), int(g.value(c, URIRef(RS + "endFrame"))))
+        for c in g.subjects(URIRef(RS + "captionText"), Literal("wam grasp glass_cup"))
+    )
+    assert clips == [(0, 29), (15, 44), (30, 59), (45, 74)]
+    clip1 = URIRef(BASE + "clip/1")
+    assert float(g.value(clip1, URIRef(RS + "startSeconds"))) == pytest.approx(0.5)
+    assert float(g.value(clip1, URIRef(RS + "endSeconds"))) == pytest.approx(44 / 30)
+    assert 0.9 < float(g.value(clip1, URIRef(RS + "confidence"))) <= 1.0
+    event = URIRef(BASE + "clip/1/event")
+    assert (event, URIRef(RS + "observedIn"), clip1) in g
+    assert (event, URIRef(RS + "hasAgent"), URIRef(BASE + "entity/wam")) in g
+    assert (URIRef(BASE + "entity/wam"), URIRef(RS + "grasps"), URIRef(BASE + "entity/glass_cup")) in g
+
+
+@pytest.mark.slow
+def test_trig_nquads_and_ttl_hold_the_same_triples(media, tmp_path):
+    outs = {}
+    for suffix in ("trig", "nq", "ttl"):
+        outs[suffix] = tmp_path / f"run.{suffix}"
+        result = caption(media["video"], "--checkpoint", media["ckpt"], "--out", outs[suffix], "--base", BASE)
+        assert result.exit_code == 0, result.output
+    trig = Dataset().parse(outs["trig"], format="trig")
+    nq = Dataset().parse(outs["nq"], format="nquads")
+    assert {str(g.identifier) for g in trig.graphs() if len(g)} == {str(g.identifier) for g in nq.graphs() if len(g)}
+    assert BASE + "clip/3" in {str(g.identifier) for g in trig.graphs()}
+    for name in (BASE + "clip/2", BASE + "ontology"):
+        assert isomorphic(trig.graph(URIRef(name)), nq.graph(URIRef(name)))
+    flat = Graph()
+    for s, p, o, _g in trig.quads((None, None, None, None)):
+        flat.add((s, p, o))
+    assert isomorphic(without_run_times(flat), without_run_times(Graph().parse(outs["ttl"], format="turtle")))
+
+
+def test_jsonl_one_object_per_clip(media):
+    result = caption(media["video"], "--checkpoint", media["ckpt"], "--emit", "jsonl", "--base", BASE)
+    assert result.exit_code == 0, result.output
+    records = [json.loads(line) for line in result.stdout.splitlines() if line.startswith("{")]
+    assert [r["index"] for r in records] == [0, 1, 2, 3]
+    r = records[1]
+    assert (r["start_frame"], r["end_frame"], r["start"]) == (15, 44, pytest.approx(0.5))
+    assert r["caption"] == "wam grasp glass_cup" and r["action"] == RS + "Grasping"
+    assert r["roles"] == {"hasAgent": BASE + "entity/wam", "hasPatient": BASE + "entity/glass_cup"}
+    assert r["entities"]["glass_cup"] == {"iri": BASE + "entity/glass_cup", "class": RS + "GlassCup"}
+    assert len(r["token_probs"]) == 3 and r["parse_error"] is None
+
+
+def test_store_gets_each_clip(media, tmp_path):
+    from rsk.kb.store import open_store
+
+    store = tmp_path / "store"
+    result = caption(media["video"], "--checkpoint", media["ckpt"], "--store", store, "--base", BASE)
+    assert result.exit_code == 0, result.output
+    s = open_store(store, read_only=True)
+    try:
+        rows = s.query(f"SELECT (COUNT(?c) AS ?n) WHERE {{ ?c a <{RS}Clip> }}").rows
+        assert int(rows[0][0].value) == 4
+    finally:
+        s.close()
+
+
+def test_store_and_jsonl_together(media, tmp_path):
+    result = caption(media["video"], "--checkpoint", media["ckpt"], "--store", tmp_path / "s", "--emit", "jsonl")
+    assert result.exit_code == 0, result.output
+    assert len([line for line in result.stdout.splitlines() if line.startswith("{")]) == 4
+
+
+@pytest.mark.parametrize("kind", ["rgbd", "gif"])
+def test_frame_folder_and_gif_sources(media, tmp_path, kind):
+    source = write_rgbd_folder(tmp_path / "wam_pour", n=30) if kind == "rgbd" else write_gif(tmp_path / "a.gif", n=30)
+    result = caption(source, "--checkpoint", media["ckpt"], "--emit", "jsonl")
+    assert result.exit_code == 0, result.output
+    (record,) = [json.loads(line) for line in result.stdout.splitlines() if line.startswith("{")]
+    assert (record["start_frame"], record["end_frame"], record["caption"]) == (0, 29, "wam grasp glass_cup")
+
+
+def test_validate_passes_a_consistent_stream(media):
+    result = caption(media["video"], "--checkpoint", media["ckpt"], "--validate", "--emit", "nquads")
+    assert result.exit_code == 0, result.output
+    assert "[Violation]" not in result.output
+
+
+def test_validate_reports_a_pour_without_grasp(tmp_path, media):
+    ckpt = sentence_checkpoint(tmp_path / "pour.pt", "wam pour cold_water from glass_cup to centric_bowl")
+    out = tmp_path / "pour.ttl"
+    result = caption(media["video"], "--checkpoint", ckpt, "--validate", "--out", out)
+    assert result.exit_code == 1, result.output
+    assert "[Violation] clip 0" in result.output
+    assert out.exists()  # violations are a result: the graph is still written
+
+
+def test_attention_video(media, tmp_path):
+    video = tmp_path / "att.mp4"
+    result = caption(media["video"], "--checkpoint", media["ckpt"], "--attention-video", video, "--tail",
+                     "--out", tmp_path / "g.ttl")
+    assert result.exit_code == 0, result.output
+    cap = cv2.VideoCapture(str(video))
+    assert int(cap.get(cv2.CAP_PROP_FRAME_COUNT)) == 75
+    g = Graph().parse(tmp_path / "g.ttl")
+    files = {str(o) for o in g.objects(None, URIRef(RS + "attentionFile"))}
+    assert f"{video}#t=0.500,1.467" in files
+
+
+def test_short_video_says_use_tail(media, tmp_path):
+    out = tmp_path / "keep.ttl"
+    out.write_text("# an earlier result\n")
+    result = caption(media["short"], "--checkpoint", media["ckpt"], "--out", out)
+    assert result.exit_code == 3
+    assert "20 frames, shorter than one window of 30" in result.output and "--tail" in result.output
+    assert out.read_text() == "# an earlier result\n"  # nothing already written is lost
+    result = caption(media["short"], "--checkpoint", media["ckpt"], "--out", out, "--tail")
+    assert result.exit_code == 0 and "captioned 1 clips" in result.output
+
+
+def _bad(tmp_path: Path, kind: str) -> tuple[str, str]:
+    if kind == "missing":
+        return str(tmp_path / "nope.mp4"), "no such file"
+    if kind == "undecodable":
+        path = tmp_path / "noise.mp4"
+        path.write_bytes(os.urandom(4096))
+        return str(path), "cannot decode"
+    if kind == "zero-length":
+        path = tmp_path / "empty.mp4"
+        path.write_bytes(b"")
+        return str(path), "zero-length"
+    if kind == "camera":
+        return "97", "camera 97 did not open"
+    raise AssertionError(kind)
+
+
+@pytest.mark.parametrize("kind", ["missing", "undecodable", "zero-length", "camera"])
+def test_bad_sources_are_one_line_exit_3(media, tmp_path, kind):
+    source, message = _bad(tmp_path, kind)
+    out = tmp_path / "out.nq"
+    result = caption(source, "--checkpoint", media["ckpt"], "--out", out)
+    assert result.exit_code == 3, result.output
+    lines = [line for line in result.output.splitlines() if line.startswith("rsk: error:")]
+    assert len(lines) == 1 and message in lines[0]
+    assert not out.exists() and not list(tmp_path.glob(".out.nq*"))
+
+
+@pytest.mark.parametrize("content", ["random", "foreign-torch"])
+def test_checkpoint_of_the_wrong_kind(media, tmp_path, content):
+    bad = tmp_path / "model.pt"
+    if content == "random":
+        bad.write_bytes(os.urandom(2048))
+    else:
+        torch.save({"state_dict": {"w": torch.zeros(2)}}, bad)
+    result = caption(media["video"], "--checkpoint", bad)
+    assert result.exit_code == 3
+    assert "rsk: error:" in result.output and str(bad) in result.output
+    assert len([line for line in result.output.splitlines() if line.startswith("rsk: error:")]) == 1
+
+
+def test_out_and_store_exclude_each_other(media, tmp_path):
+    result = caption(media["video"], "--checkpoint", media["ckpt"], "--out", tmp_path / "a.ttl", "--store", tmp_path / "s")
+    assert result.exit_code == 2 and "exclude each other" in result.output
+
+
+@pytest.mark.slow
+def test_ctrl_c_keeps_every_finished_clip(media, tmp_path):
+    long_video = write_video(tmp_path / "long.mp4", n=300)
+    out = tmp_path / "run.nq"
+    env = dict(os.environ, RSK_CACHE_DIR=os.environ.get("RSK_CACHE_DIR", str(ROOT / ".rsk-cache")))
+    proc = subprocess.Popen(
+        [str(Path(sys.executable).with_name("rsk")), "caption", str(long_video), "--checkpoint", str(media["ckpt"]),
+         "--out", str(out), "--realtime", "--no-progress"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
+    )
+    partial = out.with_name(f".{out.name}.partial")
+    deadline = time.time() + 60
+    while time.time() < deadline and (not partial.exists() or "clip/1>" not in partial.read_text()):
+        time.sleep(0.2)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert "interrupted" in err
+    ds = Dataset().parse(out, format="nquads")
+    clips = set(ds.subjects(URIRef(RS + "clipIndex"), None))
+    assert 2 <= len(clips) < 19
+    assert any(ds.triples((None, URIRef(PROV + "endedAtTime"), None)))
