@@ -1,0 +1,295 @@
+"""Training the captioner on offline features: masked loss, Adam, model selection on held-out TRAINING videos.
+
+    result = train(store, clips, model_cfg, train_cfg, Path("build/model"))   # -> best.pt, last.pt
+    result = train(store, clips, model_cfg, train_cfg, Path("build/model"), resume=True)
+
+`best.pt` (fp16 weights, the form that ships) is the epoch with the lowest loss on the validation
+videos, a part of the training data; evaluation splits are never seen here. `last.pt` also holds the
+optimizer, so a killed run resumes where it stopped.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+import random
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch import nn
+from tqdm import tqdm
+
+from rsk.captioner.config import ModelConfig, TrainConfig
+from rsk.captioner.features import FeatureStore
+from rsk.captioner.model import Seq2Seq, checkpoint_dict, read_checkpoint, save_checkpoint
+from rsk.captioner.vocab import BOS_ID, PAD_ID, Vocabulary
+from rsk.errors import CheckpointError, DatasetError, UsageError
+
+BEST, LAST = "best.pt", "last.pt"
+
+
+@dataclass(frozen=True)
+class ClipRecord:
+    """One labelled clip: frames start..end (inclusive) of a video in the feature store."""
+
+    video: str
+    start: int
+    end: int
+    caption: str
+    split: str = "train"
+
+
+@dataclass
+class TrainResult:
+    best: Path
+    last: Path
+    epochs_run: int
+    best_epoch: int
+    best_val_loss: float
+    train_clips: int
+    val_clips: int
+    val_videos: list[str]
+    history: list[dict] = field(default_factory=list)
+    seconds: float = 0.0
+
+
+def split_videos(keys: list[str], val_fraction: float, seed: int) -> tuple[list[str], list[str]]:
+    """Hold out whole videos (overlapping clips of one video would leak into validation otherwise)."""
+    keys = sorted(set(keys))
+    if val_fraction <= 0 or len(keys) < 2:
+        return keys, []
+    rng = random.Random(seed)
+    shuffled = keys[:]
+    rng.shuffle(shuffled)
+    n_val = min(len(keys) - 1, max(1, round(len(keys) * val_fraction)))
+    return sorted(shuffled[n_val:]), sorted(shuffled[:n_val])
+
+
+def pca_projection(store: FeatureStore, videos: list[str], dim: int, seed: int, samples: int = 20000) -> tuple[torch.Tensor, torch.Tensor]:
+    """A whitening PCA of the backbone channels over the training frames -> (weight (D, C), bias (D,))."""
+    rng = np.random.default_rng(seed)
+    c = store.shape[0]
+    per_video = max(1, samples // max(1, len(videos)))
+    rows = []
+    for key in videos:
+        frames = store.video(key)  # (N, C, H, W)
+        idx = np.sort(rng.choice(len(frames), size=min(len(frames), max(1, per_video // (store.shape[1] * store.shape[2]) + 1)), replace=False))
+        rows.append(np.asarray(frames[idx], np.float32).transpose(0, 2, 3, 1).reshape(-1, c))  # (n*H*W, C)
+    x = torch.from_numpy(np.concatenate(rows))
+    mean = x.mean(0)
+    cov = torch.cov((x - mean).T)  # (C, C)
+    evals, evecs = torch.linalg.eigh(cov)  # ascending
+    evals, evecs = evals.flip(0)[:dim], evecs.flip(1)[:, :dim]  # (D,), (C, D)
+    weight = (evecs / torch.sqrt(evals.clamp_min(1e-6))).T  # (D, C), unit variance per component
+    return weight.contiguous(), -(weight @ mean)
+
+
+class _Batches:
+    """Clips as padded tensors; features either from the store or from a precomputed projection."""
+
+    def __init__(self, store: FeatureStore, clips: list[ClipRecord], vocab: Vocabulary, cfg: ModelConfig,
+                 tcfg: TrainConfig, projected: dict[str, torch.Tensor] | None):
+        self.store, self.clips, self.vocab, self.cfg, self.tcfg = store, clips, vocab, cfg, tcfg
+        self.projected = projected
+        self.targets = [vocab.encode(c.caption, cfg.max_len) for c in clips]
+
+    def __len__(self) -> int:
+        return len(self.clips)
+
+    def batch(self, idx: list[int]) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        s = self.tcfg.frame_stride
+        if self.projected is not None:
+            k = self.store.frame_step  # the store holds frames 0, k, 2k, ...
+            feats = torch.stack([self.projected[self.clips[i].video][self.clips[i].start // k : self.clips[i].end // k + 1 : s // k]
+                                 for i in idx])
+        else:
+            feats = torch.from_numpy(np.stack([self.store.clip(self.clips[i].video, self.clips[i].start, self.clips[i].end, s) for i in idx]))
+        feats = feats.float()  # (B, T, C, H, W)
+        k = max(len(self.targets[i]) for i in idx)
+        target = torch.full((len(idx), k), PAD_ID, dtype=torch.long)  # (B, K): words + EOS, then PAD
+        for row, i in enumerate(idx):
+            target[row, : len(self.targets[i])] = torch.tensor(self.targets[i])
+        words_in = torch.cat([torch.full((len(idx), 1), BOS_ID, dtype=torch.long), target[:, :-1]], dim=1)  # (B, K)
+        return feats, words_in, target
+
+
+def _check_clips(store: FeatureStore, clips: list[ClipRecord], length: int) -> None:
+    for c in clips:
+        if c.video not in store.index["videos"]:
+            raise DatasetError(f"clip of video {c.video!r} has no features in {store.root}; recompute the features")
+        if c.end - c.start + 1 != length:
+            raise DatasetError(f"clip {c.video}:{c.start}-{c.end} is not {length} frames long (--clip-len)")
+        if c.end >= store.index["videos"][c.video]["frames"]:
+            raise DatasetError(f"clip {c.video}:{c.start}-{c.end} runs past the video's {store.index['videos'][c.video]['frames']} frames")
+
+
+def _evaluate_loss(net: Seq2Seq, data: _Batches, batch_size: int) -> tuple[float, float]:
+    """Mean token loss and exact-caption accuracy (teacher forced, argmax) on a set of clips."""
+    net.eval()
+    total, tokens, exact = 0.0, 0, 0
+    with torch.inference_mode():
+        for b in range(0, len(data), batch_size):
+            idx = list(range(b, min(b + batch_size, len(data))))
+            feats, words_in, target = data.batch(idx)
+            logits, _ = net(feats, words_in)  # (B, K, V)
+            mask = target != PAD_ID
+            total += float(nn.functional.cross_entropy(logits[mask], target[mask], reduction="sum"))
+            tokens += int(mask.sum())
+            exact += int(((logits.argmax(-1) == target) | ~mask).all(dim=1).sum())
+    return total / max(1, tokens), exact / max(1, len(data))
+
+
+def train(store: FeatureStore, clips: list[ClipRecord], model_cfg: ModelConfig, train_cfg: TrainConfig,
+          out_dir: Path, resume: bool = False, progress: bool = False) -> TrainResult:
+    """Train one model; writes out_dir/best.pt and out_dir/last.pt after every epoch."""
+    started = time.perf_counter()
+    out_dir = Path(out_dir)
+    best_path, last_path = out_dir / BEST, out_dir / LAST
+    if not resume and (best_path.exists() or last_path.exists()):
+        raise UsageError(f"{out_dir} already holds a checkpoint; pass --resume to continue it or choose another --out")
+    if resume and not last_path.exists():
+        raise CheckpointError(f"{last_path}: nothing to resume (train without --resume first)")
+    train_clips_all = [c for c in clips if c.split == "train"]
+    if not train_clips_all:
+        raise DatasetError("no training clips (every clip belongs to an evaluation split)")
+    _check_clips(store, train_clips_all, train_cfg.clip_len)
+    if train_cfg.frame_stride % store.frame_step or any(c.start % store.frame_step for c in train_clips_all):
+        raise DatasetError(f"{store.root} holds every {store.frame_step}th frame; --frame-stride and every clip "
+                           f"start must be multiples of it (recompute the features)")
+    torch.set_num_threads(max(1, train_cfg.threads))
+    torch.manual_seed(train_cfg.seed)
+
+    train_keys, val_keys = split_videos([c.video for c in train_clips_all], train_cfg.val_fraction, train_cfg.seed)
+    tr = [c for c in train_clips_all if c.video in set(train_keys)]
+    va = [c for c in train_clips_all if c.video in set(val_keys)]
+
+    state = read_checkpoint(last_path) if resume else None
+    if state is not None:
+        vocab = Vocabulary(state["vocab"])
+        model_cfg = ModelConfig(**state["model_config"])
+        saved = TrainConfig(**state["train_config"])
+        if dataclasses.replace(saved, epochs=train_cfg.epochs, patience=train_cfg.patience, threads=train_cfg.threads) != train_cfg:
+            raise UsageError(f"{last_path}: trained with other settings than asked now; resume with the same preset and options")
+    else:
+        vocab = Vocabulary.build(c.caption for c in tr)
+        model_cfg = dataclasses.replace(model_cfg, vocab_size=len(vocab), feature_dim=store.shape[0])
+    net = Seq2Seq(model_cfg)
+    frozen_proj = model_cfg.feature_proj > 0 and bool(train_cfg.extra.get("pca_projection", True))
+    if state is not None:
+        net.load_state_dict(state["state_dict"])
+    elif frozen_proj:
+        weight, bias = pca_projection(store, train_keys, model_cfg.feature_proj, train_cfg.seed)
+        net.proj.weight.data.copy_(weight)
+        net.proj.bias.data.copy_(bias)
+    projected = None
+    if frozen_proj:
+        # A frozen 1x1 projection can be applied to every frame once instead of in every step.
+        net.proj.requires_grad_(False)
+        projected = {}
+        with torch.inference_mode():
+            for key in sorted(set(train_keys) | set(val_keys)):
+                frames = torch.from_numpy(np.asarray(store.video(key), np.float32))  # (N, C, H, W)
+                projected[key] = (torch.einsum("nchw,dc->ndhw", frames, net.proj.weight) + net.proj.bias[:, None, None]).half()
+        net_forward_proj = net.proj
+        net.proj = None  # the batches already hold projected features
+    optimizer = torch.optim.Adam([p for p in net.parameters() if p.requires_grad], lr=train_cfg.lr)
+    if state is not None:
+        optimizer.load_state_dict(state["optimizer"])
+    info = dict(state["info"]) if state is not None else {}
+    history: list[dict] = list(info.get("history", []))
+    best_val = info.get("best_val_loss", math.inf)
+    best_epoch = info.get("best_epoch", 0)
+    start_epoch = info.get("epoch", 0) + 1
+    backbone = {"name": store.backbone, "feature_shape": list(store.shape)}
+
+    data_tr = _Batches(store, tr, vocab, model_cfg, train_cfg, projected)
+    data_va = _Batches(store, va, vocab, model_cfg, train_cfg, projected)
+    loss_fn = nn.CrossEntropyLoss(ignore_index=PAD_ID)  # the masked loss: PAD positions count for nothing
+
+    def snapshot(epoch: int, fp16: bool, with_optimizer: bool) -> dict:
+        if frozen_proj:
+            net.proj = net_forward_proj
+        meta = {"epoch": epoch, "best_epoch": best_epoch, "best_val_loss": best_val, "history": history,
+                "train_videos": train_keys, "val_videos": val_keys, "train_clips": len(tr), "val_clips": len(va)}
+        ckpt = checkpoint_dict(net, vocab, train_cfg, backbone, meta, fp16=fp16,
+                               optimizer=optimizer.state_dict() if with_optimizer else None)
+        if frozen_proj:
+            net.proj = None
+        return ckpt
+
+    epoch = start_epoch - 1
+    since_best = info.get("since_best", 0)
+    for epoch in range(start_epoch, train_cfg.epochs + 1):
+        if train_cfg.patience and since_best >= train_cfg.patience:
+            epoch -= 1
+            break
+        net.train()
+        order = list(range(len(data_tr)))
+        random.Random(train_cfg.seed * 1000 + epoch).shuffle(order)
+        batches = [order[i : i + train_cfg.batch_size] for i in range(0, len(order), train_cfg.batch_size)]
+        total, count = 0.0, 0
+        bar = tqdm(batches, desc=f"epoch {epoch}/{train_cfg.epochs}", unit="batch", file=sys.stderr,
+                   disable=not progress, leave=False)
+        for idx in bar:
+            feats, words_in, target = data_tr.batch(idx)
+            logits, _ = net(feats, words_in)  # (B, K, V)
+            loss = loss_fn(logits.reshape(-1, logits.size(-1)), target.reshape(-1))
+            optimizer.zero_grad(set_to_none=True)
+            loss.backward()
+            if train_cfg.grad_clip:
+                nn.utils.clip_grad_norm_(net.parameters(), train_cfg.grad_clip)
+            optimizer.step()
+            total += float(loss.detach()) * len(idx)
+            count += len(idx)
+            bar.set_postfix(loss=f"{total / count:.3f}")
+        val_loss, val_exact = _evaluate_loss(net, data_va, 64) if va else (total / count, math.nan)
+        history.append({"epoch": epoch, "train_loss": round(total / count, 5), "val_loss": round(val_loss, 5),
+                        "val_exact": round(val_exact, 4) if va else None})
+        if val_loss < best_val:
+            best_val, best_epoch, since_best = val_loss, epoch, 0
+            save_checkpoint(best_path, snapshot(epoch, fp16=True, with_optimizer=False))
+        else:
+            since_best += 1
+        ckpt = snapshot(epoch, fp16=False, with_optimizer=True)
+        ckpt["info"]["since_best"] = since_best
+        save_checkpoint(last_path, ckpt)
+        if progress:
+            tqdm.write(f"epoch {epoch}: train loss {total / count:.4f}, val loss {val_loss:.4f}, "
+                       f"val exact {val_exact:.3f}", file=sys.stderr)
+    return TrainResult(best_path, last_path, epoch, best_epoch, best_val, len(tr), len(va), val_keys, history,
+                       time.perf_counter() - started)
+
+
+def train_dataset(data: Path, out: Path, preset: str | Path = "shipped", variants: list[str] | None = None,
+                  all_variants: bool = False, overrides: dict | None = None, features_dir: Path | None = None,
+                  resume: bool = False, progress: bool = False) -> dict[str, TrainResult]:
+    """Train on the training videos of a dataset root; one model in `out`, or each variant in out/<variant>."""
+    from rsk.captioner.config import VARIANTS, load_preset, variant_config
+    from rsk.captioner.features import dataset_features, load_labelled, sample_clips
+
+    model_cfg, train_cfg = load_preset(preset)
+    overrides = dict(overrides or {})
+    if "hidden" in overrides:
+        model_cfg = dataclasses.replace(model_cfg, hidden=overrides.pop("hidden"))
+    train_cfg = dataclasses.replace(train_cfg, **overrides)
+    for name in variants or []:
+        variant_config(name)  # UsageError for an unknown name, before any work
+    names = list(VARIANTS) if all_variants else list(variants or [])
+    step = train_cfg.clip_step or train_cfg.clip_len // 2
+    if step % train_cfg.frame_stride:
+        raise UsageError(f"clip_step {step} must be a multiple of frame_stride {train_cfg.frame_stride}")
+    videos = [v for v in load_labelled(Path(data)) if v.split == "train"]
+    if not videos:
+        raise DatasetError(f"{data}: no training videos (every video belongs to an evaluation split)")
+    store = dataset_features(videos, train_cfg.backbone, train_cfg.frame_stride, Path(data), features_dir,
+                             threads=train_cfg.threads, progress=progress)
+    clips = [ClipRecord(v.key, s, e, text) for v in videos for s, e, text in sample_clips(v, train_cfg.clip_len, step)]
+    if not clips:
+        raise DatasetError(f"{data}: no annotated clip of {train_cfg.clip_len} frames in the training videos")
+    if not names:
+        return {model_cfg.variant: train(store, clips, model_cfg, train_cfg, Path(out), resume, progress)}
+    return {name: train(store, clips, variant_config(name, model_cfg), train_cfg, Path(out) / name, resume, progress)
+            for name in names}

@@ -1,0 +1,125 @@
+"""Training end to end on a tiny feature store: features once per frame, model selection, resume."""
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from rsk.captioner.config import ModelConfig, TrainConfig, load_preset, variant_config
+from rsk.captioner.features import FeatureStore, VideoFrames
+from rsk.captioner.model import load_checkpoint
+from rsk.captioner.train import ClipRecord, split_videos, train
+from rsk.errors import CheckpointError, DatasetError, UsageError
+
+CAPTIONS = {(255, 0, 0): "wam grasp glass_cup", (0, 255, 0): "human pour cold_water from glass_cup to centric_bowl",
+            (0, 0, 255): "wam release glass_cup"}
+
+
+def colour_video(colours, n_per: int = 8) -> np.ndarray:
+    """Frames of 12x12 pixels: a coloured square in a corner per segment, moving by one pixel a frame."""
+    frames = []
+    for i, c in enumerate(colours):
+        for k in range(n_per):
+            img = np.zeros((12, 12, 3), np.uint8)
+            y, x = (i % 2) * 6, (k % 3)
+            img[y : y + 6, x : x + 6] = c
+            frames.append(img)
+    return np.stack(frames)
+
+
+def pool3(images: np.ndarray) -> np.ndarray:
+    """A cheap real 'backbone': 4x4 average pooling -> (n, 3, 3, 3) in [0, 1]."""
+    n = len(images)
+    return images.reshape(n, 3, 4, 3, 4, 3).mean(axis=(2, 4)).transpose(0, 3, 1, 2) / 255.0
+
+
+@pytest.fixture
+def dataset(tmp_path):
+    colours = list(CAPTIONS)
+    videos, clips, calls = [], [], []
+    for v in range(4):
+        order = colours[v % 3:] + colours[: v % 3]
+        frames = colour_video(order)
+        key = f"task/v{v}"
+        videos.append(VideoFrames(key, len(frames), lambda idx, f=frames: calls.append(list(idx)) or f[list(idx)]))
+        for seg, c in enumerate(order):
+            for start in (seg * 8, seg * 8 + 2, seg * 8 + 4):
+                clips.append(ClipRecord(key, start, start + 3, CAPTIONS[c]))
+    store = FeatureStore.build(videos, pool3, "pool3", tmp_path / "features", batch=5)
+    return store, clips, calls, videos
+
+
+def test_features_computed_once_per_frame_and_reused(dataset, tmp_path):
+    store, _, calls, videos = dataset
+    frames = [i for idx in calls for i in idx]
+    assert len(frames) == sum(v.n_frames for v in videos)  # every frame once, in batches
+    assert store.shape == (3, 3, 3) and store.clip("task/v1", 2, 5).shape == (4, 3, 3, 3)
+    assert store.clip("task/v0", 0, 3).dtype == np.float16
+    before = len(calls)
+    again = FeatureStore.build(videos, pool3, "pool3", tmp_path / "features")
+    assert len(calls) == before  # a complete store is reused, nothing recomputed
+    assert again.keys == store.keys
+    with pytest.raises(DatasetError, match="backbone"):
+        FeatureStore.build(videos, pool3, "other", tmp_path / "features")
+
+
+def test_features_of_every_kth_frame(dataset, tmp_path):
+    store, _, _, videos = dataset
+    sparse = FeatureStore.build(videos, pool3, "pool3", tmp_path / "sparse", frame_step=2)
+    assert sparse.video("task/v0").shape[0] == 12
+    assert np.array_equal(sparse.clip("task/v0", 4, 11, stride=2), store.clip("task/v0", 4, 11, stride=2))
+    with pytest.raises(DatasetError, match="multiples of 2"):
+        sparse.clip("task/v0", 3, 10, stride=2)
+
+
+def test_split_holds_out_whole_videos():
+    train_keys, val_keys = split_videos([f"v{i}" for i in range(10)] * 3, 0.2, seed=1)
+    assert len(val_keys) == 2 and not set(train_keys) & set(val_keys)
+    assert split_videos(["a", "b"], 0.5, 1) == split_videos(["b", "a"], 0.5, 1)
+
+
+@pytest.mark.slow
+def test_train_learns_selects_and_resumes(dataset, tmp_path):
+    store, clips, _, _ = dataset
+    model_cfg = dataclasses.replace(variant_config("seq2seq-concat-att", ModelConfig()), hidden=32, embed=16,
+                                    attn_dim=16, feature_proj=0, max_len=10)
+    cfg = TrainConfig(lr=1e-2, batch_size=8, epochs=25, patience=0, val_fraction=0.25, clip_len=4,
+                      backbone="pool3", threads=1)
+    out = tmp_path / "model"
+    result = train(store, clips, model_cfg, cfg, out)
+    assert result.epochs_run == 25 and result.val_clips == 9 and result.train_clips == 27
+    assert result.history[-1]["train_loss"] < result.history[0]["train_loss"] / 5
+    model = load_checkpoint(result.best)
+    assert model.info["val_videos"] == result.val_videos and model.backbone["name"] == "pool3"
+    assert model.info["best_epoch"] == result.best_epoch
+    held_out = [c for c in clips if c.video in result.val_videos]
+    feats = np.stack([store.clip(c.video, c.start, c.end) for c in held_out])
+    predicted = [c.text for c in model.caption_batch(feats, [(c.start, c.end) for c in held_out])]
+    assert predicted == [c.caption for c in held_out]
+    with pytest.raises(UsageError, match="--resume"):
+        train(store, clips, model_cfg, cfg, out)
+    more = train(store, clips, model_cfg, dataclasses.replace(cfg, epochs=27), out, resume=True)
+    assert more.epochs_run == 27 and [h["epoch"] for h in more.history] == list(range(1, 28))
+    with pytest.raises(UsageError, match="other settings"):
+        train(store, clips, model_cfg, dataclasses.replace(cfg, lr=0.5, epochs=30), out, resume=True)
+    with pytest.raises(CheckpointError, match="nothing to resume"):
+        train(store, clips, model_cfg, cfg, tmp_path / "empty", resume=True)
+
+
+def test_pca_projection_path(dataset, tmp_path):
+    store, clips, _, _ = dataset
+    model_cfg, cfg = load_preset("tiny")
+    model_cfg = dataclasses.replace(model_cfg, feature_proj=2)
+    cfg = dataclasses.replace(cfg, clip_len=4, epochs=1, backbone="pool3")
+    result = train(store, clips, model_cfg, cfg, tmp_path / "m")
+    model = load_checkpoint(result.best)
+    assert model.net.proj.weight.shape == (2, 3)
+    assert model.caption(store.clip("task/v0", 0, 3), 0, 3).attention.shape == (4, 3, 3)
+
+
+def test_clip_of_wrong_length_is_a_dataset_error(dataset, tmp_path):
+    store, clips, _, _ = dataset
+    bad = clips + [ClipRecord("task/v0", 0, 9, "wam grasp glass_cup")]
+    with pytest.raises(DatasetError, match="not 4 frames"):
+        train(store, bad, ModelConfig(hidden=8, embed=8, attn_dim=8), TrainConfig(clip_len=4), tmp_path / "x")
