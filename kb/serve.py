@@ -138,8 +138,12 @@ class Server:
     process: subprocess.Popen
     proxy: _ReadOnlyProxy
 
-    def wait(self) -> int:
-        return self.process.wait()
+    def wait(self, seconds: float | None = None) -> int | None:
+        """Block until the server exits, or `seconds` pass; its exit code, or None if still up."""
+        try:
+            return self.process.wait(seconds)
+        except subprocess.TimeoutExpired:
+            return None
 
     def stop(self) -> None:
         self.proxy.shutdown()
