@@ -1,0 +1,179 @@
+"""Benchmark: SHACL validation of a one-hour stream graph, whole-graph and clip by clip.
+
+    .venv/bin/python benchmarks/bench_shacl.py [--clips 7200] [--small 240] [--pyshacl-clips 60]
+
+Generates a dynamic graph in the contract's model as TriG (window 30, stride 15 at 30 fps: 7,200
+clips = one hour), with realistic grasp / hold / pour / release episodes of a WAM arm and a human
+and a few captioning mistakes (a pour without its grasp, a release twice, a grasp the ontology does
+not allow). Prints a markdown table: engines side by side, per-clip streaming cost.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import random
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from rdflib import Dataset, Graph, URIRef
+
+from rsk.kb.shacl import RS, StreamValidator, bundled_ontology, load_source, validate
+
+BASE = "urn:rsk:run:bench/"
+PREFIXES = """@prefix rs: <https://w3id.org/rsk/onto#> .
+@prefix rdfs: <http://www.w3.org/2000/01/rdf-schema#> .
+@prefix xsd: <http://www.w3.org/2001/XMLSchema#> .
+@prefix time: <http://www.w3.org/2006/time#> .
+@prefix prov: <http://www.w3.org/ns/prov#> .
+"""
+CLASSES = {"wam": "WAMArm", "human": "HumanHand", "glass_cup": "GlassCup", "plastic_bottle": "PlasticBottle",
+           "centric_bowl": "CentricBowl", "centric_mug": "CentricMug", "paper_cup": "PaperCup",
+           "milk_can": "MilkCan", "oil_bottle": "OilBottle", "rice_bag": "RiceBag", "cold_water": "ColdWater",
+           "cold_milk": "ColdMilk", "cold_oil": "ColdOil", "rice": "Rice", "hot_water": "HotWater",
+           "glass_mug": "GlassMug", "empty": "Empty"}
+ACTION = {"grasp": ("Grasping", "grasps"), "release": ("Releasing", "releases"), "pour": ("Pouring", "pours"),
+          "hold": ("Holding", "holds"), "empty_move": ("EmptyMoving", "moves"), "none": ("NoAction", None)}
+POURS = [("glass_cup", "cold_water", "centric_bowl"), ("plastic_bottle", "cold_milk", "centric_mug"),
+         ("milk_can", "cold_milk", "glass_cup"), ("oil_bottle", "cold_oil", "centric_bowl"),
+         ("glass_mug", "hot_water", "centric_mug")]
+HUMAN_POURS = POURS + [("rice_bag", "rice", "centric_bowl")]
+
+
+def episodes(n_clips: int, seed: int = 7) -> list[tuple]:
+    """Captions as (action, agent, patient, source, destination), in clip order."""
+    rng = random.Random(seed)
+    out: list[tuple] = []
+    while len(out) < n_clips:
+        agent = rng.choice(("wam", "human"))
+        src, sub, dst = rng.choice(POURS if agent == "wam" else HUMAN_POURS)
+        mistake = rng.random()
+        steps = [("none", None)] * rng.randint(1, 3) + [("empty_move", "empty")]
+        if mistake > 0.04:  # 4% of episodes: the grasp was not seen
+            steps += [("grasp", src)] * rng.randint(2, 3)
+        steps += [("hold", src)] * rng.randint(1, 2) + [("pour", sub)] * rng.randint(2, 5)
+        steps += [("hold", src)] + [("release", src)] * rng.randint(1, 2)
+        if mistake < 0.02:  # 2%: a second release after something else
+            steps += [("none", None), ("release", src)]
+        for action, patient in steps:
+            if action == "pour":
+                out.append(("pour", agent, sub, src, dst))
+            else:
+                out.append((action, agent if action != "none" else None, patient, None, None))
+    return out[:n_clips]
+
+
+def stream_trig(n_clips: int) -> str:
+    parts = [PREFIXES, f"<{BASE}run> a rs:Run, prov:Activity ; rs:fps \"30.0\"^^xsd:double .\n"]
+    for k, (action, agent, patient, source, dest) in enumerate(episodes(n_clips)):
+        c, ev = f"<{BASE}clip/{k}>", f"<{BASE}clip/{k}/event>"
+        cls, verb = ACTION[action]
+        lines = [f"{ev} a rs:{cls} ; rs:observedIn {c} ."]
+        for prop, token in (("hasAgent", agent), ("hasPatient", patient), ("hasSource", source),
+                            ("hasDestination", dest)):
+            if token:
+                lines.append(f"{ev} rs:{prop} <{BASE}entity/{token}> .")
+                lines.append(f"<{BASE}entity/{token}> a rs:{CLASSES[token]} ; rdfs:label \"{token}\" .")
+        if verb and agent and patient:
+            lines.append(f"<{BASE}entity/{agent}> rs:{verb} <{BASE}entity/{patient}> .")
+        if action == "pour":
+            lines.append(f"<{BASE}entity/{patient}> rs:pouredFrom <{BASE}entity/{source}> ; "
+                         f"rs:pouredInto <{BASE}entity/{dest}> .")
+        start, end = 15 * k, 15 * k + 29
+        words = " ".join(w for w in (agent, action, patient) if w)
+        parts.append(f"{c} {{\n" + "\n".join(lines) + "\n}\n")
+        parts.append(
+            f"{c} a rs:Clip ; rs:clipIndex {k} ; rs:inRun <{BASE}run> ; rs:startFrame {start} ; "
+            f"rs:endFrame {end} ; rs:startSeconds \"{start / 30}\"^^xsd:double ; "
+            f"rs:endSeconds \"{end / 30}\"^^xsd:double ; rs:fps \"30.0\"^^xsd:double ; "
+            f"rs:captionText \"{words}\" ; rs:confidence \"0.93\"^^xsd:double ; "
+            f"rs:tokenProbabilities \"[0.99, 0.95, 0.9]\" ; prov:wasGeneratedBy <{BASE}run> ; "
+            f"prov:wasAttributedTo <urn:rsk:model:0123456789ab> ; "
+            f"time:hasBeginning {c[:-1]}/begin> ; time:hasEnd {c[:-1]}/end> .\n"
+            f"{c[:-1]}/begin> a time:Instant ; time:inTimePosition [ a time:TimePosition ; "
+            f"time:numericPosition \"{start / 30}\"^^xsd:double ; time:unitType time:unitSecond ] .\n"
+            f"{c[:-1]}/end> a time:Instant ; time:inTimePosition [ a time:TimePosition ; "
+            f"time:numericPosition \"{end / 30}\"^^xsd:double ; time:unitType time:unitSecond ] .\n"
+        )
+    return "".join(parts)
+
+
+def timed(fn, *args, **kwargs):
+    """(result, wall seconds, CPU seconds of this process): CPU time is what the code costs when
+    the machine is shared; wall time is what a user waits on an idle one."""
+    t, c = time.perf_counter(), time.process_time()
+    out = fn(*args, **kwargs)
+    return out, time.perf_counter() - t, time.process_time() - c
+
+
+def stream_check(n_clips: int, with_core: bool) -> list[tuple[float, float]]:
+    """Per-clip (wall, CPU) seconds of StreamValidator.check_clip over the generated captions."""
+    sv = StreamValidator()
+    times = []
+    graphs = {}
+    if with_core:
+        data = Dataset()
+        data.parse(data=stream_trig(n_clips), format="trig")
+        for k in range(n_clips):
+            g = Graph()
+            c = URIRef(f"{BASE}clip/{k}")
+            g += data.graph(c)
+            g += data.default_graph.triples((c, None, None))
+            graphs[k] = g
+    for k, (action, agent, patient, source, dest) in enumerate(episodes(n_clips)):
+        roles = {}
+        for role, token in ((RS.hasAgent, agent), (RS.hasPatient, patient), (RS.hasSource, source),
+                            (RS.hasDestination, dest)):
+            if token:
+                roles[role] = (URIRef(f"{BASE}entity/{token}"), RS[CLASSES[token]])
+        t, c = time.perf_counter(), time.process_time()
+        sv.check_clip(URIRef(f"{BASE}clip/{k}"), k, 15 * k / 30, (15 * k + 29) / 30, RS[ACTION[action][0]],
+                      roles, graph=graphs.get(k))
+        times.append((time.perf_counter() - t, time.process_time() - c))
+    return times
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--clips", type=int, default=7200)
+    ap.add_argument("--small", type=int, default=240, help="clips for the turbo whole-shapes run")
+    ap.add_argument("--pyshacl-clips", type=int, default=30, help="clips for the pySHACL reference run")
+    args = ap.parse_args(argv)
+    bundled_ontology()
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "stream.trig"
+        path.write_text(stream_trig(args.clips))
+        validate(Dataset().parse(data=stream_trig(20), format="trig"), engine="fast")  # warm imports
+        report, wall, cpu = timed(validate, path, engine="fast")
+        n_triples = len(load_source(path))
+        rows = [("fast, from the .trig file (load + validate)", args.clips, n_triples, wall, cpu,
+                 len(report.results))]
+        for engine, n in (("fast", args.small), ("turbo", args.small), ("fast", args.pyshacl_clips),
+                          ("turbo", args.pyshacl_clips), ("pyshacl", args.pyshacl_clips)):
+            small = Path(tmp) / f"small{n}.trig"
+            small.write_text(stream_trig(n))
+            rep, wall, cpu = timed(validate, small, engine=engine)
+            rows.append((engine, n, len(load_source(small)), wall, cpu, len(rep.results)))
+    print("| engine | clips | quads | wall (s) | CPU (s) | CPU ms / clip | results |")
+    print("| --- | ---: | ---: | ---: | ---: | ---: | ---: |")
+    for name, n, triples, wall, cpu, results in rows:
+        print(f"| {name} | {n} | {triples} | {wall:.2f} | {cpu:.2f} | {1000 * cpu / n:.2f} | {results} |")
+    rules_only = stream_check(args.clips, with_core=False)
+    core = stream_check(min(args.clips, 1000), with_core=True)
+    print("\n| streaming check | clips | median wall (ms) | p95 wall (ms) | median CPU (ms) | p95 CPU (ms) |")
+    print("| --- | ---: | ---: | ---: | ---: | ---: |")
+    for name, ts in (("rules only (check_clip without graph)", rules_only),
+                     ("rules + core shapes on the clip graph (turbo)", core)):
+        wall = sorted(1000 * w for w, _ in ts)
+        cpu = sorted(1000 * c for _, c in ts)
+        p95 = int(0.95 * len(ts))
+        print(f"| {name} | {len(ts)} | {statistics.median(wall):.3f} | {wall[p95]:.3f} | "
+              f"{statistics.median(cpu):.3f} | {cpu[p95]:.3f} |")
+    print(f"\n(load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs while this ran)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,63 @@
+"""`rsk validate`: check a saved dynamic graph (or an ontology) against rsk's SHACL shapes.
+
+    rsk validate run.trig --format text
+"""
+from __future__ import annotations
+
+from enum import Enum
+from pathlib import Path
+from typing import List, Optional
+
+import typer
+
+from rsk.cli.common import EXIT_CODES_HELP, command, write_output
+
+
+class ReportFormat(str, Enum):
+    text = "text"
+    ttl = "ttl"
+    json = "json"
+
+
+class Inference(str, Enum):
+    none = "none"
+    rdfs = "rdfs"
+    owlrl = "owlrl"
+
+
+class Engine(str, Enum):
+    auto = "auto"
+    pyshacl = "pyshacl"
+    turbo = "turbo"
+    fast = "fast"
+
+
+@command
+def validate(
+    source: Path = typer.Argument(..., help="A saved graph (.ttl .trig .nq .nt .jsonld .owl) or a store folder."),
+    shapes: Optional[List[Path]] = typer.Option(None, "--shapes", help="Shapes file or folder (repeatable); default: the bundled shapes."),
+    format: ReportFormat = typer.Option(ReportFormat.text, "--format", help="Report format."),
+    inference: Inference = typer.Option(Inference.none, "--inference", help="Entailment applied before validating."),
+    engine: Engine = typer.Option(Engine.auto, "--engine", help="pyshacl is the reference; auto = fast."),
+    ontology: Optional[Path] = typer.Option(None, "--ontology", help="Ontology to mix in (default: the bundled one)."),
+    out: Optional[Path] = typer.Option(None, "--out", "-o", help="Write the report to this file instead of stdout."),
+) -> None:
+    """Validate SOURCE against SHACL shapes: clip metadata, events, commonsense rules over time.
+
+    A source that is an ontology (an owl:Ontology, no clips) is checked with the ontology shapes.
+    Exit 1 on any result of severity Violation; warnings are shown but do not fail.
+    """
+    from rsk.kb import shacl
+
+    report = shacl.validate(source, shapes=list(shapes) if shapes else None, inference=inference.value,
+                            engine=engine.value, ontology=shacl.load_ontology(ontology) if ontology else None)
+    if format is ReportFormat.json:
+        write_output(report.to_json() + "\n", out)
+    elif format is ReportFormat.ttl:
+        write_output(report.graph().serialize(format="turtle"), out)
+    else:
+        write_output(report.text(), out)
+    raise typer.Exit(0 if report.conforms else 1)
+
+
+validate.__doc__ = (validate.__doc__ or "") + "\n" + EXIT_CODES_HELP
