@@ -41,13 +41,29 @@ test: install
 test-fast: install
 	$(VENV)/bin/pytest -m "not slow"
 
+# The main job on the embedded defaults: the ontology checked, then the whole path on the example
+# video: caption -> dynamic graph -> SHACL check -> a SPARQL question answered.
 demo: install
 	$(RSK) reason
 	$(RSK) stats
 	$(RSK) report --fail-on error
+	@mkdir -p $(DEMO)
+	$(RSK) caption examples/pour.mp4 --tail --base urn:rsk:run:demo/ --out $(DEMO)/pour.trig \
+	  --attention-video $(DEMO)/pour_attention.mp4 --no-progress
+	@# Violations are findings about what the model saw (exit 1), not a failed demo.
+	$(RSK) validate $(DEMO)/pour.trig || [ $$? -eq 1 ]
+	@echo "What happened to the glass cup?"
+	$(RSK) sparql $(DEMO)/pour.trig --file examples/queries/glass_cup.rq
+	$(RSK) draw $(DEMO)/pour.trig -o $(DEMO)/pour.svg
+	$(RSK) view $(DEMO)/pour.trig -o $(DEMO)/pour.html
+	@echo "demo outputs in $(DEMO)/: pour.trig, pour_attention.mp4, pour.svg, pour.html"
+
+# Reproduce the shipped checkpoint and docs/results.md (synthetic data, every variant, scores).
+model: install
+	RSK=$(RSK) tools/make_model.sh
 
 bench: install
-	$(PY) benchmarks/run_all.py
+	for b in benchmarks/bench_*.py; do echo "== $$b"; $(PY) $$b || exit 1; done
 
 clean:
 	rm -rf build .pytest_cache

@@ -1,0 +1,109 @@
+"""`rsk sparql`, `rsk merge`, `rsk info` through the CLI: exit codes and messages."""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+from typer.testing import CliRunner
+
+from rsk.cli.main import app
+
+ROOT = Path(__file__).resolve().parents[2]
+DEMO = ROOT / "examples" / "demo_graph.trig"
+HUMAN = ROOT / "examples" / "demo_human.trig"
+RS = "https://w3id.org/rsk/onto#"
+TYPES = f"SELECT DISTINCT ?t WHERE {{ GRAPH ?g {{ ?e <{RS}observedIn> ?g ; a ?t }} }} ORDER BY ?t"
+runner = CliRunner()
+
+
+def rsk(*args):
+    return runner.invoke(app, [str(a) for a in args])
+
+
+def test_sparql_table_and_window():
+    r = rsk("sparql", DEMO, TYPES, "--at", "6")
+    assert r.exit_code == 0, r.output
+    assert "rs:Holding" in r.output and "rs:Pouring" in r.output and "(2 rows)" in r.output
+
+
+@pytest.mark.parametrize("fmt,check", [
+    ("json", lambda out: json.loads(out)["head"]["vars"] == ["t"]),
+    ("csv", lambda out: out.splitlines()[0] == "t" and RS + "Pouring" in out),
+    ("tsv", lambda out: out.splitlines()[0] == "?t" and f"<{RS}Pouring>" in out),
+])
+def test_sparql_formats(fmt, check):
+    r = rsk("sparql", DEMO, TYPES, "--between", "4", "5", "--format", fmt)
+    assert r.exit_code == 0 and check(r.output), r.output
+
+
+def test_sparql_from_file(tmp_path):
+    q = tmp_path / "q.rq"
+    q.write_text(TYPES)
+    r = rsk("sparql", DEMO, "--file", q)
+    assert r.exit_code == 0 and "rs:EmptyMoving" in r.output
+
+
+def test_sparql_refuses_update_and_service():
+    r = rsk("sparql", DEMO, "DELETE WHERE { ?s ?p ?o }")
+    assert r.exit_code == 2 and "--allow-update" in r.output
+    r = rsk("sparql", DEMO, "SELECT * WHERE { SERVICE <http://x.org/sparql> { ?s ?p ?o } }")
+    assert r.exit_code == 2 and "--allow-service" in r.output
+
+
+def test_sparql_update_on_store_dir(tmp_path):
+    store = tmp_path / "store"
+    assert rsk("merge", store, DEMO).exit_code == 0
+    r = rsk("sparql", store, "DELETE WHERE { GRAPH ?g { ?e a <https://w3id.org/rsk/onto#NoAction> } }", "--allow-update")
+    assert r.exit_code == 0, r.output
+    r = rsk("sparql", store, TYPES)
+    assert "NoAction" not in r.output and "Pouring" in r.output
+
+
+def test_sparql_errors():
+    r = rsk("sparql", DEMO, "SELECT ?x WHERE {\n ?x ?y }")
+    assert r.exit_code == 2 and "rsk: error: query:2:" in r.output
+    r = rsk("sparql", DEMO, "SELECT * WHERE { ?a ?b ?c . ?d ?e ?f . ?g ?h ?i . ?j ?k ?l }", "--timeout", "0.2")
+    assert r.exit_code == 2 and "past --timeout 0.2 s" in r.output
+    r = rsk("sparql", "nope.trig", TYPES)
+    assert r.exit_code == 3 and "no such file" in r.output
+    r = rsk("sparql", DEMO)
+    assert r.exit_code == 2 and "--file" in r.output
+
+
+def test_sparql_bad_turtle(tmp_path):
+    bad = tmp_path / "bad.ttl"
+    bad.write_text("<urn:a> <urn:b> <urn:c> .\n<urn:a> <urn:b> .\n")
+    r = rsk("sparql", bad, "ASK { ?s ?p ?o }")
+    assert r.exit_code == 3 and "bad.ttl:2" in r.output
+
+
+def test_merge_and_info(tmp_path):
+    out = tmp_path / "both.trig"
+    r = rsk("merge", out, DEMO, HUMAN)
+    assert r.exit_code == 0, r.output
+    r = rsk("info", out, "--format", "json")
+    info = json.loads(r.output)
+    assert len(info["runs"]) == 2 and info["clips"] == 23 + 9
+    assert {run["run"] for run in info["runs"]} == {"urn:rsk:run:demo-wam/run", "urn:rsk:run:demo-human/run"}
+    r = rsk("info", out)
+    assert r.exit_code == 0 and "clips       32" in r.output
+
+
+def test_merge_into_flat_turtle_keeps_time(tmp_path):
+    out = tmp_path / "flat.ttl"
+    assert rsk("merge", out, DEMO).exit_code == 0
+    r = rsk("sparql", out, f"SELECT ?t WHERE {{ ?e <{RS}observedIn> ?g ; a ?t }}", "--at", "0.2")
+    assert r.exit_code == 0 and "rs:NoAction" in r.output
+
+
+def test_merge_refuses_out_as_source():
+    r = rsk("merge", DEMO, DEMO)
+    assert r.exit_code == 2
+
+
+def test_info_not_a_store(tmp_path):
+    (tmp_path / "d").mkdir()
+    (tmp_path / "d" / "x").write_text("")
+    r = rsk("info", tmp_path / "d")
+    assert r.exit_code == 3 and "not an rsk/Oxigraph store" in r.output
