@@ -21,6 +21,7 @@ from rsk.kb.store import (
     EmbeddedStore,
     QueryResult,
     RemoteStore,
+    served_endpoint,
     Store,
     is_url,
     open_store,
@@ -94,6 +95,9 @@ def load_source(spec: str | Path | Store) -> Store:
     if is_url(spec):
         return RemoteStore(str(spec), read_only=True)
     path = Path(spec)
+    served = served_endpoint(path)
+    if served is not None:
+        return RemoteStore(served, read_only=True)
     if path.is_dir():
         if not (path / "CURRENT").exists():
             raise GraphLoadError(

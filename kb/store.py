@@ -539,7 +539,20 @@ def open_store(spec: str | Path | Store | None = None, read_only: bool = False) 
         return EmbeddedStore(None)
     if is_url(spec):
         return RemoteStore(str(spec), read_only=read_only)
+    served = served_endpoint(Path(spec))
+    if served is not None:
+        return RemoteStore(served, read_only=read_only)
     return EmbeddedStore(Path(spec), read_only=read_only)
+
+
+def served_endpoint(path: Path) -> str | None:
+    """The loopback endpoint of a live `rsk serve` on this store directory, if one is running.
+
+    The server then holds the store's only writer lock, so writers and readers go through it.
+    """
+    from rsk.kb.serve import served_write_url
+
+    return served_write_url(path) if path.is_dir() else None
 
 
 def load_source(spec: str | Path | Store) -> Store:

@@ -154,7 +154,7 @@ def test_serve_answers_while_caption_writes(tmp_path, ckpt):
     try:
         assert served_write_url(store) == server.write_url
         writer = subprocess.Popen(
-            [sys.executable, "-m", "rsk.cli.launch", "caption", str(video), "--checkpoint", str(ckpt),
+            [str(Path(sys.executable).with_name("rsk")), "caption", str(video), "--checkpoint", str(ckpt),
              "--store", str(store), "--realtime", "--no-progress"],
             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
         )
