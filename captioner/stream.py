@@ -12,6 +12,7 @@ from __future__ import annotations
 import collections
 import dataclasses
 import glob as globlib
+import os
 import queue
 import re
 import threading
@@ -195,6 +196,9 @@ class FrameSource:
 
 
 def _cv2():
+    # FFmpeg's own log lines ("moov atom not found") would follow rsk's one-line error; the error
+    # says the same in words. The variable is read when OpenCV's FFmpeg backend first loads.
+    os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")
     import cv2
 
     return cv2
