@@ -68,8 +68,11 @@ def split_videos(keys: list[str], val_fraction: float, seed: int) -> tuple[list[
     return sorted(shuffled[n_val:]), sorted(shuffled[:n_val])
 
 
-def pca_projection(store: FeatureStore, videos: list[str], dim: int, seed: int, samples: int = 20000) -> tuple[torch.Tensor, torch.Tensor]:
-    """A whitening PCA of the backbone channels over the training frames -> (weight (D, C), bias (D,))."""
+def pca_projection(store: FeatureStore, videos: list[str], dim: int, seed: int, samples: int = 20000,
+                   whiten: bool = True) -> tuple[torch.Tensor, torch.Tensor]:
+    """A PCA of the backbone channels over the training frames -> (weight (D, C), bias (D,)); whitened (unit
+    variance per component) or, with whiten=False, one common scale (unit mean variance: the leading
+    components keep their larger share)."""
     rng = np.random.default_rng(seed)
     c = store.shape[0]
     per_video = max(1, samples // max(1, len(videos)))
@@ -83,7 +86,10 @@ def pca_projection(store: FeatureStore, videos: list[str], dim: int, seed: int, 
     cov = torch.cov((x - mean).T)  # (C, C)
     evals, evecs = torch.linalg.eigh(cov)  # ascending
     evals, evecs = evals.flip(0)[:dim], evecs.flip(1)[:, :dim]  # (D,), (C, D)
-    weight = (evecs / torch.sqrt(evals.clamp_min(1e-6))).T  # (D, C), unit variance per component
+    if whiten:
+        weight = (evecs / torch.sqrt(evals.clamp_min(1e-6))).T  # (D, C), unit variance per component
+    else:
+        weight = (evecs / torch.sqrt(evals.clamp_min(1e-6).mean())).T  # (D, C), unit variance on average
     return weight.contiguous(), -(weight @ mean)
 
 
@@ -163,6 +169,15 @@ def train(store: FeatureStore, clips: list[ClipRecord], model_cfg: ModelConfig, 
     torch.manual_seed(train_cfg.seed)
 
     train_keys, val_keys = split_videos([c.video for c in train_clips_all], train_cfg.val_fraction, train_cfg.seed)
+    fixed_val = train_cfg.extra.get("val_videos")  # an explicit list of held-out videos (comparable runs)
+    if fixed_val:
+        keys = {c.video for c in train_clips_all}
+        missing = sorted(set(fixed_val) - keys)
+        if missing:
+            raise DatasetError(f"validation video {missing[0]!r} (train extra.val_videos) is not a training video "
+                               "of this dataset; fix the preset")
+        val_keys = sorted(set(fixed_val))
+        train_keys = sorted(keys - set(val_keys))
     tr = [c for c in train_clips_all if c.video in set(train_keys)]
     va = [c for c in train_clips_all if c.video in set(val_keys)]
 
@@ -181,7 +196,8 @@ def train(store: FeatureStore, clips: list[ClipRecord], model_cfg: ModelConfig, 
     if state is not None:
         net.load_state_dict(state["state_dict"])
     elif frozen_proj:
-        weight, bias = pca_projection(store, train_keys, model_cfg.feature_proj, train_cfg.seed)
+        weight, bias = pca_projection(store, train_keys, model_cfg.feature_proj, train_cfg.seed,
+                                      whiten=bool(train_cfg.extra.get("pca_whiten", True)))
         net.proj.weight.data.copy_(weight)
         net.proj.bias.data.copy_(bias)
     projected = None
@@ -195,7 +211,12 @@ def train(store: FeatureStore, clips: list[ClipRecord], model_cfg: ModelConfig, 
                 projected[key] = (torch.einsum("nchw,dc->ndhw", frames, net.proj.weight) + net.proj.bias[:, None, None]).half()
         net_forward_proj = net.proj
         net.proj = None  # the batches already hold projected features
-    optimizer = torch.optim.Adam([p for p in net.parameters() if p.requires_grad], lr=train_cfg.lr)
+    # Regularisers without a field of their own live in TrainConfig.extra (kept in the checkpoint):
+    # weight_decay (Adam's L2), label_smoothing (of the masked loss), feature_dropout (dropout on the
+    # input features of every training clip, before attention; the model itself is unchanged).
+    extra = train_cfg.extra
+    optimizer = torch.optim.Adam([p for p in net.parameters() if p.requires_grad], lr=train_cfg.lr,
+                                 weight_decay=float(extra.get("weight_decay", 0.0)))
     if state is not None:
         optimizer.load_state_dict(state["optimizer"])
     info = dict(state["info"]) if state is not None else {}
@@ -207,7 +228,9 @@ def train(store: FeatureStore, clips: list[ClipRecord], model_cfg: ModelConfig, 
 
     data_tr = _Batches(store, tr, vocab, model_cfg, train_cfg, projected)
     data_va = _Batches(store, va, vocab, model_cfg, train_cfg, projected)
-    loss_fn = nn.CrossEntropyLoss(ignore_index=PAD_ID)  # the masked loss: PAD positions count for nothing
+    loss_fn = nn.CrossEntropyLoss(ignore_index=PAD_ID,  # the masked loss: PAD positions count for nothing
+                                  label_smoothing=float(extra.get("label_smoothing", 0.0)))
+    feature_dropout = float(extra.get("feature_dropout", 0.0))
 
     def snapshot(epoch: int, fp16: bool, with_optimizer: bool) -> dict:
         if frozen_proj:
@@ -235,6 +258,8 @@ def train(store: FeatureStore, clips: list[ClipRecord], model_cfg: ModelConfig, 
                    disable=not progress, leave=False)
         for idx in bar:
             feats, words_in, target = data_tr.batch(idx)
+            if feature_dropout:
+                feats = nn.functional.dropout(feats, feature_dropout)  # (B, T, C, H, W)
             logits, _ = net(feats, words_in)  # (B, K, V)
             loss = loss_fn(logits.reshape(-1, logits.size(-1)), target.reshape(-1))
             optimizer.zero_grad(set_to_none=True)

@@ -123,3 +123,19 @@ def test_clip_of_wrong_length_is_a_dataset_error(dataset, tmp_path):
     bad = clips + [ClipRecord("task/v0", 0, 9, "wam grasp glass_cup")]
     with pytest.raises(DatasetError, match="not 4 frames"):
         train(store, bad, ModelConfig(hidden=8, embed=8, attn_dim=8), TrainConfig(clip_len=4), tmp_path / "x")
+
+
+def test_extra_options_fixed_validation_videos_and_regularisers(dataset, tmp_path):
+    store, clips, _, _ = dataset
+    model_cfg, cfg = load_preset("tiny")
+    model_cfg = dataclasses.replace(model_cfg, feature_proj=2)
+    extra = {"val_videos": ["task/v3"], "weight_decay": 1e-4, "label_smoothing": 0.1, "feature_dropout": 0.2,
+             "pca_whiten": False}
+    cfg = dataclasses.replace(cfg, clip_len=4, epochs=1, backbone="pool3", extra=extra)
+    result = train(store, clips, model_cfg, cfg, tmp_path / "m")
+    assert result.val_videos == ["task/v3"]
+    info = load_checkpoint(result.best).info
+    assert info["val_videos"] == ["task/v3"] and "task/v3" not in info["train_videos"]
+    bad = dataclasses.replace(cfg, extra={"val_videos": ["task/nope"]})
+    with pytest.raises(DatasetError, match="task/nope"):
+        train(store, clips, model_cfg, bad, tmp_path / "bad")
