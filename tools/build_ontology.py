@@ -39,34 +39,29 @@ def _list(items) -> BNode:
     return head
 
 
-def some(prop: URIRef, filler) -> BNode:
+def _anonymous(kind: URIRef, *pairs) -> BNode:
+    """A blank-node class expression: `[] a kind ; p1 o1 ; p2 o2 ...`."""
     node = BNode()
-    g.add((node, RDF.type, OWL.Restriction))
-    g.add((node, OWL.onProperty, prop))
-    g.add((node, OWL.someValuesFrom, filler))
+    g.add((node, RDF.type, kind))
+    for predicate, obj in pairs:
+        g.add((node, predicate, obj))
     return node
+
+
+def some(prop: URIRef, filler) -> BNode:
+    return _anonymous(OWL.Restriction, (OWL.onProperty, prop), (OWL.someValuesFrom, filler))
 
 
 def only(prop: URIRef, filler) -> BNode:
-    node = BNode()
-    g.add((node, RDF.type, OWL.Restriction))
-    g.add((node, OWL.onProperty, prop))
-    g.add((node, OWL.allValuesFrom, filler))
-    return node
+    return _anonymous(OWL.Restriction, (OWL.onProperty, prop), (OWL.allValuesFrom, filler))
 
 
 def and_(*classes) -> BNode:
-    node = BNode()
-    g.add((node, RDF.type, OWL.Class))
-    g.add((node, OWL.intersectionOf, _list(classes)))
-    return node
+    return _anonymous(OWL.Class, (OWL.intersectionOf, _list(classes)))
 
 
 def or_(*classes) -> BNode:
-    node = BNode()
-    g.add((node, RDF.type, OWL.Class))
-    g.add((node, OWL.unionOf, _list(classes)))
-    return node
+    return _anonymous(OWL.Class, (OWL.unionOf, _list(classes)))
 
 
 def annotate(term: URIRef, label: str, comment: str, tokens=(), alt=()) -> None:
