@@ -2,13 +2,14 @@
 
     .venv/bin/python benchmarks/bench_dynamic_graph.py [--hours 1 6 24] [--rdflib-clips 1200 3600]
 
-Builds a day-long stream (a clip every 0.5 s at 30 fps: 172,800 clips) through
-DynamicGraph.add_clip into an embedded on-disk store in a temporary directory (not kept): the
-first stage one transaction per clip (ingest rate), later stages bulk-loaded from the same
-bodies and compacted. At 1 h, 6 h and 24 h of stream it measures the median `--between` query
-over a 10 s window (time index -> VALUES ?g) and the same question as a FILTER scan; then cold
-read-only readers of the finished store; then rdflib's in-memory store at the sizes it can
-hold. Prints markdown tables.
+First the ingest rate: add_clip through the on-disk store's clip log (the default) and through
+one transaction per clip, beside pyoxigraph's own floors for the same bodies, each timed until
+every clip is queryable. Then a day-long stream (a clip every 0.5 s at 30 fps: 172,800 clips)
+through DynamicGraph.add_clip into an embedded on-disk store in a temporary directory (not
+kept), the real path throughout. At 1 h, 6 h and 24 h of stream it measures the median
+`--between` query over a 10 s window (time index -> VALUES ?g) and the same question as a
+FILTER scan; then cold read-only readers of the finished store; then rdflib's in-memory store
+at the sizes it can hold. Prints markdown tables.
 """
 from __future__ import annotations
 
@@ -45,25 +46,6 @@ def scan(a: float, b: float) -> str:
     return SCAN.replace("A_", repr(a)).replace("B_", repr(b))
 
 
-class BulkStore(EmbeddedStore):
-    """The embedded store, grown fast for the query measurements: add_clip's bodies are
-    buffered and bulk-loaded 5,000 clips at a time (ingest is measured on the normal path)."""
-
-    def __init__(self, path):
-        super().__init__(path)
-        self.buffer: list[str] = []
-
-    def write(self, body: str) -> None:
-        self.buffer.append(body)
-        if len(self.buffer) >= 5000:
-            self.flush()
-
-    def flush(self) -> None:
-        if self.buffer:
-            self.ox.bulk_load("".join(self.buffer).encode(), ox.RdfFormat.TRIG)
-            self.buffer = []
-
-
 def add_clips(dg: DynamicGraph, start: int, stop: int, rng: random.Random) -> float:
     t = time.perf_counter()
     for k in range(start, stop):
@@ -87,28 +69,22 @@ def windows(clips: int, reps: int, rng: random.Random) -> list[float]:
     return [rng.uniform(0, span - 10) for _ in range(reps)]
 
 
-def bench_oxigraph(hours: list[float], reps: int, optimize: bool = True) -> list[dict]:
+def bench_oxigraph(hours: list[float], reps: int, optimize: bool = False) -> list[dict]:
     rng = random.Random(1)
     tmp = Path(tempfile.mkdtemp(prefix="rsk-bench-"))
     rows = []
     try:
-        store = EmbeddedStore(tmp / "store")
+        store = EmbeddedStore(tmp / "store")  # the default: the clip log, loaded in the background
         dg = DynamicGraph(store, base="urn:rsk:run:bench/")
         done = 0
-        for stage, h in enumerate(sorted(hours)):
+        for h in sorted(hours):
             clips = int(h * 3600 * FPS / STRIDE)
-            if stage == 0:  # the real path: one transaction per clip
-                ingest = (clips - done) / add_clips(dg, done, clips, rng)
-            else:  # same bodies, bulk-loaded, to reach a day of stream in minutes
-                ingest = float("nan")
-                if not isinstance(store, BulkStore):
-                    store.close()
-                    store = BulkStore(tmp / "store")
-                    dg.store = store
-                add_clips(dg, done, clips, rng)
-                store.flush()
-                if optimize:  # compact, as RocksDB does in the background for clip-by-clip writes
-                    store.ox.optimize()
+            t = time.perf_counter()
+            add_clips(dg, done, clips, rng)
+            store.sync()  # every clip in RocksDB, queryable by any reader: part of the ingest time
+            ingest = (clips - done) / (time.perf_counter() - t)
+            if optimize:
+                store.ox.optimize()
             done = clips
             store._rsk_time_index = None  # rebuild the index as a fresh reader would
             t = time.perf_counter()
@@ -172,25 +148,43 @@ def bench_rdflib(sizes: list[int], reps: int) -> list[dict]:
     return rows
 
 
-def bench_raw_floor(clips: int = 2000) -> tuple[float, float]:
-    """add_clip vs the store's own floor: loading the very same TriG bodies, one per transaction."""
-    bodies: list[str] = []
+def bench_ingest(clips: int) -> list[tuple[str, float]]:
+    """add_clip through the clip log and through one transaction per clip, beside the store's
+    own floors for the very same TriG bodies; every rate counts until the clips are queryable."""
+    from concurrent.futures import ThreadPoolExecutor
+
     add_clips(DynamicGraph(None), 0, 3 * len(CAPTIONS), random.Random(0))  # load the ontology once
-    tmp = Path(tempfile.mkdtemp(prefix="rsk-floor-"))
+    tmp = Path(tempfile.mkdtemp(prefix="rsk-ingest-"))
+    rates = []
     try:
-        store = EmbeddedStore(tmp / "a")
-        real_write = store.write
-        store.write = lambda body: (bodies.append(body), real_write(body))  # type: ignore[method-assign]
-        dg = DynamicGraph(store, base="urn:rsk:run:floor/")
-        ours = clips / add_clips(dg, 0, clips, random.Random(3))
-        raw = ox.Store(str(tmp / "b"))
+        for name, log in (("log", True), ("txn", False)):
+            bodies: list[str] = []
+            store = EmbeddedStore(tmp / name, clip_log=log)
+            real = store.append_clip
+            store.append_clip = lambda body: (bodies.append(body), real(body))  # type: ignore[method-assign]
+            dg = DynamicGraph(store, base=f"urn:rsk:run:{name}/")
+            n = clips if log else clips // 4
+            t = time.perf_counter()
+            add_clips(dg, 0, n, random.Random(3))
+            appended = time.perf_counter() - t
+            store.sync()
+            rates.append((name, n / (time.perf_counter() - t), n / appended))
+            store.close()
+        raw = ox.Store(str(tmp / "raw-txn"))
+        few = bodies[: clips // 4]
         t = time.perf_counter()
-        for body in bodies:
+        for body in few:
             raw.load(body, ox.RdfFormat.TRIG)
-        floor = clips / (time.perf_counter() - t)
-        return ours, floor
+        rates.append(("raw-txn", len(few) / (time.perf_counter() - t), float("nan")))
+        raw = ox.Store(str(tmp / "raw-bulk"))
+        chunks = ["".join(bodies[i:i + 4000]).encode() for i in range(0, clips, 4000)]
+        t = time.perf_counter()
+        with ThreadPoolExecutor(2) as pool:
+            list(pool.map(lambda c: raw.bulk_load(c, ox.RdfFormat.TRIG), chunks))
+        rates.append(("raw-bulk", clips / (time.perf_counter() - t), float("nan")))
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
+    return rates
 
 
 def main() -> None:
@@ -198,20 +192,28 @@ def main() -> None:
     ap.add_argument("--hours", type=float, nargs="+", default=[1, 6, 24])
     ap.add_argument("--rdflib-clips", type=int, nargs="*", default=[1200, 3600])
     ap.add_argument("--reps", type=int, default=30)
-    ap.add_argument("--no-optimize", action="store_true",
-                    help="measure the bulk-grown stages without compacting the store first")
+    ap.add_argument("--ingest-clips", type=int, default=40000)
+    ap.add_argument("--optimize", action="store_true",
+                    help="compact the store (Store.optimize) after each stage before querying it")
     args = ap.parse_args()
-    ours, floor = bench_raw_floor()
-    print("## Ingest into the embedded store (one transaction per clip)\n")
-    print("| path | clips/s |\n| --- | ---: |")
-    print(f"| DynamicGraph.add_clip (parse cached, G_e once, TriG text) | {ours:,.0f} |")
-    print(f"| pyoxigraph Store.load of the same bodies (the store's floor) | {floor:,.0f} |\n")
-    rows = bench_oxigraph(args.hours, args.reps, optimize=not args.no_optimize)
+    labels = {
+        "log": "`DynamicGraph.add_clip`, on-disk store, clip log (the default)",
+        "txn": "`DynamicGraph.add_clip`, on-disk store, one transaction per clip (`clip_log=False`)",
+        "raw-txn": "pyoxigraph `Store.load` of the same TriG bodies, one transaction each (floor of `txn`)",
+        "raw-bulk": "pyoxigraph `Store.bulk_load` of the same bodies, 4,000 a call, 2 threads (floor of `log`)",
+    }
+    print(f"## Ingest into the embedded on-disk store ({args.ingest_clips:,} clips; queryable at the end)\n")
+    print("| path | clips/s into the store | clips/s returned by add_clip |\n| --- | ---: | ---: |")
+    for name, rate, returned in bench_ingest(args.ingest_clips):
+        back = "" if returned != returned else f"{returned:,.0f}"
+        print(f"| {labels[name]} | {rate:,.0f} | {back} |")
+    print()
+    rows = bench_oxigraph(args.hours, args.reps, optimize=args.optimize)
     print("## 10 s window on the embedded store, as the stream grows\n")
-    print("| stream | clips | quads | ingest clips/s | index build ms (live store) | `--between` median ms | FILTER scan median ms | scan / window |")
+    print("| stream | clips | quads | ingest clips/s (this stage) | index build ms (live store) | `--between` median ms | FILTER scan median ms | scan / window |")
     print("| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |")
     for r in rows:
-        ingest = "bulk" if r["ingest"] != r["ingest"] else f"{r['ingest']:,.0f}"
+        ingest = f"{r['ingest']:,.0f}"
         print(f"| {r['hours']:g} h | {r['clips']:,} | {r['quads']:,} | {ingest} | {r['index_ms']:,.0f} | "
               f"{r['win_ms']:.2f} | {r['scan_ms']:,.1f} | {r['scan_ms'] / r['win_ms']:,.0f}x |")
     print("\n## A finished store opened cold (read-only), as each `rsk sparql STORE --between` call does\n")

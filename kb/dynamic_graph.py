@@ -338,7 +338,9 @@ class DynamicGraph:
             f"{c} <{TIME}hasEnd> <{c_iri}/end>",
         ]
         for name, lit, wall in (("begin", s_lit, wallclock_start), ("end", e_lit, wallclock_end)):
-            i, b = f"<{c_iri}/{name}>", f"_:{name}{k}"
+            # the position is named, not a blank node: a clip body holds no blank node, so
+            # replaying it (crash recovery of the clip log) or merging runs never duplicates one
+            i, b = f"<{c_iri}/{name}>", f"<{c_iri}/{name}/position>"
             meta += [
                 f"{i} <{RDF_TYPE}> <{TIME}Instant>",
                 f"{i} <{TIME}inTimePosition> {b}",
@@ -370,9 +372,14 @@ class DynamicGraph:
         body = " .\n".join(meta) + " .\n"
         if graph_text:
             body += f"GRAPH {c} {{\n{graph_text} .\n}}\n"
-        if knowledge:
-            body += trig_body([], {f"{self.base}ontology": knowledge})
-        self.store.write(body)  # raises StoreError; nothing below runs, k is reused next time
+        ontology = trig_body([], {f"{self.base}ontology": knowledge}) if knowledge else ""
+        append = getattr(self.store, "append_clip", None)
+        if append is None:  # one request or transaction for all of it
+            self.store.write(body + ontology)  # raises StoreError; nothing below runs, k is reused
+        else:  # G_e (blank nodes, a few times a run) in one transaction, then the clip appended
+            if ontology:
+                self.store.write(ontology)
+            append(body)
         self._next = k + 1
         self._run_written = True
         self._terms_written.update(entry.terms)

@@ -29,6 +29,7 @@ from pathlib import Path
 from typing import Iterator
 
 from rsk.errors import StoreError, UsageError
+from rsk.kb.store import EmbeddedStore, pending_segments
 
 SERVE_FILE = "rsk-serve.json"
 QUERY_PATHS = ("/query", "/sparql")
@@ -187,6 +188,12 @@ def start(store: Path, bind: str = "127.0.0.1", port: int = 7878, timeout: float
             raise StoreError(f"{bind}:{port} is already in use: pick another with --port") from exc
         raise StoreError(f"cannot listen on {bind}:{port}: {exc.strerror}") from exc
     store.mkdir(parents=True, exist_ok=True)
+    if pending_segments(store):  # a killed writer's clip log: load it before the server owns the store
+        try:
+            EmbeddedStore(store).close()
+        except StoreError:
+            proxy.server_close()
+            raise
     private = _free_port()
     process = subprocess.Popen(
         [oxigraph_binary(), "serve", "--location", str(store), "--bind", f"127.0.0.1:{private}"],

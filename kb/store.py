@@ -5,12 +5,20 @@
 A write is one TriG body (default-graph triples plus `GRAPH <g> { ... }` blocks, every term in
 N-Triples form): the embedded store loads it in one transaction, a remote store sends it as one
 `INSERT { ... } WHERE {}` request, so a clip is either stored whole or not at all.
+
+A clip body written with `append_clip` to an on-disk store goes through its clip log instead
+(`ClipLog`): appended whole to a segment file in the store directory, durable against a killed
+process once the call returns, bulk-loaded into RocksDB in the background, and read back by
+every query of this store object (each query loads what is pending first). RocksDB commits
+about 40,000 to 80,000 quads a second here in transactions, and several times that in bulk
+loads from two threads, so the log is what lets a store take thousands of clips a second.
 """
 from __future__ import annotations
 
 import csv
 import io
 import json
+import os
 import re
 import threading
 import time
@@ -303,13 +311,204 @@ class Store:
         self.close()
 
 
-class EmbeddedStore(Store):
-    """A pyoxigraph store: on disk at `path` (RocksDB; one writer per directory), or in memory."""
+# --- the clip log: durable appends, loaded into the store in the background ---------------------
 
-    def __init__(self, path: str | Path | None = None, read_only: bool = False):
+LOG_PREFIX = "rsk-pending-"  # segment files inside the store directory (RocksDB ignores them)
+LOG_SUFFIX = ".trig"
+END_MARK = b"# rsk-end\n"  # closes every appended body: a TriG comment, so segments parse as they are
+
+
+def _segment_number(path: Path) -> int:
+    return int(path.name[len(LOG_PREFIX):-len(LOG_SUFFIX)])
+
+
+def pending_segments(directory: Path) -> list[Path]:
+    """The clip-log segments not yet loaded into the store at `directory`, oldest first."""
+    try:
+        found = [p for p in directory.iterdir() if p.name.startswith(LOG_PREFIX) and p.name.endswith(LOG_SUFFIX)]
+    except OSError:
+        return []
+    return sorted((p for p in found if p.name[len(LOG_PREFIX):-len(LOG_SUFFIX)].isdigit()), key=_segment_number)
+
+
+def _complete_part(data: bytes) -> bytes:
+    """The bodies of a segment up to its last end mark: a torn tail (a killed write) is dropped."""
+    cut = data.rfind(b"\n" + END_MARK)  # a mark starts a line: no literal holds a raw newline
+    return data[: cut + 1 + len(END_MARK)] if cut >= 0 else b""
+
+
+@dataclass
+class Recovery:
+    """What opening a store found in its clip log: bodies of a killed run, loaded on open."""
+
+    segments: int = 0
+    bodies: int = 0
+    torn_bytes: int = 0  # an incomplete last write, dropped
+    rejected: list[str] = field(default_factory=list)  # segments that did not parse, kept aside
+
+
+class ClipLog:
+    """Write-behind for one on-disk store: each body is appended whole (with an end mark) to a
+    segment file in the store directory with one `write()`, which a killed process cannot undo;
+    full segments are bulk-loaded into RocksDB by `workers` background threads (pyoxigraph
+    releases the GIL), then deleted. `sync()` loads everything pending and waits: every query
+    calls it first, so readers in this process see every clip appended before.
+
+    A segment is handed to the loaders when it holds `batch` bodies, or `delay` seconds after
+    its first body while a loader is idle, so a live camera's clips reach RocksDB (and readers
+    in other processes) within about `delay` seconds, and a fast producer gets big batches. At
+    most `workers + 1` segments wait in memory; a producer faster than the loaders then waits.
+    A store reopened after a crash loads what the log still holds (`Recovery`): bodies are
+    replayed whole or not at all, and replaying one already loaded changes nothing, because clip
+    bodies hold IRIs and literals only (no blank nodes).
+
+    Bodies are loaded with pyoxigraph's `lenient` parsing (syntax is checked, IRI and literal
+    contents are not: about 10 % faster): they must come from rsk's own N-Triples writers, as
+    `DynamicGraph.add_clip`'s do (base IRI and tokens validated, literals escaped).
+    """
+
+    def __init__(self, store: ox.Store, directory: Path, *, batch: int = 8000, delay: float = 0.2,
+                 workers: int = 2):
+        from concurrent.futures import ThreadPoolExecutor
+
+        self.store, self.directory = store, directory
+        self.batch, self.delay, self.workers = batch, delay, workers
+        self._lock = threading.Condition()
+        self._pool = ThreadPoolExecutor(workers, thread_name_prefix="rsk-clip-log")
+        self._inflight: set[Path] = set()  # segments handed to a loader, not yet loaded
+        self._error: BaseException | None = None
+        existing = pending_segments(directory)
+        self._number = _segment_number(existing[-1]) + 1 if existing else 0
+        self._fd: int | None = None
+        self._parts: list[bytes] = []
+        self._opened_at = 0.0
+        self._closed = False
+        self._timer = threading.Thread(target=self._tick, name="rsk-clip-log-timer", daemon=True)
+        self._timer.start()
+
+    # --- producer side -------------------------------------------------------------------
+
+    def append(self, body: str) -> None:
+        data = body.encode() + (END_MARK if body.endswith("\n") else b"\n" + END_MARK)
+        with self._lock:
+            self._raise_error()
+            if self._fd is None:
+                path = self._path(self._number)
+                try:
+                    self._fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_APPEND, 0o644)
+                except OSError as exc:
+                    raise StoreError(f"{self.directory}: cannot write the clip log ({exc.strerror})") from None
+                self._opened_at = time.monotonic()
+            try:
+                view = memoryview(data)
+                while view:
+                    view = view[os.write(self._fd, view):]
+            except OSError as exc:
+                raise StoreError(f"{self.directory}: clip log write failed ({exc.strerror}); "
+                                 "every clip before this one is kept") from None
+            self._parts.append(data)
+            if len(self._parts) >= self.batch:
+                while len(self._inflight) > self.workers and self._error is None:
+                    self._lock.wait()  # back-pressure: bounded memory
+                self._rotate()
+
+    def sync(self) -> None:
+        """Load every appended body into the store and wait for it."""
+        with self._lock:
+            self._rotate()
+            while self._inflight and self._error is None:
+                self._lock.wait()
+            self._raise_error()
+
+    def close(self) -> None:
+        try:
+            self.sync()
+        finally:
+            with self._lock:
+                self._closed = True
+                self._lock.notify_all()
+            self._pool.shutdown(wait=True)
+            self.store = None  # type: ignore[assignment]  # so the store's lock goes with its owner
+
+    # --- internals ------------------------------------------------------------------------
+
+    def _path(self, number: int) -> Path:
+        return self.directory / f"{LOG_PREFIX}{number:08d}{LOG_SUFFIX}"
+
+    def _raise_error(self) -> None:
+        if self._error is not None:
+            raise StoreError(f"{self.directory}: loading the clip log failed ({self._error}); the clips are "
+                             f"kept in {LOG_PREFIX}*{LOG_SUFFIX} and load when the store is next opened")
+
+    def _rotate(self) -> None:  # holds the lock
+        if self._fd is None:
+            return
+        os.close(self._fd)
+        path, data = self._path(self._number), b"".join(self._parts)
+        self._fd, self._parts = None, []
+        self._number += 1
+        self._inflight.add(path)
+        self._pool.submit(self._load, path, data)
+
+    def _load(self, path: Path, data: bytes) -> None:
+        try:
+            self.store.bulk_load(data, ox.RdfFormat.TRIG, lenient=True)
+            path.unlink()
+        except BaseException as exc:  # kept for the producer; the segment file stays for recovery
+            with self._lock:
+                self._error = self._error or exc
+        finally:
+            with self._lock:
+                self._inflight.discard(path)
+                self._lock.notify_all()
+
+    def _tick(self) -> None:
+        with self._lock:
+            while not self._closed:
+                self._lock.wait(self.delay / 2)
+                if (self._fd is not None and len(self._inflight) < self.workers
+                        and time.monotonic() - self._opened_at >= self.delay and self._error is None):
+                    self._rotate()
+
+    # --- recovery ------------------------------------------------------------------------
+
+    @staticmethod
+    def recover(store: ox.Store, directory: Path) -> Recovery:
+        """Load what a killed writer left in the clip log, then delete it (idempotent)."""
+        report = Recovery()
+        for path in pending_segments(directory):
+            data = path.read_bytes()
+            part = _complete_part(data)
+            report.torn_bytes += len(data) - len(part)
+            try:
+                if part:
+                    store.bulk_load(part, ox.RdfFormat.TRIG, lenient=True)
+            except SyntaxError as exc:
+                aside = path.with_name(path.name + ".rejected")
+                path.replace(aside)
+                report.rejected.append(f"{aside.name}: {str(exc).splitlines()[0]}")
+                continue
+            report.segments += 1
+            report.bodies += part.count(b"\n" + END_MARK)
+            path.unlink()
+        return report
+
+
+class EmbeddedStore(Store):
+    """A pyoxigraph store: on disk at `path` (RocksDB; one writer per directory), or in memory.
+
+    On disk, `append_clip` goes through the store's `ClipLog` (write-behind, crash-safe; set
+    `clip_log=False` for one RocksDB transaction per clip instead); `write` is one transaction.
+    Opening a store loads what a killed writer left in its clip log (`self.recovery`); a
+    read-only open does that too when no writer holds the store.
+    """
+
+    def __init__(self, path: str | Path | None = None, read_only: bool = False, *, clip_log: bool = True):
         self.path = Path(path) if path is not None else None
         self.location = str(path) if path is not None else ":memory:"
         self.writable = not read_only
+        self.log: ClipLog | None = None
+        self.recovery: Recovery | None = None
         if self.path is None:
             self.ox = ox.Store()
             return
@@ -322,16 +521,55 @@ class EmbeddedStore(Store):
             )
         if read_only and not (self.path / "CURRENT").exists():
             raise GraphLoadError(f"{path}: no store there (create one with `rsk merge {path} FILE`)")
+        if read_only and pending_segments(self.path):
+            self._recover_unlocked()
         try:
             self.ox = ox.Store.read_only(str(self.path)) if read_only else ox.Store(str(self.path))
         except OSError as exc:
-            text = str(exc)
-            if "lock" in text.lower():
-                raise StoreError(
-                    f"{path}: store is locked by another process (an `rsk caption` writing to it?); "
-                    "stop it, or read the store with `rsk sparql`/`rsk serve`, which open it read-only"
-                ) from None
-            raise StoreError(f"{path}: cannot open store ({text.splitlines()[0]})") from None
+            raise self._open_error(exc) from None
+        if not read_only:
+            self.recovery = ClipLog.recover(self.ox, self.path)
+            if clip_log:
+                self.log = ClipLog(self.ox, self.path)
+
+    def _open_error(self, exc: OSError) -> StoreError:
+        text = str(exc)
+        if "lock" in text.lower():
+            return StoreError(
+                f"{self.path}: store is locked by another process (an `rsk caption` writing to it?); "
+                "stop it, or read the store with `rsk sparql`/`rsk serve`, which open it read-only"
+            )
+        return StoreError(f"{self.path}: cannot open store ({text.splitlines()[0]})")
+
+    def _recover_unlocked(self) -> None:
+        """A read-only open of a store whose writer was killed: load its clip log first, when no
+        other process holds the store (a live writer loads its own log)."""
+        try:
+            writer = ox.Store(str(self.path))
+        except OSError as exc:
+            if "lock" in str(exc).lower():
+                return
+            raise self._open_error(exc) from None
+        try:
+            self.recovery = ClipLog.recover(writer, self.path)
+            writer.flush()
+        finally:
+            del writer  # releases the RocksDB lock
+
+    def sync(self) -> None:
+        """Everything appended through the clip log is in RocksDB once this returns."""
+        if self.log is not None:
+            self.log.sync()
+
+    def append_clip(self, body: str) -> None:
+        """One clip's TriG body, durable once this returns: through the clip log on disk, else
+        one transaction."""
+        if self.log is None:
+            self.write(body)
+            return
+        if not self.writable:
+            raise StoreError(f"{self.location}: opened read-only, cannot write")
+        self.log.append(body)
 
     def write(self, body: str) -> None:
         if not self.writable:
@@ -344,6 +582,8 @@ class EmbeddedStore(Store):
             raise StoreError(f"{self.location}: write failed ({exc})") from None
 
     def query(self, sparql: str, timeout: float | None = None) -> QueryResult:
+        self.sync()
+
         def run(cancel):
             try:
                 return _materialise(self.ox.query(sparql), cancel)
@@ -357,6 +597,7 @@ class EmbeddedStore(Store):
     def update(self, sparql: str, timeout: float | None = None) -> None:
         if not self.writable:
             raise StoreError(f"{self.location}: opened read-only, cannot run an update")
+        self.sync()
 
         def run(cancel):
             try:
@@ -367,24 +608,34 @@ class EmbeddedStore(Store):
         _run_with_timeout(run, timeout)
 
     def quads(self) -> Iterator[ox.Quad]:
+        self.sync()
         return iter(self.ox)
 
     def quads_for(self, s=None, p=None, o=None, g=None) -> Iterator[ox.Quad]:
+        self.sync()
         return self.ox.quads_for_pattern(s, p, o, g)
 
     def load_file(self, path: Path, fmt: ox.RdfFormat) -> None:
         self.ox.load(path=str(path), format=fmt)
 
     def __len__(self) -> int:
+        self.sync()
         return len(self.ox)
 
     def close(self) -> None:
-        if self.path is not None and self.writable:
-            try:
-                self.ox.flush()
-            except OSError:
-                pass
-        self.ox = None  # type: ignore[assignment]  # releases the RocksDB lock once collected
+        if self.ox is None:
+            return
+        try:
+            if self.log is not None:
+                log, self.log = self.log, None
+                log.close()  # raises StoreError if a load failed: its segment stays for the next open
+        finally:
+            if self.path is not None and self.writable:
+                try:
+                    self.ox.flush()
+                except OSError:
+                    pass
+            self.ox = None  # type: ignore[assignment]  # releases the RocksDB lock once collected
 
 
 @dataclass

@@ -246,12 +246,15 @@ WRITER = textwrap.dedent("""
 
 
 @pytest.mark.slow
-def test_sigkill_keeps_every_finished_clip(tmp_path):
+@pytest.mark.parametrize("after", [150, 4000], ids=["in-the-first-segment", "with-loads-in-flight"])
+def test_sigkill_keeps_every_finished_clip(tmp_path, after):
+    """Killed while appending clip k (early: only the clip log holds the clips; later: segments
+    are being bulk-loaded in the background): reopening finds clips 0..k-1, each whole."""
     path = tmp_path / "store"
     proc = subprocess.Popen([sys.executable, "-c", WRITER, str(path)], stdout=subprocess.PIPE, text=True)
     reported = -1
     deadline = time.monotonic() + 60
-    while reported < 150 and time.monotonic() < deadline:
+    while reported < after and time.monotonic() < deadline:
         line = proc.stdout.readline()
         if not line:
             break
@@ -259,7 +262,7 @@ def test_sigkill_keeps_every_finished_clip(tmp_path):
     time.sleep(random.uniform(0.0, 0.05))  # land inside a later write
     proc.send_signal(signal.SIGKILL)
     proc.wait()
-    assert reported >= 150, "the writer did not get going"
+    assert reported >= after, "the writer did not get going"
     store = EmbeddedStore(path)
     ks = sorted(r[0] for r in store.query(f"SELECT ?k WHERE {{ ?c <{RS.clipIndex}> ?k }}").values())
     assert ks == list(range(len(ks))) and len(ks) > reported  # contiguous, nothing reported is lost
