@@ -158,7 +158,7 @@ def bench_ingest(clips: int) -> list[tuple[str, float]]:
     rates = []
     try:
         for name, log in (("log", True), ("txn", False)):
-            bodies: list[str] = []
+            bodies: list[str] = []  # the log run's bodies are the ones fed to the floors below
             store = EmbeddedStore(tmp / name, clip_log=log)
             real = store.append_clip
             store.append_clip = lambda body: (bodies.append(body), real(body))  # type: ignore[method-assign]
@@ -170,6 +170,9 @@ def bench_ingest(clips: int) -> list[tuple[str, float]]:
             store.sync()
             rates.append((name, n / (time.perf_counter() - t), n / appended))
             store.close()
+            if log:
+                log_bodies = bodies
+        bodies = log_bodies
         raw = ox.Store(str(tmp / "raw-txn"))
         few = bodies[: clips // 4]
         t = time.perf_counter()

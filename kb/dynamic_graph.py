@@ -90,6 +90,17 @@ def _source_term(source: str) -> str:
     return nt_string(source)
 
 
+def _probabilities(probs) -> str:
+    """A JSON list of floats as a string literal (what json.dumps writes, faster when finite)."""
+    values = [float(p) for p in probs]
+    if all(-_INF < v < _INF for v in values):
+        return '"[' + ", ".join(map(repr, values)) + ']"'
+    return nt_string(json.dumps(values))
+
+
+_INF = float("inf")
+
+
 def _stamp(when: datetime) -> str:
     if when.tzinfo is None:  # a naive wall clock is taken as UTC
         when = when.replace(tzinfo=timezone.utc)
@@ -353,7 +364,7 @@ class DynamicGraph:
         if confidence is not None:
             meta.append(f"{c} <{RS}confidence> {nt_double(confidence)}")
         if token_probs is not None:
-            meta.append(f"{c} <{RS}tokenProbabilities> {nt_string(json.dumps([float(p) for p in token_probs]))}")
+            meta.append(f"{c} <{RS}tokenProbabilities> {_probabilities(token_probs)}")
         if self.model:
             meta.append(f"{c} <{PROV}wasAttributedTo> <{self.model}>")
         if attention_file is not None:

@@ -51,14 +51,16 @@ def nt_string(text: str) -> str:
     return '"' + _ESCAPE.sub(_escape_char, text) + '"'
 
 
+_INF = float("inf")
+_DOUBLE = f'"^^<{XSD}double>'
+
+
 def nt_double(value: float) -> str:
-    if value != value:
-        lex = "NaN"
-    elif value in (float("inf"), float("-inf")):
-        lex = "INF" if value > 0 else "-INF"
-    else:
-        lex = repr(float(value))
-    return f'"{lex}"^^<{XSD}double>'
+    value = float(value)
+    if -_INF < value < _INF:  # the hot path: finite (NaN compares false)
+        return f'"{value!r}{_DOUBLE}'
+    lex = "NaN" if value != value else "INF" if value > 0 else "-INF"
+    return f'"{lex}{_DOUBLE}'
 
 
 def nt_integer(value: int) -> str:

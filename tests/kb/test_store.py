@@ -12,7 +12,7 @@ from rdflib import Namespace
 from rsk.errors import GraphLoadError, QueryError, StoreError
 from rsk.kb.dynamic_graph import DynamicGraph
 from rsk.kb.sources import EMIT_FORMATS, load_source, serialize
-from rsk.kb.store import EmbeddedStore, RemoteStore, endpoints_for, nt_string, open_store
+from rsk.kb.store import EmbeddedStore, RemoteStore, endpoints_for, nt_double, nt_string, open_store
 
 RS = Namespace("https://w3id.org/rsk/onto#")
 STREAM = ["none", "wam grasp glass_cup", "wam pour cold_water from glass_cup to centric_bowl",
@@ -205,3 +205,21 @@ def test_store_locked_by_another_process(tmp_path):
     out = subprocess.run([sys.executable, "-c", code, str(tmp_path / "s")], capture_output=True, text=True, timeout=60)
     assert "locked by another process" in out.stdout, out.stderr
     first.close()
+
+
+@pytest.mark.parametrize("value, lex", [(0.0, "0.0"), (1.5, "1.5"), (74 / 30, repr(74 / 30)), (3, "3.0"),
+                                        (float("nan"), "NaN"), (float("inf"), "INF"), (float("-inf"), "-INF")])
+def test_nt_double_writes_xsd_lexical_forms_that_read_back(value, lex):
+    text = nt_double(value)
+    assert text == f'"{lex}"^^<http://www.w3.org/2001/XMLSchema#double>'
+    back = next(iter(ox.parse(f"<urn:s> <urn:p> {text} .".encode(), ox.RdfFormat.N_TRIPLES))).object
+    assert back.value == lex
+
+
+def test_token_probabilities_are_the_json_list():
+    import json
+
+    from rsk.kb.dynamic_graph import _probabilities
+
+    for probs in ([0.95, 0.9, 0.97, 0.92], [], [1], [1e-20, 0.1 + 0.2], [float("nan")]):
+        assert _probabilities(probs) == nt_string(json.dumps([float(p) for p in probs]))
