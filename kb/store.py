@@ -357,8 +357,9 @@ class ClipLog:
     calls it first, so readers in this process see every clip appended before.
 
     A segment is handed to the loaders when it holds `batch` bodies, or `delay` seconds after
-    its first body while a loader is idle, so a live camera's clips reach RocksDB (and readers
-    in other processes) within about `delay` seconds, and a fast producer gets big batches. At
+    its first body while a loader is idle, so a live camera's clips reach RocksDB (where `rsk
+    serve` or the next open finds them) within about `delay` seconds, and a fast producer gets
+    big batches. At
     most `workers + 1` segments wait in memory; a producer faster than the loaders then waits.
     A store reopened after a crash loads what the log still holds (`Recovery`): bodies are
     replayed whole or not at all, and replaying one already loaded changes nothing, because clip
@@ -401,11 +402,16 @@ class ClipLog:
                 except OSError as exc:
                     raise StoreError(f"{self.directory}: cannot write the clip log ({exc.strerror})") from None
                 self._opened_at = time.monotonic()
+            offset = os.lseek(self._fd, 0, os.SEEK_END)
             try:
                 view = memoryview(data)
                 while view:
                     view = view[os.write(self._fd, view):]
             except OSError as exc:
+                try:  # no half body left between whole ones (recovery keeps up to the last end mark)
+                    os.ftruncate(self._fd, offset)
+                except OSError:
+                    pass
                 raise StoreError(f"{self.directory}: clip log write failed ({exc.strerror}); "
                                  "every clip before this one is kept") from None
             self._parts.append(data)
