@@ -25,6 +25,11 @@ def info(
     from rsk.kb.sources import describe, load_source
 
     store = load_source(source)
+    recovery = getattr(store, "recovery", None)
+    if recovery is not None and (recovery.bodies or recovery.rejected):
+        typer.echo(f"rsk: note: {source}: loaded {recovery.bodies} clip(s) an interrupted writer left in "
+                   f"its clip log" + (f"; kept aside, not loaded: {'; '.join(recovery.rejected)}"
+                                      if recovery.rejected else ""), err=True)
     try:
         summary = describe(store, source)
     finally:

@@ -107,3 +107,24 @@ def test_info_not_a_store(tmp_path):
     (tmp_path / "d" / "x").write_text("")
     r = rsk("info", tmp_path / "d")
     assert r.exit_code == 3 and "not an rsk/Oxigraph store" in r.output
+
+
+def test_info_loads_and_reports_a_killed_writers_clip_log(tmp_path):
+    from rsk.kb.dynamic_graph import DynamicGraph
+    from rsk.kb.store import END_MARK, LOG_PREFIX, LOG_SUFFIX, EmbeddedStore
+
+    bodies = []
+    src = EmbeddedStore(tmp_path / "src", clip_log=False)
+    src.append_clip = lambda body: (bodies.append(body), EmbeddedStore.append_clip(src, body))
+    dg = DynamicGraph(src, base="urn:rsk:run:killed/")
+    for k in range(3):
+        dg.add_clip("wam grasp glass_cup", 15 * k, 15 * k + 29, 30.0)
+    EmbeddedStore(tmp_path / "store").close()
+    (tmp_path / "store" / f"{LOG_PREFIX}00000000{LOG_SUFFIX}").write_bytes(
+        b"".join(b.encode() + END_MARK for b in bodies) + b"<urn:torn")
+    r = runner.invoke(app, ["info", str(tmp_path / "store"), "--format", "json"])
+    assert r.exit_code == 0, r.output
+    assert "loaded 3 clip(s) an interrupted writer left in its clip log" in r.stderr
+    assert json.loads(r.stdout)["clips"] == 3
+    r = runner.invoke(app, ["info", str(tmp_path / "store")])  # recovered once: no note again
+    assert r.exit_code == 0 and "clip log" not in r.stderr
