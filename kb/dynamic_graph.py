@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 import re
 import secrets
 from dataclasses import dataclass, field
@@ -93,12 +94,10 @@ def _source_term(source: str) -> str:
 def _probabilities(probs) -> str:
     """A JSON list of floats as a string literal (what json.dumps writes, faster when finite)."""
     values = [float(p) for p in probs]
-    if all(-_INF < v < _INF for v in values):
+    if all(map(math.isfinite, values)):
         return '"[' + ", ".join(map(repr, values)) + ']"'
     return nt_string(json.dumps(values))
 
-
-_INF = float("inf")
 
 
 def _stamp(when: datetime) -> str:

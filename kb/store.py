@@ -18,6 +18,7 @@ from __future__ import annotations
 import csv
 import io
 import json
+import math
 import os
 import re
 import threading
@@ -51,13 +52,12 @@ def nt_string(text: str) -> str:
     return '"' + _ESCAPE.sub(_escape_char, text) + '"'
 
 
-_INF = float("inf")
 _DOUBLE = f'"^^<{XSD}double>'
 
 
 def nt_double(value: float) -> str:
     value = float(value)
-    if -_INF < value < _INF:  # the hot path: finite (NaN compares false)
+    if math.isfinite(value):  # the hot path
         return f'"{value!r}{_DOUBLE}'
     lex = "NaN" if value != value else "INF" if value > 0 else "-INF"
     return f'"{lex}{_DOUBLE}'
