@@ -1,6 +1,6 @@
 """Benchmark the dynamic graph: ingest rate, and time-windowed queries as the stream grows.
 
-    .venv/bin/python benchmarks/bench_dynamic_graph.py [--hours 1 6 24] [--rdflib-clips 1200 3600]
+    .venv/bin/python benchmarks/bench_dynamic_graph.py [--hours 1 6 24] [--rdflib-clips 1200 3600] [--repeat 3]
 
 First the ingest rate: add_clip through the on-disk store's clip log (the default) and through
 one transaction per clip, beside pyoxigraph's own floors for the same bodies, each timed until
@@ -196,6 +196,9 @@ def main() -> None:
     ap.add_argument("--rdflib-clips", type=int, nargs="*", default=[1200, 3600])
     ap.add_argument("--reps", type=int, default=30)
     ap.add_argument("--ingest-clips", type=int, default=40000)
+    ap.add_argument("--repeat", type=int, default=3,
+                    help="run the ingest and the day N times (fresh stores) and report the median and range: "
+                         "this machine's disk makes a single run vary by 15 %%")
     ap.add_argument("--optimize", action="store_true",
                     help="compact the store (Store.optimize) after each stage before querying it")
     args = ap.parse_args()
@@ -205,21 +208,37 @@ def main() -> None:
         "raw-txn": "pyoxigraph `Store.load` of the same TriG bodies, one transaction each (floor of `txn`)",
         "raw-bulk": "pyoxigraph `Store.bulk_load` of the same bodies, 4,000 a call, 2 threads (floor of `log`)",
     }
-    print(f"## Ingest into the embedded on-disk store ({args.ingest_clips:,} clips; queryable at the end)\n")
-    print("| path | clips/s into the store | clips/s returned by add_clip |\n| --- | ---: | ---: |")
-    for name, rate, returned in bench_ingest(args.ingest_clips):
-        back = "" if returned != returned else f"{returned:,.0f}"
-        print(f"| {labels[name]} | {rate:,.0f} | {back} |")
+    n = max(1, args.repeat)
+    runs = [bench_ingest(args.ingest_clips) for _ in range(n)]
+    print(f"## Ingest into the embedded on-disk store ({args.ingest_clips:,} clips; queryable at the end; "
+          f"median of {n} runs, range)\n")
+    print("| path | clips/s into the store | range | clips/s returned by add_clip |\n| --- | ---: | ---: | ---: |")
+    for i, (name, _, returned) in enumerate(runs[0]):
+        rates = [run[i][1] for run in runs]
+        back = [run[i][2] for run in runs]
+        back_s = "" if returned != returned else f"{statistics.median(back):,.0f}"
+        print(f"| {labels[name]} | {statistics.median(rates):,.0f} | {min(rates):,.0f}–{max(rates):,.0f} | {back_s} |")
     print()
-    rows = bench_oxigraph(args.hours, args.reps, optimize=args.optimize)
-    print("## 10 s window on the embedded store, as the stream grows\n")
-    print("| stream | clips | quads | ingest clips/s (this stage) | index build ms (live store) | `--between` median ms | FILTER scan median ms | scan / window |")
-    print("| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |")
+    days = []
+    for _ in range(n):
+        COLD.clear()
+        days.append(bench_oxigraph(args.hours, args.reps, optimize=args.optimize))
+    rows = []
+    for i, row in enumerate(days[0]):
+        merged = dict(row)
+        for key in ("ingest", "index_ms", "win_ms", "scan_ms", "disk_mb"):
+            merged[key] = statistics.median(day[i][key] for day in days)
+        merged["ingest_range"] = (min(day[i]["ingest"] for day in days), max(day[i]["ingest"] for day in days))
+        rows.append(merged)
+    print(f"## 10 s window on the embedded store, as the stream grows (median of {n} days)\n")
+    print("| stream | clips | quads | ingest clips/s (this stage) | range | index build ms (live store) | `--between` median ms | FILTER scan median ms | scan / window |")
+    print("| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |")
     for r in rows:
         ingest = f"{r['ingest']:,.0f}"
-        print(f"| {r['hours']:g} h | {r['clips']:,} | {r['quads']:,} | {ingest} | {r['index_ms']:,.0f} | "
+        lo, hi = r["ingest_range"]
+        print(f"| {r['hours']:g} h | {r['clips']:,} | {r['quads']:,} | {ingest} | {lo:,.0f}–{hi:,.0f} | {r['index_ms']:,.0f} | "
               f"{r['win_ms']:.2f} | {r['scan_ms']:,.1f} | {r['scan_ms'] / r['win_ms']:,.0f}x |")
-    print("\n## A finished store opened cold (read-only), as each `rsk sparql STORE --between` call does\n")
+    print("\n## A finished store opened cold (read-only), as each `rsk sparql STORE --between` call does (last day)\n")
     print("| reader | clips | open + time index ms | `--between` median ms |\n| --- | ---: | ---: | ---: |")
     for label, n, cold_ms, win_ms in COLD:
         print(f"| {label} | {n:,} | {cold_ms:,.0f} | {win_ms:.2f} |")

@@ -66,7 +66,8 @@ def episodes(n_clips: int, seed: int = 7) -> list[tuple]:
 
 
 def stream_trig(n_clips: int) -> str:
-    parts = [PREFIXES, f"<{BASE}run> a rs:Run, prov:Activity ; rs:fps \"30.0\"^^xsd:double .\n"]
+    parts = [PREFIXES, f"<{BASE}run> a rs:Run, prov:Activity ; rs:fps \"30.0\"^^xsd:double .\n"
+                       f"<{BASE}clock> a time:TRS .\n"]
     for k, (action, agent, patient, source, dest) in enumerate(episodes(n_clips)):
         c, ev = f"<{BASE}clip/{k}>", f"<{BASE}clip/{k}/event>"
         cls, verb = ACTION[action]
@@ -87,15 +88,17 @@ def stream_trig(n_clips: int) -> str:
         parts.append(
             f"{c} a rs:Clip ; rs:clipIndex {k} ; rs:inRun <{BASE}run> ; rs:startFrame {start} ; "
             f"rs:endFrame {end} ; rs:startSeconds \"{start / 30}\"^^xsd:double ; "
-            f"rs:endSeconds \"{end / 30}\"^^xsd:double ; rs:fps \"30.0\"^^xsd:double ; "
+            f"rs:endSeconds \"{end / 30}\"^^xsd:double ; "
             f"rs:captionText \"{words}\" ; rs:confidence \"0.93\"^^xsd:double ; "
             f"rs:tokenProbabilities \"[0.99, 0.95, 0.9]\" ; prov:wasGeneratedBy <{BASE}run> ; "
             f"prov:wasAttributedTo <urn:rsk:model:0123456789ab> ; "
             f"time:hasBeginning {c[:-1]}/begin> ; time:hasEnd {c[:-1]}/end> .\n"
-            f"{c[:-1]}/begin> a time:Instant ; time:inTimePosition [ a time:TimePosition ; "
-            f"time:numericPosition \"{start / 30}\"^^xsd:double ; time:unitType time:unitSecond ] .\n"
-            f"{c[:-1]}/end> a time:Instant ; time:inTimePosition [ a time:TimePosition ; "
-            f"time:numericPosition \"{end / 30}\"^^xsd:double ; time:unitType time:unitSecond ] .\n"
+            f"{c[:-1]}/begin> time:inTimePosition {c[:-1]}/begin/position> .\n"
+            f"{c[:-1]}/begin/position> time:numericPosition \"{start / 30}\"^^xsd:double ; "
+            f"time:hasTRS <{BASE}clock> .\n"
+            f"{c[:-1]}/end> time:inTimePosition {c[:-1]}/end/position> .\n"
+            f"{c[:-1]}/end/position> time:numericPosition \"{end / 30}\"^^xsd:double ; "
+            f"time:hasTRS <{BASE}clock> .\n"
         )
     return "".join(parts)
 

@@ -9,9 +9,10 @@ and rs:observedIn the clip), the paper's binary edges between the run's entity i
 (frame range, start/end seconds, an OWL-Time interval, caption, confidence, PROV-O run and
 model); the named graph `<base>ontology` holds G_e of every mentioned term, written once.
 
-Writes are N-Triples text built from per-caption templates (captions repeat, so each distinct
-sentence is parsed and linked once) and go to the store as one transaction or one request per
-clip: a run killed mid-stream keeps every clip it finished.
+Writes are TriG text built from templates (the clip metadata from one per-run template; the clip
+graph from one per distinct caption, since captions repeat and each sentence is parsed and
+linked once). They go to the store as one request, one transaction, or (on disk) one append to
+the store's crash-safe clip log per clip: a run killed mid-stream keeps every clip it finished.
 """
 from __future__ import annotations
 
@@ -49,6 +50,7 @@ TIME = "http://www.w3.org/2006/time#"
 PROV = "http://www.w3.org/ns/prov#"
 ROLES = ("hasAgent", "hasPatient", "hasSource", "hasDestination", "hasInstrument")
 _PLACEHOLDER = "urn:rsk:placeholder:event"
+_CLOCK_COMMENT = nt_string("the run's stream clock: seconds since the first frame of its video or camera")
 _SAFE_TOKEN = set('<>"{}|^`\\ \t\n\r')
 
 
@@ -128,7 +130,7 @@ class ClipWrite:
     command: Any
     error: str | None
     _graph_text: str
-    _meta_text: list[str]
+    _meta_text: str  # the clip's metadata statements, in Turtle
     _graph: Graph | None = None
     _metadata: Graph | None = None
 
@@ -146,7 +148,7 @@ class ClipWrite:
         """The clip's default-graph metadata (time, provenance, caption, confidence)."""
         if self._metadata is None:
             self._metadata = Graph()
-            self._metadata.parse(data=" .\n".join(self._meta_text) + " .\n", format="nt")
+            self._metadata.parse(data=self._meta_text, format="turtle")
         return self._metadata
 
 
@@ -218,6 +220,8 @@ class DynamicGraph:
         self._pending_components: set = set()
         self._linker = None
         self._run_written = False
+        self._run_fps: float | None = None
+        self._meta_template: str | None = None
         self._next = 0
         if base:
             self._resume()
@@ -231,6 +235,8 @@ class DynamicGraph:
         if rows and rows[0][0] is not None:
             self._next = int(rows[0][0].value) + 1
             self._run_written = True
+            fps = self.store.query(f"SELECT ?f WHERE {{ <{self.run}> <{RS}fps> ?f }}").rows
+            self._run_fps = float(fps[0][0].value) if fps else None
 
     @property
     def clips_written(self) -> int:
@@ -282,13 +288,48 @@ class DynamicGraph:
                 self._pending_components.add(component)
         return lines
 
+    def _template(self) -> str:
+        """The metadata every clip has: one %-format template in Turtle/TriG syntax (subjects
+        grouped with `;`, bare integers), which an embedded load, the clip log and a remote
+        `INSERT { } WHERE { }` all read. Formatting one string is the cheapest way to build it."""
+        if self._meta_template is None:
+            esc = lambda iri: "<" + iri.replace("%", "%%") + ">"  # noqa: E731 - a base may hold %
+            c = esc(self.base + "clip/")[:-1] + "%(k)s"  # "<base/clip/%(k)s", closed below
+            run, clock = esc(self.base + "run"), esc(self.base + "clock")
+            self._meta_template = (
+                f"{c}> a <{RS}Clip> ;\n"
+                f"  <{RS}clipIndex> %(k)s ;\n"
+                f"  <{RS}inRun> {run} ;\n"
+                f"  <{RS}startFrame> %(sf)s ;\n"
+                f"  <{RS}endFrame> %(ef)s ;\n"
+                f"  <{RS}startSeconds> %(s)s ;\n"
+                f"  <{RS}endSeconds> %(e)s ;\n"
+                f"  <{RS}captionText> %(cap)s ;\n"
+                f"  <{PROV}wasGeneratedBy> {run} ;\n"
+                f"  <{TIME}hasBeginning> {c}/begin> ;\n"
+                f"  <{TIME}hasEnd> {c}/end> .\n"
+                # OWL-Time on the run's own clock. The position is named, not a blank node: a
+                # clip body holds no blank node, so replaying it (crash recovery of the clip log)
+                # or merging runs never duplicates one. Their types (time:Instant,
+                # time:TimePosition) are entailed by the ranges of time:hasBeginning/hasEnd and
+                # time:inTimePosition, so they are not stored.
+                f"{c}/begin> <{TIME}inTimePosition> {c}/begin/position> .\n"
+                f"{c}/begin/position> <{TIME}numericPosition> %(s)s ;\n  <{TIME}hasTRS> {clock} .\n"
+                f"{c}/end> <{TIME}inTimePosition> {c}/end/position> .\n"
+                f"{c}/end/position> <{TIME}numericPosition> %(e)s ;\n  <{TIME}hasTRS> {clock} .\n"
+            )
+        return self._meta_template
+
     def _run_lines(self, fps: float) -> list[str]:
         r = f"<{self.run}>"
+        clock = f"<{self.base}clock>"
         lines = [
             f"{r} <{RDF_TYPE}> <{RS}Run>",
             f"{r} <{RDF_TYPE}> <{PROV}Activity>",
             f'{r} <{PROV}startedAtTime> "{self.started.isoformat()}"^^<{XSD}dateTime>',
             f"{r} <{RS}fps> {nt_double(self.fps or fps)}",
+            f"{clock} <{RDF_TYPE}> <{TIME}TRS>",
+            f"{clock} <{RDFS_COMMENT}> {_CLOCK_COMMENT}",
         ]
         if self.source is not None:
             lines.append(f"{r} <{PROV}used> {_source_term(self.source)}")
@@ -314,7 +355,7 @@ class DynamicGraph:
         attention_file: str | None = None,
         strict: bool = False,
     ) -> URIRef:
-        """Write one clip (named graph + metadata) in one transaction; returns the clip IRI.
+        """Write one clip (named graph + metadata) in one write of the store; returns the clip IRI.
 
         A caption that does not parse is kept as metadata with an rdfs:comment saying why (the
         stream goes on); with `strict=True` its ParseError is raised and nothing is written.
@@ -333,45 +374,28 @@ class DynamicGraph:
         c = f"<{c_iri}>"
         start, end = start_frame / fps, end_frame / fps
         s_lit, e_lit = nt_double(start), nt_double(end)
-        meta = [
-            f"{c} <{RDF_TYPE}> <{RS}Clip>",
-            f"{c} <{RS}clipIndex> {nt_integer(k)}",
-            f"{c} <{RS}inRun> <{self.run}>",
-            f"{c} <{RS}startFrame> {nt_integer(start_frame)}",
-            f"{c} <{RS}endFrame> {nt_integer(end_frame)}",
-            f"{c} <{RS}startSeconds> {s_lit}",
-            f"{c} <{RS}endSeconds> {e_lit}",
-            f"{c} <{RS}fps> {nt_double(fps)}",
-            f"{c} <{RS}captionText> {nt_string(caption)}",
-            f"{c} <{PROV}wasGeneratedBy> <{self.run}>",
-            f"{c} <{TIME}hasBeginning> <{c_iri}/begin>",
-            f"{c} <{TIME}hasEnd> <{c_iri}/end>",
-        ]
-        for name, lit, wall in (("begin", s_lit, wallclock_start), ("end", e_lit, wallclock_end)):
-            # the position is named, not a blank node: a clip body holds no blank node, so
-            # replaying it (crash recovery of the clip log) or merging runs never duplicates one
-            i, b = f"<{c_iri}/{name}>", f"<{c_iri}/{name}/position>"
-            meta += [
-                f"{i} <{RDF_TYPE}> <{TIME}Instant>",
-                f"{i} <{TIME}inTimePosition> {b}",
-                f"{b} <{RDF_TYPE}> <{TIME}TimePosition>",
-                f"{b} <{TIME}numericPosition> {lit}",
-                f"{b} <{TIME}unitType> <{TIME}unitSecond>",
-            ]
-            if wall is not None:
-                meta.append(f"{i} <{TIME}inXSDDateTimeStamp> {_stamp(wall)}")
-        if confidence is not None:
-            meta.append(f"{c} <{RS}confidence> {nt_double(confidence)}")
-        if token_probs is not None:
-            meta.append(f"{c} <{RS}tokenProbabilities> {_probabilities(token_probs)}")
-        if self.model:
-            meta.append(f"{c} <{PROV}wasAttributedTo> <{self.model}>")
-        if attention_file is not None:
-            meta.append(f"{c} <{RS}attentionFile> {nt_string(str(attention_file))}")
-        if entry.error:
-            meta.append(f"{c} <{RDFS_COMMENT}> {nt_string('caption did not parse: ' + entry.error)}")
+        meta = [self._template() % {
+            "k": k, "sf": int(start_frame), "ef": int(end_frame), "s": s_lit, "e": e_lit, "cap": nt_string(caption)
+        }]
         if not self._run_written:
-            meta += self._run_lines(fps)
+            self._run_fps = self.fps or fps
+        if fps != self._run_fps:  # a clip's frame rate is its run's (rs:fps on the run) unless stated
+            meta.append(f"{c} <{RS}fps> {nt_double(fps)} .\n")
+        for name, wall in (("begin", wallclock_start), ("end", wallclock_end)):
+            if wall is not None:
+                meta.append(f"<{c_iri}/{name}> <{TIME}inXSDDateTimeStamp> {_stamp(wall)} .\n")
+        if confidence is not None:
+            meta.append(f"{c} <{RS}confidence> {nt_double(confidence)} .\n")
+        if token_probs is not None:
+            meta.append(f"{c} <{RS}tokenProbabilities> {_probabilities(token_probs)} .\n")
+        if self.model:
+            meta.append(f"{c} <{PROV}wasAttributedTo> <{self.model}> .\n")
+        if attention_file is not None:
+            meta.append(f"{c} <{RS}attentionFile> {nt_string(str(attention_file))} .\n")
+        if entry.error:
+            meta.append(f"{c} <{RDFS_COMMENT}> {nt_string('caption did not parse: ' + entry.error)} .\n")
+        if not self._run_written:
+            meta.append("".join(line + " .\n" for line in self._run_lines(fps)))
         graph_text = ""
         if entry.command is not None:
             event = f"<{c_iri}/event>"
@@ -379,7 +403,7 @@ class DynamicGraph:
             graph_text = (graph_text + " .\n" if graph_text else "") + f"{event} <{RS}observedIn> {c}"
         self._pending_components = set()
         knowledge = self._knowledge_lines(entry.terms)
-        body = " .\n".join(meta) + " .\n"
+        body = body_meta = "".join(meta)
         if graph_text:
             body += f"GRAPH {c} {{\n{graph_text} .\n}}\n"
         ontology = trig_body([], {f"{self.base}ontology": knowledge}) if knowledge else ""
@@ -399,7 +423,7 @@ class DynamicGraph:
             index.add(c_iri, start, end)
         iri = URIRef(c_iri)
         if self.on_clip:
-            write = ClipWrite(iri, k, start, end, caption, entry.command, entry.error, graph_text, meta)
+            write = ClipWrite(iri, k, start, end, caption, entry.command, entry.error, graph_text, body_meta)
             for hook in self.on_clip:
                 hook(write)
         return iri

@@ -366,19 +366,19 @@ class ClipLog:
     bodies hold IRIs and literals only (no blank nodes).
 
     Bodies are loaded with pyoxigraph's `lenient` parsing (syntax is checked, IRI and literal
-    contents are not: about 10 % faster): they must come from rsk's own N-Triples writers, as
+    contents are not: about 10 % faster): they must come from rsk's own writers, as
     `DynamicGraph.add_clip`'s do (base IRI and tokens validated, literals escaped).
     """
 
     def __init__(self, store: ox.Store, directory: Path, *, batch: int = 8000, delay: float = 0.2,
-                 workers: int = 2):
+                 workers: int = 2, min_piece: int = 1000):
         from concurrent.futures import ThreadPoolExecutor
 
         self.store, self.directory = store, directory
-        self.batch, self.delay, self.workers = batch, delay, workers
+        self.batch, self.delay, self.workers, self.min_piece = batch, delay, workers, min_piece
         self._lock = threading.Condition()
         self._pool = ThreadPoolExecutor(workers, thread_name_prefix="rsk-clip-log")
-        self._inflight: set[Path] = set()  # segments handed to a loader, not yet loaded
+        self._inflight: dict[Path, int] = {}  # segments handed to the loaders -> pieces not yet loaded
         self._error: BaseException | None = None
         existing = pending_segments(directory)
         self._number = _segment_number(existing[-1]) + 1 if existing else 0
@@ -452,29 +452,38 @@ class ClipLog:
         if self._fd is None:
             return
         os.close(self._fd)
-        path, data = self._path(self._number), b"".join(self._parts)
+        path, parts = self._path(self._number), self._parts
         self._fd, self._parts = None, []
         self._number += 1
-        self._inflight.add(path)
-        self._pool.submit(self._load, path, data)
+        # A segment is loaded in up to `workers` pieces at once (each piece whole bodies, none
+        # under `min_piece`), so a lone segment, e.g. the last one before a query, uses every
+        # loader; its file goes once every piece is in the store.
+        pieces = max(1, min(self.workers, len(parts) // self.min_piece))
+        step = -(-len(parts) // pieces)
+        self._inflight[path] = pieces
+        for i in range(0, len(parts), step):
+            self._pool.submit(self._load, path, b"".join(parts[i:i + step]))
 
     def _load(self, path: Path, data: bytes) -> None:
         try:
             self.store.bulk_load(data, ox.RdfFormat.TRIG, lenient=True)
-            path.unlink()
         except BaseException as exc:  # kept for the producer; the segment file stays for recovery
-            with self._lock:
-                self._error = self._error or exc
+            with self._lock:  # without its traceback, whose frames hold the segment's bytes
+                self._error = self._error or exc.with_traceback(None)
         finally:
             with self._lock:
-                self._inflight.discard(path)
+                self._inflight[path] -= 1
+                if not self._inflight[path]:
+                    del self._inflight[path]
+                    if self._error is None:
+                        path.unlink(missing_ok=True)
                 self._lock.notify_all()
 
     def _tick(self) -> None:
         with self._lock:
             while not self._closed:
                 self._lock.wait(self.delay / 2)
-                if (self._fd is not None and len(self._inflight) < self.workers
+                if (self._fd is not None and sum(self._inflight.values()) < self.workers
                         and time.monotonic() - self._opened_at >= self.delay and self._error is None):
                     self._rotate()
 

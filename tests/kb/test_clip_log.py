@@ -169,3 +169,46 @@ def test_big_batches_are_split_and_all_land(tmp_path):
     ks = sorted(r[0] for r in store.query(f"SELECT ?k WHERE {{ ?c <{RS.clipIndex}> ?k }}").values())
     assert ks == list(range(260))
     store.close()
+
+
+class Counting:
+    """pyoxigraph's store, counting the bulk loads it is given (and failing one when asked)."""
+
+    def __init__(self, inner: ox.Store, fail_on: int | None = None):
+        self.inner, self.fail_on, self.loads = inner, fail_on, []
+
+    def bulk_load(self, data, fmt, lenient=False):
+        self.loads.append(data.count(END_MARK))
+        if len(self.loads) == self.fail_on:
+            raise OSError("disk full")
+        self.inner.bulk_load(data, fmt, lenient=lenient)
+
+
+def test_a_lone_segment_is_loaded_in_pieces_by_both_loaders(tmp_path):
+    store = EmbeddedStore(tmp_path / "s")
+    store.log.close()
+    counting = Counting(store.ox)
+    store.log = ClipLog(counting, tmp_path / "s", batch=10_000, delay=60.0, min_piece=40)
+    dg = DynamicGraph(store, base=B)
+    write_clips(dg, 101)
+    assert clip_count(store) == 101  # sync: the one segment, split in two
+    assert sorted(counting.loads) == [50, 51] and pending_segments(tmp_path / "s") == []
+    write_clips(dg, 30, start=101)  # under two pieces' worth: one load
+    assert clip_count(store) == 131 and counting.loads[2:] == [30]
+    store.close()
+
+
+def test_a_failed_piece_keeps_the_whole_segment_for_the_next_open(tmp_path):
+    store = EmbeddedStore(tmp_path / "s")
+    store.log.close()
+    store.log = ClipLog(Counting(store.ox, fail_on=2), tmp_path / "s", batch=10_000, delay=60.0, min_piece=40)
+    dg = DynamicGraph(store, base=B)
+    write_clips(dg, 100)
+    with pytest.raises(StoreError, match="kept"):
+        store.sync()
+    assert len(pending_segments(tmp_path / "s")) == 1  # one piece loaded, the file stays
+    with pytest.raises(StoreError):
+        store.close()
+    again = EmbeddedStore(tmp_path / "s")
+    assert again.recovery.bodies == 100 and clip_count(again) == 100
+    again.close()

@@ -76,11 +76,27 @@ def test_clip_metadata(dg):
     assert meta.value(c, RS.confidence).toPython() == 0.9
     assert meta.value(c, PROV.wasGeneratedBy) == URIRef(B + "run")
     assert meta.value(c, RS.inRun) == URIRef(B + "run")
+    assert meta.value(c, RS.fps) is None  # a clip's frame rate is its run's
     begin = meta.value(c, TIME.hasBeginning)
-    assert (begin, RDF.type, TIME.Instant) in meta
+    assert begin == URIRef(B + "clip/3/begin")
     pos = meta.value(begin, TIME.inTimePosition)
     assert meta.value(pos, TIME.numericPosition).toPython() == 1.5
-    assert meta.value(pos, TIME.unitType) == TIME.unitSecond
+    clock = URIRef(B + "clock")
+    assert meta.value(pos, TIME.hasTRS) == clock
+    # entailed by the ranges of time:hasBeginning and time:inTimePosition, so not stored
+    assert (begin, RDF.type, TIME.Instant) not in meta and (pos, RDF.type, TIME.TimePosition) not in meta
+    run_facts = dg.store.query(f"""SELECT ?fps WHERE {{ <{B}run> <{RS.fps}> ?fps .
+        <{clock}> a <{TIME.TRS}> ; <{RDFS.comment}> ?why }}""").rows
+    assert [float(r[0].value) for r in run_facts] == [30.0]
+
+
+def test_a_clip_at_another_frame_rate_says_so():
+    dg = DynamicGraph(None, base=B)
+    dg.add_clip(POUR, 0, 29, 30.0)
+    dg.add_clip(POUR, 15, 44, 25.0)
+    fps = {r[0].value: float(r[1].value) for r in dg.store.query(
+        f"SELECT ?c ?f WHERE {{ ?c <{RS.fps}> ?f }}").rows}
+    assert fps == {B + "run": 30.0, B + "clip/1": 25.0}
 
 
 def test_entities_are_stable_across_clips(dg):
@@ -268,7 +284,7 @@ def test_sigkill_keeps_every_finished_clip(tmp_path, after):
     assert ks == list(range(len(ks))) and len(ks) > reported  # contiguous, nothing reported is lost
     complete = store.query(f"""SELECT (COUNT(?c) AS ?n) WHERE {{ ?c <{RS.clipIndex}> ?k ;
         <{RS.tokenProbabilities}> ?tp ; <{TIME.hasEnd}> ?end . ?end <{TIME.inTimePosition}> ?p .
-        ?p <{TIME.unitType}> ?u . GRAPH ?c {{ ?e <{RS.observedIn}> ?c ; a ?t }} }}""").values()[0][0]
+        ?p <{TIME.hasTRS}> ?u . GRAPH ?c {{ ?e <{RS.observedIn}> ?c ; a ?t }} }}""").values()[0][0]
     assert complete == len(ks)  # no clip is half written
     dg = DynamicGraph(store, base="urn:rsk:run:killed/")
     assert dg.add_clip("none", 0, 29, 30.0) == URIRef(f"urn:rsk:run:killed/clip/{len(ks)}")
