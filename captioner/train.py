@@ -40,6 +40,10 @@ class ClipRecord:
     end: int
     caption: str
     split: str = "train"
+    # the union of the action target's boxes (x0, y0, x1, y1, pixels) over the frames the model sees,
+    # and the frame's (height, width): only for attention supervision (extra.attention_supervision)
+    box: tuple[float, float, float, float] | None = None
+    frame_size: tuple[int, int] | None = None
 
 
 @dataclass
@@ -105,6 +109,26 @@ class _Batches:
     def __len__(self) -> int:
         return len(self.clips)
 
+    def box_masks(self, idx: list[int], h: int, w: int) -> tuple[torch.Tensor, torch.Tensor]:
+        """(B, h, w) masks of the feature-map cells each clip's target box touches, and (B,) which
+        clips have a box. The backbone resizes whole frames, so cell (i, j) covers the frame's
+        [j W/w, (j+1) W/w] x [i H/h, (i+1) H/h]."""
+        masks = torch.zeros(len(idx), h, w)
+        valid = torch.zeros(len(idx), dtype=torch.bool)
+        for row, i in enumerate(idx):
+            clip = self.clips[i]
+            if clip.box is None or clip.frame_size is None:
+                continue
+            height, width = clip.frame_size
+            x0, y0, x1, y1 = clip.box
+            j0, j1 = int(max(0, x0) * w // width), int(min(width - 1e-6, x1) * w // width)
+            i0, i1 = int(max(0, y0) * h // height), int(min(height - 1e-6, y1) * h // height)
+            if j1 < j0 or i1 < i0:
+                continue
+            masks[row, i0 : i1 + 1, j0 : j1 + 1] = 1.0
+            valid[row] = True
+        return masks, valid
+
     def batch(self, idx: list[int]) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         s = self.tcfg.frame_stride
         if self.projected is not None:
@@ -122,6 +146,15 @@ class _Batches:
         return feats, words_in, target
 
 
+def attention_box_loss(attention: torch.Tensor, masks: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
+    """-log of the time-averaged attention mass on the target box's cells, over the clips that have a box.
+    attention (B, T, h, w) sums to 1 over (h, w) at each step; masks (B, h, w); valid (B,)."""
+    if not bool(valid.any()):
+        return attention.sum() * 0.0
+    mass = (attention.mean(dim=1) * masks).sum(dim=(1, 2))  # (B,)
+    return -torch.log(mass[valid].clamp_min(1e-6)).mean()
+
+
 def _check_clips(store: FeatureStore, clips: list[ClipRecord], length: int) -> None:
     for c in clips:
         if c.video not in store.index["videos"]:
@@ -132,20 +165,30 @@ def _check_clips(store: FeatureStore, clips: list[ClipRecord], length: int) -> N
             raise DatasetError(f"clip {c.video}:{c.start}-{c.end} runs past the video's {store.index['videos'][c.video]['frames']} frames")
 
 
-def _evaluate_loss(net: Seq2Seq, data: _Batches, batch_size: int) -> tuple[float, float]:
-    """Mean token loss and exact-caption accuracy (teacher forced, argmax) on a set of clips."""
+def _evaluate_loss(net: Seq2Seq, data: _Batches, batch_size: int) -> tuple[float, float, float | None]:
+    """Mean token loss, exact-caption accuracy (teacher forced, argmax) and, for clips with a target
+    box and a model with attention, the pointing game (as `rsk evaluate` plays it) on a set of clips."""
+    from rsk.captioner.evaluate import attention_peak, point_hits
+
     net.eval()
-    total, tokens, exact = 0.0, 0, 0
+    total, tokens, exact, hits, boxed = 0.0, 0, 0, 0, 0
     with torch.inference_mode():
         for b in range(0, len(data), batch_size):
             idx = list(range(b, min(b + batch_size, len(data))))
             feats, words_in, target = data.batch(idx)
-            logits, _ = net(feats, words_in)  # (B, K, V)
+            logits, attention = net(feats, words_in)  # (B, K, V), (B, T, h, w) or None
             mask = target != PAD_ID
             total += float(nn.functional.cross_entropy(logits[mask], target[mask], reduction="sum"))
             tokens += int(mask.sum())
             exact += int(((logits.argmax(-1) == target) | ~mask).all(dim=1).sum())
-    return total / max(1, tokens), exact / max(1, len(data))
+            if attention is None:
+                continue
+            for row, i in enumerate(idx):
+                clip = data.clips[i]
+                if clip.box is not None and clip.frame_size is not None:
+                    boxed += 1
+                    hits += point_hits(attention_peak(attention[row].numpy(), clip.frame_size), clip.box)
+    return total / max(1, tokens), exact / max(1, len(data)), (hits / boxed if boxed else None)
 
 
 def train(store: FeatureStore, clips: list[ClipRecord], model_cfg: ModelConfig, train_cfg: TrainConfig,
@@ -231,6 +274,14 @@ def train(store: FeatureStore, clips: list[ClipRecord], model_cfg: ModelConfig, 
     loss_fn = nn.CrossEntropyLoss(ignore_index=PAD_ID,  # the masked loss: PAD positions count for nothing
                                   label_smoothing=float(extra.get("label_smoothing", 0.0)))
     feature_dropout = float(extra.get("feature_dropout", 0.0))
+    # attention_supervision: weight of -log(attention mass on the target's box), from the generator's
+    # boxes of the training videos (ClipRecord.box); 0 trains attention from the captions alone (the paper)
+    att_weight = float(extra.get("attention_supervision", 0.0))
+    if att_weight and not model_cfg.attention:
+        raise UsageError("extra.attention_supervision needs a model with attention (attention = true)")
+    if att_weight and not any(c.box is not None for c in tr):
+        raise DatasetError("extra.attention_supervision is set, but no training clip has a target box "
+                           "(boxes.jsonl of rsk synth); train without it on data that has no boxes")
 
     def snapshot(epoch: int, fp16: bool, with_optimizer: bool) -> dict:
         if frozen_proj:
@@ -260,8 +311,11 @@ def train(store: FeatureStore, clips: list[ClipRecord], model_cfg: ModelConfig, 
             feats, words_in, target = data_tr.batch(idx)
             if feature_dropout:
                 feats = nn.functional.dropout(feats, feature_dropout)  # (B, T, C, H, W)
-            logits, _ = net(feats, words_in)  # (B, K, V)
+            logits, attention = net(feats, words_in)  # (B, K, V), (B, T, h, w) or None
             loss = loss_fn(logits.reshape(-1, logits.size(-1)), target.reshape(-1))
+            if att_weight and attention is not None:
+                masks, valid = data_tr.box_masks(idx, attention.size(2), attention.size(3))
+                loss = loss + att_weight * attention_box_loss(attention, masks, valid)
             optimizer.zero_grad(set_to_none=True)
             loss.backward()
             if train_cfg.grad_clip:
@@ -270,9 +324,10 @@ def train(store: FeatureStore, clips: list[ClipRecord], model_cfg: ModelConfig, 
             total += float(loss.detach()) * len(idx)
             count += len(idx)
             bar.set_postfix(loss=f"{total / count:.3f}")
-        val_loss, val_exact = _evaluate_loss(net, data_va, 64) if va else (total / count, math.nan)
+        val_loss, val_exact, val_pointing = _evaluate_loss(net, data_va, 64) if va else (total / count, math.nan, None)
         history.append({"epoch": epoch, "train_loss": round(total / count, 5), "val_loss": round(val_loss, 5),
-                        "val_exact": round(val_exact, 4) if va else None})
+                        "val_exact": round(val_exact, 4) if va else None,
+                        "val_pointing": round(val_pointing, 4) if val_pointing is not None else None})
         if val_loss < best_val:
             best_val, best_epoch, since_best = val_loss, epoch, 0
             save_checkpoint(best_path, snapshot(epoch, fp16=True, with_optimizer=False))
@@ -282,10 +337,26 @@ def train(store: FeatureStore, clips: list[ClipRecord], model_cfg: ModelConfig, 
         ckpt["info"]["since_best"] = since_best
         save_checkpoint(last_path, ckpt)
         if progress:
+            pointing = f", val pointing {val_pointing:.3f}" if val_pointing is not None else ""
             tqdm.write(f"epoch {epoch}: train loss {total / count:.4f}, val loss {val_loss:.4f}, "
-                       f"val exact {val_exact:.3f}", file=sys.stderr)
+                       f"val exact {val_exact:.3f}{pointing}", file=sys.stderr)
     return TrainResult(best_path, last_path, epoch, best_epoch, best_val, len(tr), len(va), val_keys, history,
                        time.perf_counter() - started)
+
+
+def _clips_with_boxes(video, length: int, step: int, stride: int) -> list[tuple[int, int, str, tuple | None]]:
+    """sample_clips, each with the union of its target's boxes over the frames the model sees (every
+    stride-th), as `rsk evaluate` scores the pointing game; None where the generator gave no box."""
+    from rsk.captioner.features import sample_clips
+
+    boxes = video.target_boxes()
+    out = []
+    for s, e, text in sample_clips(video, length, step):
+        seen = [b for b in boxes[s : e + 1 : stride] if b]
+        box = ((min(b[0] for b in seen), min(b[1] for b in seen), max(b[2] for b in seen), max(b[3] for b in seen))
+               if seen else None)
+        out.append((s, e, text, box))
+    return out
 
 
 def train_dataset(data: Path, out: Path, preset: str | Path = "shipped", variants: list[str] | None = None,
@@ -311,7 +382,8 @@ def train_dataset(data: Path, out: Path, preset: str | Path = "shipped", variant
         raise DatasetError(f"{data}: no training videos (every video belongs to an evaluation split)")
     store = dataset_features(videos, train_cfg.backbone, train_cfg.frame_stride, Path(data), features_dir,
                              threads=train_cfg.threads, progress=progress)
-    clips = [ClipRecord(v.key, s, e, text) for v in videos for s, e, text in sample_clips(v, train_cfg.clip_len, step)]
+    clips = [ClipRecord(v.key, s, e, text, box=box, frame_size=tuple(v.frame_size) if box else None)
+             for v in videos for s, e, text, box in _clips_with_boxes(v, train_cfg.clip_len, step, train_cfg.frame_stride)]
     if not clips:
         raise DatasetError(f"{data}: no annotated clip of {train_cfg.clip_len} frames in the training videos")
     if not names:

@@ -139,3 +139,72 @@ def test_extra_options_fixed_validation_videos_and_regularisers(dataset, tmp_pat
     bad = dataclasses.replace(cfg, extra={"val_videos": ["task/nope"]})
     with pytest.raises(DatasetError, match="task/nope"):
         train(store, clips, model_cfg, bad, tmp_path / "bad")
+
+
+def _with_grey_patch(frames: np.ndarray) -> np.ndarray:
+    """colour_video's frames with a static grey patch in the corner opposite each segment's square:
+    something to look at that says nothing about the caption."""
+    out = frames.copy()
+    for k in range(len(out)):
+        top = (k // 8) % 2 == 0  # segment i draws its square at y = (i % 2) * 6
+        out[k, 8:12, 8:12] = 128 if top else 0
+        if not top:
+            out[k, 0:4, 8:12] = 128
+    return out
+
+
+def _patch_box(clip: ClipRecord) -> ClipRecord:
+    top = (clip.start // 8) % 2 == 0
+    return dataclasses.replace(clip, box=(8.0, 8.0, 12.0, 12.0) if top else (8.0, 0.0, 12.0, 4.0), frame_size=(12, 12))
+
+
+def test_attention_supervision_moves_attention_onto_the_boxes(tmp_path):
+    videos, clips = [], []
+    for v in range(4):
+        order = list(CAPTIONS)[v % 3:] + list(CAPTIONS)[: v % 3]
+        frames = _with_grey_patch(colour_video(order))
+        videos.append(VideoFrames(f"task/v{v}", len(frames), lambda idx, f=frames: f[list(idx)]))
+        clips += [_patch_box(ClipRecord(f"task/v{v}", s, s + 3, CAPTIONS[c]))
+                  for seg, c in enumerate(order) for s in (seg * 8, seg * 8 + 2, seg * 8 + 4)]
+    store = FeatureStore.build(videos, pool3, "pool3", tmp_path / "features", batch=5)
+    model_cfg = dataclasses.replace(variant_config("seq2seq-concat-att", ModelConfig()), hidden=32, embed=16,
+                                    attn_dim=16, feature_proj=0, max_len=10)
+    cfg = TrainConfig(lr=1e-2, batch_size=8, epochs=25, patience=0, val_fraction=0.25, clip_len=4,
+                      backbone="pool3", threads=1, extra={"val_videos": ["task/v3"]})
+    plain = train(store, clips, model_cfg, cfg, tmp_path / "plain")
+    taught = train(store, clips, model_cfg, dataclasses.replace(cfg, extra={**cfg.extra, "attention_supervision": 1.0}),
+                   tmp_path / "taught")
+    # On the held-out video, the taught attention sits on the patch from the first epochs on; left to
+    # the captions alone it wanders (here the box is not where the caption's evidence is, so the
+    # taught model's captions lag: this checks where attention goes, not that boxes help captions).
+    def mean_pointing(result):
+        return float(np.mean([h["val_pointing"] for h in result.history]))
+
+    assert mean_pointing(taught) >= 0.95 and mean_pointing(taught) - mean_pointing(plain) >= 0.15
+    assert taught.history[-1]["train_loss"] < taught.history[0]["train_loss"] / 4
+    unboxed = [dataclasses.replace(c, box=None, frame_size=None) for c in clips]
+    with pytest.raises(DatasetError, match="no training clip has a target box"):
+        train(store, unboxed, model_cfg, dataclasses.replace(cfg, extra={"attention_supervision": 1.0}), tmp_path / "x")
+    no_att = variant_config("seq2seq-concat", model_cfg)
+    with pytest.raises(UsageError, match="needs a model with attention"):
+        train(store, clips, no_att, dataclasses.replace(cfg, extra={"attention_supervision": 1.0}), tmp_path / "y")
+
+
+def test_attention_box_loss_and_masks():
+    import torch
+
+    from rsk.captioner.train import _Batches, attention_box_loss
+
+    att = torch.zeros(1, 2, 3, 3)
+    att[0, :, 0, 2] = 0.5  # half the mass on the top-right cell, at both steps
+    att[0, :, 2, 0] = 0.5
+    mask = torch.zeros(1, 3, 3)
+    mask[0, 0, 2] = 1.0
+    assert float(attention_box_loss(att, mask, torch.tensor([True]))) == pytest.approx(-np.log(0.5))
+    assert float(attention_box_loss(att, mask, torch.tensor([False]))) == 0.0
+    data = _Batches.__new__(_Batches)
+    data.clips = [ClipRecord("v", 0, 3, "x", box=(90.0, 10.0, 150.0, 20.0), frame_size=(120, 160)),
+                  ClipRecord("v", 0, 3, "x")]
+    masks, valid = data.box_masks([0, 1], 3, 4)  # cells of 40 x 40 pixels
+    assert valid.tolist() == [True, False]
+    assert masks[0].nonzero().tolist() == [[0, 2], [0, 3]]
