@@ -276,9 +276,8 @@ def train(store: FeatureStore, clips: list[ClipRecord], model_cfg: ModelConfig, 
     feature_dropout = float(extra.get("feature_dropout", 0.0))
     # attention_supervision: weight of -log(attention mass on the target's box), from the generator's
     # boxes of the training videos (ClipRecord.box); 0 trains attention from the captions alone (the paper)
-    att_weight = float(extra.get("attention_supervision", 0.0))
-    if att_weight and not model_cfg.attention:
-        raise UsageError("extra.attention_supervision needs a model with attention (attention = true)")
+    # (a variant without attention has nothing to supervise: --all-variants trains it as it is)
+    att_weight = float(extra.get("attention_supervision", 0.0)) if model_cfg.attention else 0.0
     if att_weight and not any(c.box is not None for c in tr):
         raise DatasetError("extra.attention_supervision is set, but no training clip has a target box "
                            "(boxes.jsonl of rsk synth); train without it on data that has no boxes")

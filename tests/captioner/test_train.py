@@ -185,9 +185,12 @@ def test_attention_supervision_moves_attention_onto_the_boxes(tmp_path):
     unboxed = [dataclasses.replace(c, box=None, frame_size=None) for c in clips]
     with pytest.raises(DatasetError, match="no training clip has a target box"):
         train(store, unboxed, model_cfg, dataclasses.replace(cfg, extra={"attention_supervision": 1.0}), tmp_path / "x")
-    no_att = variant_config("seq2seq-concat", model_cfg)
-    with pytest.raises(UsageError, match="needs a model with attention"):
-        train(store, clips, no_att, dataclasses.replace(cfg, extra={"attention_supervision": 1.0}), tmp_path / "y")
+    no_att = variant_config("seq2seq-concat", model_cfg)  # nothing to supervise: trained as it is
+    same = dataclasses.replace(cfg, epochs=2)
+    with_extra = train(store, clips, no_att, dataclasses.replace(same, extra={**same.extra, "attention_supervision": 1.0}),
+                       tmp_path / "y")
+    without = train(store, clips, no_att, same, tmp_path / "z")
+    assert [h["train_loss"] for h in with_extra.history] == [h["train_loss"] for h in without.history]
 
 
 def test_attention_box_loss_and_masks():
