@@ -183,7 +183,7 @@ def evaluate_dataset(data: Path, checkpoints: Sequence[Path] = (), variants_dir:
     from tqdm import tqdm
 
     from rsk.captioner.config import VARIANTS
-    from rsk.captioner.features import dataset_features, load_labelled, sample_clips
+    from rsk.captioner.features import clip_box, dataset_features, load_labelled, sample_clips
     from rsk.captioner.model import load_checkpoint
     from rsk.errors import CheckpointError, DatasetError, UsageError
 
@@ -218,9 +218,7 @@ def evaluate_dataset(data: Path, checkpoints: Sequence[Path] = (), variants_dir:
             for v in videos:
                 boxes = v.target_boxes()
                 for s, e, text in sample_clips(v, length, max(1, length // 2)):
-                    seen = [b for b in boxes[s : e + 1 : model.train_config.frame_stride] if b]
-                    box = ([min(b[0] for b in seen), min(b[1] for b in seen), max(b[2] for b in seen),
-                            max(b[3] for b in seen)] if seen else None)
+                    box = clip_box(boxes, s, e, model.train_config.frame_stride)
                     clip_list.append((f"{v.key}:{s}-{e}", v, s, e, text, box))
             hyps, refs, split_of, hits, chance, preds = {}, {}, {}, {}, {}, []
             bar = tqdm(total=len(clip_list), desc=f"captioning ({model.model_config.variant})", unit="clip",

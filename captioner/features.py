@@ -161,6 +161,15 @@ class LabelledVideo:
         return [rec.get("target_box") for rec in iter_boxes(self.record)]
 
 
+def clip_box(boxes: list[list[float] | None], start: int, end: int, stride: int = 1) -> tuple[float, float, float, float] | None:
+    """The union (x0, y0, x1, y1) of per-frame target boxes over the frames a model sees of a clip
+    (start..end, every stride-th), as the pointing game scores it; None where no frame has one."""
+    seen = [b for b in boxes[start : end + 1 : stride] if b]
+    if not seen:
+        return None
+    return (min(b[0] for b in seen), min(b[1] for b in seen), max(b[2] for b in seen), max(b[3] for b in seen))
+
+
 def sample_clips(video: LabelledVideo, length: int, step: int) -> list[tuple[int, int, str]]:
     """Clips of `length` frames starting every `step` frames, each labelled by the segment that holds
     its last frame; clips whose last frame is in no segment are dropped (the authors' rule)."""

@@ -343,27 +343,12 @@ def train(store: FeatureStore, clips: list[ClipRecord], model_cfg: ModelConfig, 
                        time.perf_counter() - started)
 
 
-def _clips_with_boxes(video, length: int, step: int, stride: int) -> list[tuple[int, int, str, tuple | None]]:
-    """sample_clips, each with the union of its target's boxes over the frames the model sees (every
-    stride-th), as `rsk evaluate` scores the pointing game; None where the generator gave no box."""
-    from rsk.captioner.features import sample_clips
-
-    boxes = video.target_boxes()
-    out = []
-    for s, e, text in sample_clips(video, length, step):
-        seen = [b for b in boxes[s : e + 1 : stride] if b]
-        box = ((min(b[0] for b in seen), min(b[1] for b in seen), max(b[2] for b in seen), max(b[3] for b in seen))
-               if seen else None)
-        out.append((s, e, text, box))
-    return out
-
-
 def train_dataset(data: Path, out: Path, preset: str | Path = "shipped", variants: list[str] | None = None,
                   all_variants: bool = False, overrides: dict | None = None, features_dir: Path | None = None,
                   resume: bool = False, progress: bool = False) -> dict[str, TrainResult]:
     """Train on the training videos of a dataset root; one model in `out`, or each variant in out/<variant>."""
     from rsk.captioner.config import VARIANTS, load_preset, variant_config
-    from rsk.captioner.features import dataset_features, load_labelled, sample_clips
+    from rsk.captioner.features import clip_box, dataset_features, load_labelled, sample_clips
 
     model_cfg, train_cfg = load_preset(preset)
     overrides = dict(overrides or {})
@@ -381,8 +366,12 @@ def train_dataset(data: Path, out: Path, preset: str | Path = "shipped", variant
         raise DatasetError(f"{data}: no training videos (every video belongs to an evaluation split)")
     store = dataset_features(videos, train_cfg.backbone, train_cfg.frame_stride, Path(data), features_dir,
                              threads=train_cfg.threads, progress=progress)
-    clips = [ClipRecord(v.key, s, e, text, box=box, frame_size=tuple(v.frame_size) if box else None)
-             for v in videos for s, e, text, box in _clips_with_boxes(v, train_cfg.clip_len, step, train_cfg.frame_stride)]
+    clips = []
+    for v in videos:
+        boxes = v.target_boxes()
+        for s, e, text in sample_clips(v, train_cfg.clip_len, step):
+            box = clip_box(boxes, s, e, train_cfg.frame_stride)
+            clips.append(ClipRecord(v.key, s, e, text, box=box, frame_size=tuple(v.frame_size) if box else None))
     if not clips:
         raise DatasetError(f"{data}: no annotated clip of {train_cfg.clip_len} frames in the training videos")
     if not names:

@@ -34,7 +34,6 @@ from rsk.kb.allen import Interval, holds_during
 from rsk.kb.store import (
     Store,
     nt_double,
-    nt_integer,
     nt_string,
     nt_term,
     open_store,
@@ -320,14 +319,14 @@ class DynamicGraph:
             )
         return self._meta_template
 
-    def _run_lines(self, fps: float) -> list[str]:
+    def _run_lines(self) -> list[str]:
         r = f"<{self.run}>"
         clock = f"<{self.base}clock>"
         lines = [
             f"{r} <{RDF_TYPE}> <{RS}Run>",
             f"{r} <{RDF_TYPE}> <{PROV}Activity>",
             f'{r} <{PROV}startedAtTime> "{self.started.isoformat()}"^^<{XSD}dateTime>',
-            f"{r} <{RS}fps> {nt_double(self.fps or fps)}",
+            f"{r} <{RS}fps> {nt_double(self._run_fps)}",
             f"{clock} <{RDF_TYPE}> <{TIME}TRS>",
             f"{clock} <{RDFS_COMMENT}> {_CLOCK_COMMENT}",
         ]
@@ -395,7 +394,7 @@ class DynamicGraph:
         if entry.error:
             meta.append(f"{c} <{RDFS_COMMENT}> {nt_string('caption did not parse: ' + entry.error)} .\n")
         if not self._run_written:
-            meta.append("".join(line + " .\n" for line in self._run_lines(fps)))
+            meta.append("".join(line + " .\n" for line in self._run_lines()))
         graph_text = ""
         if entry.command is not None:
             event = f"<{c_iri}/event>"

@@ -63,10 +63,6 @@ def nt_double(value: float) -> str:
     return f'"{lex}{_DOUBLE}'
 
 
-def nt_integer(value: int) -> str:
-    return f'"{int(value)}"^^<{XSD}integer>'
-
-
 def nt_iri(iri: str) -> str:
     return f"<{iri}>"
 
@@ -458,11 +454,11 @@ class ClipLog:
         # A segment is loaded in up to `workers` pieces at once (each piece whole bodies, none
         # under `min_piece`), so a lone segment, e.g. the last one before a query, uses every
         # loader; its file goes once every piece is in the store.
-        pieces = max(1, min(self.workers, len(parts) // self.min_piece))
-        step = -(-len(parts) // pieces)
-        self._inflight[path] = pieces
-        for i in range(0, len(parts), step):
-            self._pool.submit(self._load, path, b"".join(parts[i:i + step]))
+        step = -(-len(parts) // max(1, min(self.workers, len(parts) // self.min_piece)))
+        pieces = [b"".join(parts[i:i + step]) for i in range(0, len(parts), step)]
+        self._inflight[path] = len(pieces)
+        for piece in pieces:
+            self._pool.submit(self._load, path, piece)
 
     def _load(self, path: Path, data: bytes) -> None:
         try:
