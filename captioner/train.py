@@ -129,12 +129,30 @@ class _Batches:
             valid[row] = True
         return masks, valid
 
-    def batch(self, idx: list[int]) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    def frame_rows(self, i: int, slow: float = 1.0) -> list[int]:
+        """Rows of the feature store (frames 0, k, 2k, ...) the model sees for clip i. slow > 1 plays
+        the clip that many times slower, ending on the same frame (so its label, the segment of the
+        last frame, holds): frame j of T is the stored frame nearest to last - (T-1-j) * stride / slow,
+        so frames repeat as in a slowed-down or paused video."""
+        k, m = self.store.frame_step, self.tcfg.frame_stride // self.store.frame_step
+        clip = self.clips[i]
+        first, count = clip.start // k, len(range(clip.start // k, clip.end // k + 1, m))
+        last = first + (count - 1) * m
+        if slow <= 1.0:
+            return list(range(first, last + 1, m))
+        return [last - int((count - 1 - j) * m / slow + 0.5) for j in range(count)]
+
+    def batch(self, idx: list[int], rng: random.Random | None = None) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Features, input words and targets of clips idx. With rng and extra.slow_motion = F, each clip
+        is played f times slower with probability 1/2, f uniform in [1, F] (training only)."""
         s = self.tcfg.frame_stride
+        slow_max = float(self.tcfg.extra.get("slow_motion", 1.0)) if rng is not None else 1.0
+        slows = [rng.uniform(1.0, slow_max) if slow_max > 1.0 and rng.random() < 0.5 else 1.0 for _ in idx]
         if self.projected is not None:
-            k = self.store.frame_step  # the store holds frames 0, k, 2k, ...
-            feats = torch.stack([self.projected[self.clips[i].video][self.clips[i].start // k : self.clips[i].end // k + 1 : s // k]
-                                 for i in idx])
+            feats = torch.stack([self.projected[self.clips[i].video][self.frame_rows(i, f)] for i, f in zip(idx, slows)])
+        elif slow_max > 1.0:
+            feats = torch.from_numpy(np.stack([self.store.video(self.clips[i].video)[self.frame_rows(i, f)]
+                                               for i, f in zip(idx, slows)]))
         else:
             feats = torch.from_numpy(np.stack([self.store.clip(self.clips[i].video, self.clips[i].start, self.clips[i].end, s) for i in idx]))
         feats = feats.float()  # (B, T, C, H, W)
@@ -201,6 +219,9 @@ def train(store: FeatureStore, clips: list[ClipRecord], model_cfg: ModelConfig, 
         raise UsageError(f"{out_dir} already holds a checkpoint; pass --resume to continue it or choose another --out")
     if resume and not last_path.exists():
         raise CheckpointError(f"{last_path}: nothing to resume (train without --resume first)")
+    if float(train_cfg.extra.get("slow_motion", 1.0)) < 1.0:
+        raise UsageError(f"train extra.slow_motion = {train_cfg.extra['slow_motion']}: the largest slow-down factor "
+                         "must be >= 1 (1 = off), e.g. 2.5")
     train_clips_all = [c for c in clips if c.split == "train"]
     if not train_clips_all:
         raise DatasetError("no training clips (every clip belongs to an evaluation split)")
@@ -306,8 +327,9 @@ def train(store: FeatureStore, clips: list[ClipRecord], model_cfg: ModelConfig, 
         total, count = 0.0, 0
         bar = tqdm(batches, desc=f"epoch {epoch}/{train_cfg.epochs}", unit="batch", file=sys.stderr,
                    disable=not progress, leave=False)
+        augment = random.Random(train_cfg.seed * 1000 + epoch + 500_000)  # slow_motion draws, resumable by epoch
         for idx in bar:
-            feats, words_in, target = data_tr.batch(idx)
+            feats, words_in, target = data_tr.batch(idx, augment)
             if feature_dropout:
                 feats = nn.functional.dropout(feats, feature_dropout)  # (B, T, C, H, W)
             logits, attention = net(feats, words_in)  # (B, K, V), (B, T, h, w) or None

@@ -211,3 +211,61 @@ def test_attention_box_loss_and_masks():
     masks, valid = data.box_masks([0, 1], 3, 4)  # cells of 40 x 40 pixels
     assert valid.tolist() == [True, False]
     assert masks[0].nonzero().tolist() == [[0, 2], [0, 3]]
+
+
+def test_slow_motion_rows_end_on_the_same_frame(dataset):
+    import random
+
+    import torch
+
+    from rsk.captioner.train import _Batches
+    from rsk.captioner.vocab import Vocabulary
+
+    store, clips, _, _ = dataset
+    model_cfg = ModelConfig(hidden=8, embed=8, attn_dim=8, max_len=10)
+    cfg = TrainConfig(clip_len=4, backbone="pool3", extra={"slow_motion": 3.0})
+    vocab = Vocabulary.build(c.caption for c in clips)
+    data = _Batches(store, clips, vocab, model_cfg, cfg, None)
+    i = next(n for n, c in enumerate(clips) if (c.video, c.start) == ("task/v1", 2))
+    assert data.frame_rows(i) == [2, 3, 4, 5]
+    assert data.frame_rows(i, 2.0) == [3, 4, 4, 5]  # played twice as slowly, ending on frame 5
+    assert data.frame_rows(i, 3.0) == [4, 4, 5, 5]
+    idx = list(range(len(clips)))
+    plain, words, target = data.batch(idx)  # validation batches: no rng, never slowed
+    assert torch.equal(plain, torch.from_numpy(np.stack([store.clip(c.video, c.start, c.end) for c in clips])).float())
+    feats, words2, target2 = data.batch(idx, random.Random(7))
+    assert torch.equal(words, words2) and torch.equal(target, target2)  # the caption of the last frame holds
+    rng = random.Random(7)
+    slows = [rng.uniform(1.0, 3.0) if rng.random() < 0.5 else 1.0 for _ in idx]
+    expected = np.stack([store.video(c.video)[data.frame_rows(n, f)] for n, (c, f) in enumerate(zip(clips, slows))])
+    assert torch.equal(feats, torch.from_numpy(expected).float())
+    changed = sum(not torch.equal(a, b) for a, b in zip(feats, plain))
+    assert 0 < changed < len(clips)  # about half the clips are slowed, each by its own factor
+
+
+def test_slow_motion_training_is_deterministic_and_checked(dataset, tmp_path):
+    store, clips, _, _ = dataset
+    model_cfg, cfg = load_preset("tiny")
+    model_cfg = dataclasses.replace(model_cfg, feature_proj=0)  # raw features: the store path of batch()
+    cfg = dataclasses.replace(cfg, clip_len=4, frame_stride=1, epochs=2, backbone="pool3", extra={"val_videos": ["task/v3"]})
+    slowed = dataclasses.replace(cfg, extra={**cfg.extra, "slow_motion": 2.5})
+    a = train(store, clips, model_cfg, slowed, tmp_path / "a")
+    b = train(store, clips, model_cfg, slowed, tmp_path / "b")
+    plain = train(store, clips, model_cfg, cfg, tmp_path / "c")
+    import torch
+
+    weights = [torch.load(r.last, weights_only=True)["state_dict"] for r in (a, b, plain)]
+    assert all(torch.equal(weights[0][k], weights[1][k]) for k in weights[0])  # the draws are seeded
+    assert not all(torch.equal(weights[0][k], weights[2][k]) for k in weights[0])  # and they change training
+    assert load_checkpoint(a.best).train_config.extra["slow_motion"] == 2.5
+    with pytest.raises(UsageError, match="slow_motion"):
+        train(store, clips, model_cfg, dataclasses.replace(cfg, extra={"slow_motion": 0.5}), tmp_path / "d")
+
+
+def test_shipped_presets_differ_only_in_what_needs_synthetic_data():
+    model_cfg, cfg = load_preset("shipped")
+    synth_model, synth = load_preset("shipped-synth")
+    assert synth_model == model_cfg
+    extra = dict(synth.extra)
+    assert len(extra.pop("val_videos")) == 42 and extra.pop("attention_supervision") == 0.3  # boxes: synthetic only
+    assert dataclasses.replace(synth, extra=extra) == cfg and cfg.extra == {"slow_motion": 2.5}
