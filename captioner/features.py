@@ -34,6 +34,45 @@ class VideoFrames:
     stamp: str = ""  # changes when the video changes: its features are then recomputed
 
 
+LOOK = "~look"  # a recoloured copy of video K has the key K~look1 (training only, extra.recolour_share)
+
+
+def parent_key(key: str) -> str:
+    """The video a recoloured copy was made from (the key itself for an original)."""
+    return key.split(LOOK, 1)[0]
+
+
+def video_look(key: str, copy: int, seed: int) -> dict[str, float]:
+    """The look of copy `copy` of video `key`: every hue turned by one angle (OpenCV units, 0-180),
+    saturation and brightness scaled. Drawn from (seed, key, copy) alone, so it is reproducible."""
+    import random
+
+    rng = random.Random(f"{seed}:{key}:{copy}")
+    return {"hue": rng.uniform(0.0, 180.0), "saturation": rng.uniform(0.6, 1.4), "value": rng.uniform(0.8, 1.2)}
+
+
+def apply_look(images: np.ndarray, look: dict[str, float]) -> np.ndarray:
+    """uint8 (n, H, W, 3) RGB frames in another look (video_look): a new colour for every surface,
+    shapes, motion and boxes unchanged."""
+    import cv2
+
+    out = np.empty_like(images)
+    for i, image in enumerate(images):
+        hsv = cv2.cvtColor(image, cv2.COLOR_RGB2HSV).astype(np.float32)
+        hsv[..., 0] = (hsv[..., 0] + look["hue"]) % 180.0
+        hsv[..., 1] *= look["saturation"]
+        hsv[..., 2] *= look["value"]
+        out[i] = cv2.cvtColor(np.clip(hsv, 0, 255).astype(np.uint8), cv2.COLOR_HSV2RGB)
+    return out
+
+
+def recoloured(frames: VideoFrames, copy: int, seed: int) -> VideoFrames:
+    """Copy `copy` (1, 2, ...) of a video in a look of its own, as a video of its own for the store."""
+    look = video_look(frames.key, copy, seed)
+    return VideoFrames(f"{frames.key}{LOOK}{copy}", frames.n_frames, lambda idx: apply_look(frames.read(idx), look),
+                       f"{frames.stamp}|{LOOK}{copy}:{seed}")
+
+
 def _file_name(key: str) -> str:
     return key.replace("/", "__").replace(os.sep, "__") + ".f16"
 

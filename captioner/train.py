@@ -23,7 +23,7 @@ from torch import nn
 from tqdm import tqdm
 
 from rsk.captioner.config import ModelConfig, TrainConfig
-from rsk.captioner.features import FeatureStore
+from rsk.captioner.features import FeatureStore, parent_key
 from rsk.captioner.model import Seq2Seq, checkpoint_dict, read_checkpoint, save_checkpoint
 from rsk.captioner.vocab import BOS_ID, PAD_ID, Vocabulary
 from rsk.errors import CheckpointError, DatasetError, UsageError
@@ -70,6 +70,18 @@ def split_videos(keys: list[str], val_fraction: float, seed: int) -> tuple[list[
     rng.shuffle(shuffled)
     n_val = min(len(keys) - 1, max(1, round(len(keys) * val_fraction)))
     return sorted(shuffled[n_val:]), sorted(shuffled[:n_val])
+
+
+def hold_out(keys: list[str], cfg: TrainConfig) -> tuple[list[str], list[str]]:
+    """(training, validation) video keys: extra.val_videos when given, else split_videos."""
+    fixed_val = cfg.extra.get("val_videos")  # an explicit list of held-out videos (comparable runs)
+    if not fixed_val:
+        return split_videos(keys, cfg.val_fraction, cfg.seed)
+    missing = sorted(set(fixed_val) - set(keys))
+    if missing:
+        raise DatasetError(f"validation video {missing[0]!r} (train extra.val_videos) is not a training video "
+                           "of this dataset; fix the preset")
+    return sorted(set(keys) - set(fixed_val)), sorted(set(fixed_val))
 
 
 def pca_projection(store: FeatureStore, videos: list[str], dim: int, seed: int, samples: int = 20000,
@@ -232,17 +244,10 @@ def train(store: FeatureStore, clips: list[ClipRecord], model_cfg: ModelConfig, 
     torch.set_num_threads(max(1, train_cfg.threads))
     torch.manual_seed(train_cfg.seed)
 
-    train_keys, val_keys = split_videos([c.video for c in train_clips_all], train_cfg.val_fraction, train_cfg.seed)
-    fixed_val = train_cfg.extra.get("val_videos")  # an explicit list of held-out videos (comparable runs)
-    if fixed_val:
-        keys = {c.video for c in train_clips_all}
-        missing = sorted(set(fixed_val) - keys)
-        if missing:
-            raise DatasetError(f"validation video {missing[0]!r} (train extra.val_videos) is not a training video "
-                               "of this dataset; fix the preset")
-        val_keys = sorted(set(fixed_val))
-        train_keys = sorted(keys - set(val_keys))
-    tr = [c for c in train_clips_all if c.video in set(train_keys)]
+    # Videos are held out whole, a recoloured copy (extra.recolour_share) with the video it was made
+    # from: copies of training videos train, copies of validation videos are not used at all.
+    train_keys, val_keys = hold_out(sorted({parent_key(c.video) for c in train_clips_all}), train_cfg)
+    tr = [c for c in train_clips_all if parent_key(c.video) in set(train_keys)]
     va = [c for c in train_clips_all if c.video in set(val_keys)]
 
     state = read_checkpoint(last_path) if resume else None
@@ -270,7 +275,7 @@ def train(store: FeatureStore, clips: list[ClipRecord], model_cfg: ModelConfig, 
         net.proj.requires_grad_(False)
         projected = {}
         with torch.inference_mode():
-            for key in sorted(set(train_keys) | set(val_keys)):
+            for key in sorted({c.video for c in tr} | {c.video for c in va}):
                 frames = torch.from_numpy(np.asarray(store.video(key), np.float32))  # (N, C, H, W)
                 projected[key] = (torch.einsum("nchw,dc->ndhw", frames, net.proj.weight) + net.proj.bias[:, None, None]).half()
         net_forward_proj = net.proj
@@ -370,7 +375,7 @@ def train_dataset(data: Path, out: Path, preset: str | Path = "shipped", variant
                   resume: bool = False, progress: bool = False) -> dict[str, TrainResult]:
     """Train on the training videos of a dataset root; one model in `out`, or each variant in out/<variant>."""
     from rsk.captioner.config import VARIANTS, load_preset, variant_config
-    from rsk.captioner.features import clip_box, dataset_features, load_labelled, sample_clips
+    from rsk.captioner.features import clip_box, dataset_features, load_labelled, recoloured, sample_clips
 
     model_cfg, train_cfg = load_preset(preset)
     overrides = dict(overrides or {})
@@ -386,10 +391,21 @@ def train_dataset(data: Path, out: Path, preset: str | Path = "shipped", variant
     videos = [v for v in load_labelled(Path(data)) if v.split == "train"]
     if not videos:
         raise DatasetError(f"{data}: no training videos (every video belongs to an evaluation split)")
-    store = dataset_features(videos, train_cfg.backbone, train_cfg.frame_stride, Path(data), features_dir,
+    # extra.recolour_share: that share of the training videos (never a validation video) gets one copy
+    # in a look of its own (every hue turned, saturation and brightness scaled), features and all.
+    share = float(train_cfg.extra.get("recolour_share", 0.0))
+    if not 0.0 <= share <= 1.0:
+        raise UsageError(f"train extra.recolour_share = {share}: a share of the training videos, 0 to 1")
+    copies = []
+    if share:
+        fit, _ = hold_out([v.key for v in videos], train_cfg)
+        chosen = set(random.Random(train_cfg.seed).sample(fit, round(share * len(fit))))
+        copies = [dataclasses.replace(v, key=f.key, frames=f) for v in videos if v.key in chosen
+                  for f in [recoloured(v.frames, 1, train_cfg.seed)]]
+    store = dataset_features(videos + copies, train_cfg.backbone, train_cfg.frame_stride, Path(data), features_dir,
                              threads=train_cfg.threads, progress=progress)
     clips = []
-    for v in videos:
+    for v in videos + copies:
         boxes = v.target_boxes()
         for s, e, text in sample_clips(v, train_cfg.clip_len, step):
             box = clip_box(boxes, s, e, train_cfg.frame_stride)
