@@ -67,7 +67,26 @@ class TrainConfig:
     threads: int = 1  # torch CPU threads
     grad_clip: float = 5.0  # max gradient norm; 0 = no clipping
     backbone: str = "efficientnet-lite0"  # feature extractor, as rsk.captioner.backbone names it
-    extra: dict[str, Any] = field(default_factory=dict)  # free-form notes kept in the checkpoint
+    extra: dict[str, Any] = field(default_factory=dict)  # options without a field of their own (EXTRA_OPTIONS), kept in the checkpoint
+
+
+# TrainConfig.extra: what each option does is in docs/training.md (Presets)
+EXTRA_OPTIONS = ("attention_supervision", "feature_dropout", "label_smoothing", "pca_projection", "pca_whiten",
+                 "recolour_share", "slow_motion", "val_videos", "weight_decay")
+
+
+def check_extra(extra: Any, where: str) -> None:
+    """A UsageError for an extra that is not a table or names an option training does not know (a typo
+    would otherwise train without the option, silently)."""
+    import difflib
+
+    if not isinstance(extra, dict):
+        raise UsageError(f"{where}: train extra must be a table, e.g. extra = {{ slow_motion = 2.5 }}")
+    unknown = sorted(set(extra) - set(EXTRA_OPTIONS))
+    if unknown:
+        close = difflib.get_close_matches(unknown[0], EXTRA_OPTIONS, n=1)
+        hint = f" (did you mean {close[0]!r}?)" if close else ""
+        raise UsageError(f"{where}: unknown train extra option {unknown[0]!r}{hint}; known: {', '.join(EXTRA_OPTIONS)}")
 
 
 def variant_config(name: str, base: ModelConfig | None = None) -> ModelConfig:
@@ -83,6 +102,8 @@ def _fill(cls, table: dict[str, Any], where: str):
     unknown = set(table) - names
     if unknown:
         raise UsageError(f"{where}: unknown {cls.__name__} field(s) {', '.join(sorted(unknown))}")
+    if cls is TrainConfig:
+        check_extra(table.get("extra", {}), where)
     return cls(**table)
 
 

@@ -22,7 +22,7 @@ import torch
 from torch import nn
 from tqdm import tqdm
 
-from rsk.captioner.config import ModelConfig, TrainConfig
+from rsk.captioner.config import ModelConfig, TrainConfig, check_extra
 from rsk.captioner.features import FeatureStore, parent_key
 from rsk.captioner.model import Seq2Seq, checkpoint_dict, read_checkpoint, save_checkpoint
 from rsk.captioner.vocab import BOS_ID, PAD_ID, Vocabulary
@@ -231,6 +231,7 @@ def train(store: FeatureStore, clips: list[ClipRecord], model_cfg: ModelConfig, 
         raise UsageError(f"{out_dir} already holds a checkpoint; pass --resume to continue it or choose another --out")
     if resume and not last_path.exists():
         raise CheckpointError(f"{last_path}: nothing to resume (train without --resume first)")
+    check_extra(train_cfg.extra, "train config")
     if float(train_cfg.extra.get("slow_motion", 1.0)) < 1.0:
         raise UsageError(f"train extra.slow_motion = {train_cfg.extra['slow_motion']}: the largest slow-down factor "
                          "must be >= 1 (1 = off), e.g. 2.5")

@@ -16,7 +16,7 @@ from rsk.cli.common import EXIT_CODES_HELP, command
 def train(
     data: Path = typer.Argument(..., help="Dataset root in the RS-RGBD layout (e.g. made by `rsk synth`); its training videos are used."),
     out: Path = typer.Option(Path("build/model"), "--out", "-o", help="Folder for best.pt (the model to use) and last.pt (to resume)."),
-    preset: str = typer.Option("shipped", "--preset", help="Bundled preset (paper, shipped, tiny) or a .toml file."),
+    preset: str = typer.Option("shipped", "--preset", help="Bundled preset (paper, shipped, shipped-synth, tiny) or a .toml file; docs/training.md says what each holds."),
     variant: Optional[List[str]] = typer.Option(None, "--variant", help="Model variant (seq2seq-concat-att, seq2seq-concat, seq2seq-att, seq2seq, ednet); repeat for several, each in OUT/<variant>/."),
     all_variants: bool = typer.Option(False, "--all-variants", help="Train every variant, each in OUT/<variant>/."),
     epochs: Optional[int] = typer.Option(None, "--epochs", help="Override the preset's most epochs."),

@@ -28,6 +28,15 @@ def test_train_unknown_preset_and_variant(tmp_path):
     assert result.exit_code == 2 and "unknown preset 'huge'" in result.output
     result = run("train", tmp_path, "--variant", "transformer", "--out", tmp_path / "m")
     assert result.exit_code == 2 and "unknown variant 'transformer'" in result.output
+    typo = tmp_path / "typo.toml"
+    typo.write_text("[train]\nextra = { slow_motoin = 2.5 }\n")  # would otherwise train without slow motion
+    result = run("train", tmp_path, "--preset", typo, "--out", tmp_path / "m")
+    assert result.exit_code == 2 and result.output.count("\n") == 1
+    assert "unknown train extra option 'slow_motoin' (did you mean 'slow_motion'?)" in result.output
+    typo.write_text("[train]\nextra = 2.5\n")
+    result = run("train", tmp_path, "--preset", typo, "--out", tmp_path / "m")
+    assert result.exit_code == 2 and "train extra must be a table" in result.output
+    assert not (tmp_path / "m").exists()
 
 
 def test_evaluate_wrong_kind_of_checkpoint(tmp_path):
