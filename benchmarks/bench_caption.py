@@ -71,12 +71,13 @@ def random_checkpoint(preset: str, work: Path) -> Path:
 def checkpoints_for_bench(work: Path) -> dict[str, tuple[Path, str]]:
     """The paper-sized model (every frame of a clip, hidden 512) and the shipped one (or, until it
     exists, the shipped preset with random weights)."""
-    from rsk.captioner.model import default_checkpoint
+    from rsk.captioner.model import default_checkpoint, load_checkpoint
 
     out = {"paper": (random_checkpoint("paper", work), "paper preset, random weights: hidden 512, all 30 frames")}
     shipped = default_checkpoint()
     if shipped.is_file():
-        out["shipped"] = (shipped, f"shipped checkpoint {shipped.name}")
+        backbone = load_checkpoint(shipped).backbone.get("name", "efficientnet-lite0")
+        out["shipped"] = (shipped, f"shipped checkpoint {shipped.name} ({backbone})")
     else:
         out["shipped"] = (random_checkpoint("shipped", work), "shipped preset, random weights (no shipped checkpoint yet)")
     return out
@@ -137,6 +138,12 @@ def backbone_ms(n_batches: int = 4, batch: int = 15) -> dict[str, float]:
             b._run(images)
         out[runtime] = (time.perf_counter() - start) / (n_batches * batch) * 1000
     out["max_abs_diff"] = float(np.abs(results["onnx"] - results["torch"]).max())
+    s16 = load_backbone("efficientnet-lite0-s16")  # the shipped checkpoint's: the network up to its 11th block
+    s16._run(images)
+    start = time.perf_counter()
+    for _ in range(n_batches):
+        s16._run(images)
+    out["s16"] = (time.perf_counter() - start) / (n_batches * batch) * 1000
     return out
 
 
@@ -200,6 +207,7 @@ def main(argv: list[str] | None = None) -> None:
     print("| --- | ---: |")
     print(f"| EfficientNet-Lite0, onnxruntime | {micro['onnx']:.1f} |")
     print(f"| EfficientNet-Lite0, eager PyTorch (channels_last) | {micro['torch']:.1f} |")
+    print(f"| EfficientNet-Lite0 up to its stride-16 map (efficientnet-lite0-s16), onnxruntime | {micro['s16']:.1f} |")
     print(f"| max abs difference of the features (values up to 6) | {micro['max_abs_diff']:.1e} |")
     print()
     print(f"peak resident memory of the benchmark process: {peak_mb:.0f} MB")

@@ -124,3 +124,30 @@ def test_onnx_equals_eager_and_is_cached_by_weights_hash(eager, tmp_path: Path, 
     again = load_backbone()
     np.testing.assert_allclose(again(imgs), b, rtol=0, atol=1e-4)
     assert cached.stat().st_mtime_ns != mtime
+
+
+def test_stride16_map_is_the_networks_own_11th_block_output(tmp_path: Path, monkeypatch):
+    """efficientnet-lite0-s16: the same packaged weights, the feature map after block 10 (112 x 14 x 14),
+    which the full network computes on its way to the 1280 x 7 x 7 head; ONNX equal to eager."""
+    monkeypatch.setenv("RSK_CACHE_DIR", str(tmp_path / "cache"))
+    eager16 = load_backbone("efficientnet-lite0-s16", runtime="torch")
+    fast16 = load_backbone("efficientnet-lite0-s16")
+    assert eager16.feature_shape == fast16.feature_shape == (112, 14, 14)
+    imgs = images(4, seed=3)
+    a, b = fast16(imgs), eager16(imgs)
+    assert a.shape == (4, 112, 14, 14)
+    assert np.abs(a - b).max() < 2e-4 * max(1.0, float(np.abs(b).max()))  # measured: 6e-5 on values up to 23
+    # the same as running the packaged network by hand up to that block
+    module, _ = bb._efficientnet_module(bb.efficientnet_weights())
+    net = module.net.eval()
+    with torch.no_grad():
+        x = torch.from_numpy(resize_frames(imgs)).permute(0, 3, 1, 2).float() * module.scale + module.shift
+        x = net._swish(net._bn0(net._conv_stem(x)))
+        taps = []
+        for block in net._blocks:
+            x = block(x)
+            taps.append(x)
+    np.testing.assert_allclose(b, taps[10].numpy(), rtol=0, atol=1e-4)
+    assert taps[11].shape[-1] == 7  # the next block halves the map: s16 is the finest 112-channel map
+    (cached,) = (tmp_path / "cache").glob("*.onnx")
+    assert cached.name.startswith("efficientnet-lite0-s16-")  # its own ONNX file beside the full network's
