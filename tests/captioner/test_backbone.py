@@ -126,16 +126,19 @@ def test_onnx_equals_eager_and_is_cached_by_weights_hash(eager, tmp_path: Path, 
     assert cached.stat().st_mtime_ns != mtime
 
 
-def test_stride16_map_is_the_networks_own_11th_block_output(tmp_path: Path, monkeypatch):
-    """efficientnet-lite0-s16: the same packaged weights, the feature map after block 10 (112 x 14 x 14),
-    which the full network computes on its way to the 1280 x 7 x 7 head; ONNX equal to eager."""
+@pytest.mark.parametrize(("name", "tap", "shape"), [("efficientnet-lite0-s16", 10, (112, 14, 14)),
+                                                     ("efficientnet-lite0-s8", 4, (40, 28, 28))])
+def test_early_maps_are_the_networks_own_block_outputs(tmp_path: Path, monkeypatch, name, tap, shape):
+    """efficientnet-lite0-s16 / -s8: the same packaged weights, the feature map after block 10 (112 x 14 x 14)
+    or block 4 (40 x 28 x 28), which the full network computes on its way to the 1280 x 7 x 7 head; ONNX
+    equal to eager."""
     monkeypatch.setenv("RSK_CACHE_DIR", str(tmp_path / "cache"))
-    eager16 = load_backbone("efficientnet-lite0-s16", runtime="torch")
-    fast16 = load_backbone("efficientnet-lite0-s16")
-    assert eager16.feature_shape == fast16.feature_shape == (112, 14, 14)
+    eager = load_backbone(name, runtime="torch")
+    fast = load_backbone(name)
+    assert eager.feature_shape == fast.feature_shape == shape
     imgs = images(4, seed=3)
-    a, b = fast16(imgs), eager16(imgs)
-    assert a.shape == (4, 112, 14, 14)
+    a, b = fast(imgs), eager(imgs)
+    assert a.shape == (4, *shape)
     assert np.abs(a - b).max() < 2e-4 * max(1.0, float(np.abs(b).max()))  # measured: 6e-5 on values up to 23
     # the same as running the packaged network by hand up to that block
     module, _ = bb._efficientnet_module(bb.efficientnet_weights())
@@ -147,7 +150,7 @@ def test_stride16_map_is_the_networks_own_11th_block_output(tmp_path: Path, monk
         for block in net._blocks:
             x = block(x)
             taps.append(x)
-    np.testing.assert_allclose(b, taps[10].numpy(), rtol=0, atol=1e-4)
-    assert taps[11].shape[-1] == 7  # the next block halves the map: s16 is the finest 112-channel map
+    np.testing.assert_allclose(b, taps[tap].numpy(), rtol=0, atol=1e-4)
+    assert taps[tap + 1].shape[-1] == shape[-1] // 2  # the next block halves the map: the finest map of its width
     (cached,) = (tmp_path / "cache").glob("*.onnx")
-    assert cached.name.startswith("efficientnet-lite0-s16-")  # its own ONNX file beside the full network's
+    assert cached.name.startswith(f"{name}-")  # its own ONNX file beside the full network's
