@@ -130,20 +130,16 @@ def backbone_ms(n_batches: int = 4, batch: int = 15) -> dict[str, float]:
     images = resize_frames([rng.integers(0, 255, (480, 640, 3), dtype=np.uint8) for _ in range(batch)])
     out = {}
     results = {}
-    for runtime in ("onnx", "torch"):
-        b = load_backbone(runtime=runtime)
-        results[runtime] = b._run(images)
+    # the whole network on both runtimes, and the shipped checkpoint's map (the network up to its 11th block)
+    for key, name, runtime in (("onnx", "efficientnet-lite0", "onnx"), ("torch", "efficientnet-lite0", "torch"),
+                               ("s16", "efficientnet-lite0-s16", "onnx")):
+        b = load_backbone(name, runtime=runtime)
+        results[key] = b._run(images)
         start = time.perf_counter()
         for _ in range(n_batches):
             b._run(images)
-        out[runtime] = (time.perf_counter() - start) / (n_batches * batch) * 1000
+        out[key] = (time.perf_counter() - start) / (n_batches * batch) * 1000
     out["max_abs_diff"] = float(np.abs(results["onnx"] - results["torch"]).max())
-    s16 = load_backbone("efficientnet-lite0-s16")  # the shipped checkpoint's: the network up to its 11th block
-    s16._run(images)
-    start = time.perf_counter()
-    for _ in range(n_batches):
-        s16._run(images)
-    out["s16"] = (time.perf_counter() - start) / (n_batches * batch) * 1000
     return out
 
 

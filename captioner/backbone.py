@@ -31,9 +31,9 @@ from rsk.errors import CheckpointError, UsageError
 BACKBONES = ("efficientnet-lite0", "efficientnet-lite0-s16", "efficientnet-lite0-s8", "resnet50")
 FEATURE_SHAPES = {"efficientnet-lite0": (1280, 7, 7), "efficientnet-lite0-s16": (112, 14, 14),
                   "efficientnet-lite0-s8": (40, 28, 28), "resnet50": (2048, 7, 7)}
-S16_BLOCKS = 11  # EfficientNet-Lite0's blocks 0-10 end at stride 16 with 112 channels
-S8_BLOCKS = 5  # its blocks 0-4 end at stride 8 with 40 channels
-PARTIAL_BLOCKS = {"efficientnet-lite0-s16": S16_BLOCKS, "efficientnet-lite0-s8": S8_BLOCKS}
+# how many of EfficientNet-Lite0's blocks an early map runs: blocks 0-10 end at stride 16 with 112
+# channels, blocks 0-4 at stride 8 with 40
+PARTIAL_BLOCKS = {"efficientnet-lite0-s16": 11, "efficientnet-lite0-s8": 5}
 RUNTIMES = ("onnx", "torch")
 IMAGENET_MEAN = np.array([0.485, 0.456, 0.406], np.float32)
 IMAGENET_STD = np.array([0.229, 0.224, 0.225], np.float32)
@@ -223,7 +223,7 @@ def _resnet50_module(weights: Path):
         first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
         raise CheckpointError(f"{weights}: not torchvision ResNet-50 weights ({first})") from None
     body = torch.nn.Sequential(*list(net.children())[:-2])  # up to layer4: (B, 2048, 7, 7)
-    return _feature_module(body, lambda inner, x: inner(x)), (2048, 7, 7)
+    return _feature_module(body, lambda inner, x: inner(x)), FEATURE_SHAPES["resnet50"]
 
 
 def export_onnx(module, path: Path, size: int = 224) -> Path:

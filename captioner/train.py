@@ -248,8 +248,9 @@ def train(store: FeatureStore, clips: list[ClipRecord], model_cfg: ModelConfig, 
     # Videos are held out whole, a recoloured copy (extra.recolour_share) with the video it was made
     # from: copies of training videos train, copies of validation videos are not used at all.
     train_keys, val_keys = hold_out(sorted({parent_key(c.video) for c in train_clips_all}), train_cfg)
-    tr = [c for c in train_clips_all if parent_key(c.video) in set(train_keys)]
-    va = [c for c in train_clips_all if c.video in set(val_keys)]
+    fit, held = set(train_keys), set(val_keys)
+    tr = [c for c in train_clips_all if parent_key(c.video) in fit]
+    va = [c for c in train_clips_all if c.video in held]
 
     state = read_checkpoint(last_path) if resume else None
     if state is not None:
