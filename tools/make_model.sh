@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Reproduce the shipped checkpoint and docs/results.md: synthetic data -> every variant -> scores.
 #   tools/make_model.sh            (what `make model` runs; about 1 h 40 min on 2 CPU cores: rendering
-#                                   ~25 min, backbone features ~45 min, the 5 variants ~25 min)
+#                                   ~13 min, backbone features ~25 min, the 5 variants ~1 h)
 # Environment: RSK (the rsk command), DATA, MODELS, FEATURES (folders), VIDEOS (videos of
 # `--split all`: a tenth per evaluation split, the rest training), MORE (extra training videos
 # per extra seed), EXTRA (how many extra training seeds: SEED+1 ... SEED+EXTRA, each MORE videos),

@@ -30,8 +30,8 @@ EVAL_TASKS = {
     "unknown": ("eval_human_grasp_pour_unknown", "eval_wam_grasp_pour_unknown"),
     "complex": ("eval_wam_grasp_pour_complex",),
 }
-# Sources in the order the training split walks through them: the first 16 videos use every
-# container (iron_pan as the destination of oil) and every substance at least once.
+# Sources in the order the training split walks through them: every 16 videos in a row use every
+# container (iron_pan as the destination of oil in the first 16) and every substance at least once.
 SCHEDULE = (
     ("glass_cup", "cold_water"), ("oil_bottle", "cold_oil"), ("paper_cup", "hot_water"),
     ("cereal_box", "cereal_flake"), ("milk_can", "cold_milk"), ("pasta_box", "pasta"),
@@ -40,9 +40,21 @@ SCHEDULE = (
     ("hard_water_kettle", "hot_water"), ("hard_bottle", "cold_water"), ("iron_pot", "hot_water"),
     ("centric_bowl", "cold_milk"),
 )
-FIRST_DESTINATION = {1: "iron_pan"}
+FIRST_DESTINATION = {"oil_bottle": "iron_pan"}
 MAX_TILT = {"cup": 1.75, "blender": 1.6, "mug": 1.75, "bowl": 1.5, "bottle": 2.1, "kettle": 1.0, "pot": 1.4,
             "pan": 1.3, "box": 2.0, "bag": 2.0, "can": 1.9}
+
+
+def schedule_shift(seed: int, cycle: int) -> int:
+    """How far the training split's source schedule is rotated in this seed's `cycle`-th 16 videos.
+
+    The task is video index mod 4 and the source walks SCHEDULE, 16 long: unrotated, each source would
+    only ever be seen with one task, so with one manipulator, and a model learns "a human pours from a
+    glass_cup or a milk_can" instead of looking at the object (the evaluation splits draw the source
+    at random, whoever pours). Rotating by (cycle + seed + 1) mod 4 places pairs every source with
+    every task over the cycles and seeds of a dataset; video 0 of seed 7 (examples/pour) is unrotated.
+    """
+    return (cycle + seed + 1) % len(TRAIN_TASKS)
 
 
 def video_seed(split: str, seed: int, index: int) -> int:
@@ -167,12 +179,12 @@ def plan_video(split: str, index: int, seed: int = 0, width: int = 320, height: 
 
     # what is poured, from what, into what
     if split == "train":
-        src, sub = SCHEDULE[index % len(SCHEDULE)]
         cycle = index // len(SCHEDULE)
+        src, sub = SCHEDULE[(index + schedule_shift(seed, cycle)) % len(SCHEDULE)]
         if cycle:
             holds = [s for s in CAN_HOLD[src] if any(d != src for d in DESTINATIONS[s])]
             sub = holds[cycle % len(holds)]
-        dst = _choose_destination(rng, sub, src, FIRST_DESTINATION.get(index) if cycle == 0 else None)
+        dst = _choose_destination(rng, sub, src, FIRST_DESTINATION.get(src) if cycle == 0 else None)
     else:
         src = list(CONTAINERS)[int(rng.integers(len(CONTAINERS)))]
         while src == "iron_pan":

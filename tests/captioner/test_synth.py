@@ -106,6 +106,26 @@ def test_default_training_set_covers_vocabulary_and_both_manipulators():
     assert actions == {"empty_move", "grasp", "hold", "move", "pour", "release", "point"}
 
 
+def test_training_sources_are_not_tied_to_a_task():
+    """Every source container is poured from by both manipulators, with and without pointing, in the
+    training videos `make model` renders (seeds 0-26): were the source fixed by the task, a model would
+    learn who pours from what instead of looking (the evaluation splits draw the source at random)."""
+    seen: dict[str, set[str]] = {}
+    for seed in range(27):
+        for i in range(40):
+            plan = plan_video("train", i, seed, 96, 72)
+            seen.setdefault(plan.objects[0].token, set()).add(plan.task)
+    assert len(seen) == 16  # every container but iron_pan (only ever a destination)
+    for src, tasks in seen.items():
+        assert tasks == {"human_grasp_pour", "wam_grasp_pour", "human_point_and_intend",
+                         "wam_point_and_intend"}, src
+    # and any one seed's 16 videos in a row still use every container
+    for seed in (0, 5):
+        for start in (0, 16):
+            plans = [plan_video("train", i, seed, 96, 72) for i in range(start, start + 16)]
+            assert {p.objects[0].token for p in plans} | {p.objects[1].token for p in plans} >= set(seen)
+
+
 @pytest.mark.parametrize("split", ["train", "stream", "unknown", "complex"])
 def test_boxes_lie_on_drawn_objects(split: str):
     plan = plan_video(split, 1, 0, 160, 120)
