@@ -21,6 +21,7 @@ import os
 import warnings
 from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass
+from functools import partial
 from datetime import datetime
 from pathlib import Path
 
@@ -270,11 +271,7 @@ def load_backbone(
     if not path.is_file():
         raise CheckpointError(f"{path}: backbone weights file not found")
     sha = file_sha256(path)
-    if name == "resnet50":
-        build = _resnet50_module
-    else:
-        def build(w):
-            return _efficientnet_module(w, name)
+    build = _resnet50_module if name == "resnet50" else partial(_efficientnet_module, name=name)
     if runtime == "torch":
         module, shape = build(path)
         return TorchBackbone(module, name, sha, shape, threads=threads)

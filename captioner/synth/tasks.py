@@ -30,7 +30,7 @@ EVAL_TASKS = {
     "unknown": ("eval_human_grasp_pour_unknown", "eval_wam_grasp_pour_unknown"),
     "complex": ("eval_wam_grasp_pour_complex",),
 }
-# Sources in the order the training split walks through them: every 16 videos in a row use every
+# Sources in the order the training split walks through them: each seed's videos 0-15, 16-31, ... use every
 # container (iron_pan as the destination of oil in the first 16) and every substance at least once.
 SCHEDULE = (
     ("glass_cup", "cold_water"), ("oil_bottle", "cold_oil"), ("paper_cup", "hot_water"),

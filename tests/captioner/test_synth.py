@@ -119,7 +119,7 @@ def test_training_sources_are_not_tied_to_a_task():
     for src, tasks in seen.items():
         assert tasks == {"human_grasp_pour", "wam_grasp_pour", "human_point_and_intend",
                          "wam_point_and_intend"}, src
-    # and any one seed's 16 videos in a row still use every container
+    # and each seed's videos 0-15 and 16-31 still use every container
     for seed in (0, 5):
         for start in (0, 16):
             plans = [plan_video("train", i, seed, 96, 72) for i in range(start, start + 16)]
