@@ -96,7 +96,7 @@ def authors_way(video: Path, checkpoint: Path, store: Path, L: int = 30) -> tupl
     from rsk.captioner.backbone import load_backbone
     from rsk.captioner.model import load_checkpoint
     from rsk.captioner.stream import clips, open_source
-    from rsk.kb.dynamic_graph import DynamicGraph
+    from rsk.kb.graph.dynamic_graph import DynamicGraph
 
     model = load_checkpoint(checkpoint)
     cnn = load_backbone(runtime="torch")

@@ -15,8 +15,8 @@ from pathlib import Path
 
 from rdflib import OWL, RDF, URIRef
 
-from rsk.kb.command import Linker, parse
-from rsk.kb.ontology import _index, entity_graph, load_graph
+from rsk.kb.ontology.command import Linker, parse
+from rsk.kb.ontology.knowledge import _index, entity_graph, load_graph
 
 MANIPULATORS = ["human", "wam"]
 OBJECTS = ["glass_cup", "centric_mug", "plastic_bottle", "iron_pot", "cereal_box", "paper_cup"]

@@ -24,9 +24,9 @@ from pathlib import Path
 
 import pyoxigraph as ox
 
-from rsk.kb.dynamic_graph import DynamicGraph
-from rsk.kb.sources import load_source, serialize, sparql, time_index
-from rsk.kb.store import EmbeddedStore
+from rsk.kb.graph.dynamic_graph import DynamicGraph
+from rsk.kb.graph.sources import load_source, serialize, sparql, time_index
+from rsk.kb.graph.store import EmbeddedStore
 
 RS = "https://w3id.org/rsk/onto#"
 FPS, WINDOW, STRIDE = 30.0, 30, 15

@@ -20,7 +20,7 @@ from pathlib import Path
 
 from rdflib import Dataset, Graph, URIRef
 
-from rsk.kb.shacl import RS, StreamValidator, bundled_ontology, load_source, validate
+from rsk.kb.rules.shacl import RS, StreamValidator, bundled_ontology, load_source, validate
 
 BASE = "urn:rsk:run:bench/"
 PREFIXES = """@prefix rs: <https://w3id.org/rsk/onto#> .

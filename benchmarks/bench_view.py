@@ -2,20 +2,20 @@
 
     .venv/bin/python benchmarks/bench_view.py [--clips 100 1000 10000]
 
-Runs are written by the real writer (rsk.kb.dynamic_graph, in-memory store) from a repeating
+Runs are written by the real writer (rsk.kb.graph.dynamic_graph, in-memory store) from a repeating
 grasp -> hold -> pour -> release -> none task over two objects; that writing is not timed. Timed:
 reading the store into the drawing's tables, drawing the whole run to SVG (Graphviz dot), and
 building the HTML report (one Graphviz layout, SPARQL answers, JSON). Opening the page in a browser
-is timed by tests/kb/test_viewer.py::test_thousand_clips_open_in_under_two_seconds.
+is timed by tests/kb/views/test_viewer.py::test_thousand_clips_open_in_under_two_seconds.
 """
 from __future__ import annotations
 
 import argparse
 import time
 
-from rsk.kb.draw import draw, load_source
-from rsk.kb.dynamic_graph import DynamicGraph
-from rsk.kb.viewer import build_report
+from rsk.kb.views.draw import draw, load_source
+from rsk.kb.graph.dynamic_graph import DynamicGraph
+from rsk.kb.views.viewer import build_report
 
 CAPTIONS = (
     "wam grasp glass_cup", "wam hold glass_cup", "wam pour cold_water from glass_cup to centric_bowl",

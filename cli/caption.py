@@ -75,7 +75,7 @@ class CaptionRun:
 def clip_json(write: Any, clip: Any, base: str, violations: list | None = None) -> dict:
     """The JSON-lines record of one stored clip (schema in docs/robots.md): times, caption,
     confidence, the event with its roles and every entity's IRI and class."""
-    from rsk.kb.command import entity_iri
+    from rsk.kb.ontology.command import entity_iri
 
     cmd = write.command
     roles: dict[str, str] = {}
@@ -117,7 +117,7 @@ def _output_store(inner):
     serialised) and, once given a `sink` (`--emit nquads`), echoing every write as N-Quads lines."""
     import pyoxigraph as ox
 
-    from rsk.kb.store import Store
+    from rsk.kb.graph.store import Store
 
     class OutputStore(Store):
         location = inner.location
@@ -146,8 +146,8 @@ def _output_store(inner):
 def _validator_hook(errors: IO[str], run: CaptionRun, last: dict):
     from rdflib import Graph
 
-    from rsk.kb.command import entity_iri
-    from rsk.kb.shacl import StreamValidator
+    from rsk.kb.ontology.command import entity_iri
+    from rsk.kb.rules.shacl import StreamValidator
 
     validator = StreamValidator()
     context = Graph()  # the run and the model, described once (with the first clip), true of every clip
@@ -226,9 +226,9 @@ def run_caption(
         from rsk.captioner.backbone import load_backbone
         from rsk.captioner.model import load_checkpoint
         from rsk.captioner.pipeline import caption_stream
-        from rsk.kb.dynamic_graph import DynamicGraph
-        from rsk.kb.sources import serialize
-        from rsk.kb.store import open_store
+        from rsk.kb.graph.dynamic_graph import DynamicGraph
+        from rsk.kb.graph.sources import serialize
+        from rsk.kb.graph.store import open_store
 
         model = load_checkpoint(checkpoint)
         backbone = load_backbone(model.backbone.get("name") or "efficientnet-lite0", runtime=runtime,

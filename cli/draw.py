@@ -34,7 +34,7 @@ def draw(
     distinct edge is drawn once with its clip count and time span. The format is the output
     file's suffix: .svg, .png or .dot.
     """
-    from rsk.kb.draw import draw as draw_graph
+    from rsk.kb.views.draw import draw as draw_graph
 
     fmt = output.suffix.lower().lstrip(".") if output is not None else "dot"
     data = draw_graph(source, at=at, between=between, layout=layout.value, fmt=fmt, ontology=ontology)

@@ -22,7 +22,7 @@ def info(
     fmt: InfoFormat = typer.Option(InfoFormat.text, "--format", help="text or json."),
 ) -> None:
     """Summarise a dynamic graph: runs, clips, time span, events, entities, quads."""
-    from rsk.kb.sources import describe, load_source
+    from rsk.kb.graph.sources import describe, load_source
 
     store = load_source(source)
     recovery = getattr(store, "recovery", None)

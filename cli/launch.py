@@ -54,7 +54,7 @@ def fast_path(argv: list[str]) -> int | None:
     if fmt not in ("text", "json"):
         return None
     from rsk.errors import RskError
-    from rsk.kb.reasoner import DEFAULT_TIMEOUT, check
+    from rsk.kb.ontology.reasoner import DEFAULT_TIMEOUT, check
 
     try:
         report = check(paths or None, timeout=timeout or DEFAULT_TIMEOUT)
@@ -68,7 +68,7 @@ def fast_path(argv: list[str]) -> int | None:
 
 def render_text(report, show_inferred: bool) -> str:
     """The text form of a ReasonerReport (shared with rsk.cli.reason)."""
-    from rsk.kb.reasoner import local_name
+    from rsk.kb.ontology.reasoner import local_name
 
     source = "cached" if report.cached else f"HermiT {report.seconds:.2f} s"
     lines = [f"inputs: {', '.join(report.inputs)}",

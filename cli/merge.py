@@ -17,7 +17,7 @@ def merge(
     sources: list[str] = typer.Argument(..., help="Saved graphs, store directories or endpoints to merge."),
 ) -> None:
     """Merge runs into one graph; each run has its own base IRI, so clips never collide."""
-    from rsk.kb.sources import merge as merge_sources
+    from rsk.kb.graph.sources import merge as merge_sources
 
     report, data = merge_sources(out, sources)
     if data is not None:

@@ -36,8 +36,8 @@ def parse(
     A word no ontology term matches is reported unknown (exit 1) after the output is written.
     """
     from rsk.errors import UnknownEntityError, UsageError
-    from rsk.kb.command import Linker, command_json, command_text, parse as parse_sentence, sentence_graph
-    from rsk.kb.ontology import load_graph
+    from rsk.kb.ontology.command import Linker, command_json, command_text, parse as parse_sentence, sentence_graph
+    from rsk.kb.ontology.knowledge import load_graph
 
     if with_knowledge and emit is ParseEmit.json:
         raise UsageError("--with-knowledge adds triples: use --emit ttl, nt, json-ld or text (json shows the parse)")

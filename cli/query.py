@@ -34,7 +34,7 @@ def query(
     output: Optional[Path] = typer.Option(None, "-o", "--output", help="Write to FILE instead of stdout."),
 ) -> None:
     """Show the commonsense graph G_e of an entity: superclasses, subclasses, definitions, restrictions, disjoint classes."""
-    from rsk.kb import ontology as onto
+    from rsk.kb.ontology import knowledge as onto
 
     link, graph, source = onto.query(entity, ontology, depth=depth, inferred=inferred, individuals=individuals)
     if link.method != "exact" and emit is not QueryEmit.text:

@@ -31,7 +31,7 @@ def reason(
 ) -> None:
     """Check consistency and coherence with HermiT; results are cached by the inputs' content."""
     from rsk.cli.launch import render_text
-    from rsk.kb.reasoner import check
+    from rsk.kb.ontology.reasoner import check
 
     report = check(list(ontology) if ontology else None, timeout=timeout, use_cache=not no_cache)
     if format is ReasonFormat.json:

@@ -35,8 +35,8 @@ def report(
 ) -> None:
     """Report missing labels and comments, duplicate labels, root classes, missing ontology
     metadata, properties without domain or range, and individuals without a type."""
-    from rsk.kb.lint import lint
-    from rsk.kb.ontology import load_graph
+    from rsk.kb.ontology.lint import lint
+    from rsk.kb.ontology.knowledge import load_graph
 
     result = lint(load_graph(ontology))
     if format is ReportFormat.json:

@@ -25,7 +25,7 @@ def serve(
 
         rsk serve run.store --port 7878
     """
-    from rsk.kb.serve import start
+    from rsk.kb.graph.serve import start
 
     server = start(store, bind=bind, port=port)
     typer.echo(f"serving {store} read-only at {server.query_url} (Ctrl-C to stop)", err=True)

@@ -39,9 +39,9 @@ def sparql(
     VALUES ?g { ... } at the head of the WHERE clause: name the clip graphs GRAPH ?g { ... }.
     """
     from rsk.errors import UsageError
-    from rsk.kb.sources import load_source
-    from rsk.kb.sources import sparql as run_sparql
-    from rsk.kb.store import open_store
+    from rsk.kb.graph.sources import load_source
+    from rsk.kb.graph.sources import sparql as run_sparql
+    from rsk.kb.graph.store import open_store
 
     if (query is None) == (file is None):
         raise UsageError("give the query as an argument or with --file, not both or neither")

@@ -26,8 +26,8 @@ def stats(
     format: StatsFormat = typer.Option(StatsFormat.text, "--format", "-f", help="Output format."),
 ) -> None:
     """Classes, properties, individuals, restrictions by kind, axioms, and the OWL 2 profile."""
-    from rsk.kb.ontology import load_graph
-    from rsk.kb.stats import ontology_stats
+    from rsk.kb.ontology.knowledge import load_graph
+    from rsk.kb.ontology.stats import ontology_stats
 
     s = ontology_stats(load_graph(ontology))
     if format is StatsFormat.json:

@@ -47,7 +47,7 @@ def validate(
     A source that is an ontology (an owl:Ontology, no clips) is checked with the ontology shapes.
     Exit 1 on any result of severity Violation; warnings are shown but do not fail.
     """
-    from rsk.kb import shacl
+    from rsk.kb.rules import shacl
 
     report = shacl.validate(source, shapes=list(shapes) if shapes else None, inference=inference.value,
                             engine=engine.value, ontology=shacl.load_ontology(ontology) if ontology else None)

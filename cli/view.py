@@ -21,7 +21,7 @@ def view(
     title: Optional[str] = typer.Option(None, "--title", help="Page title (default: the source's name)."),
 ) -> None:
     """Write an HTML viewer: clips with captions and confidence, the graph at each moment, attention maps."""
-    from rsk.kb.viewer import build_report
+    from rsk.kb.views.viewer import build_report
 
     write_output(build_report(source, title=title, between=between), output)
 

@@ -5,7 +5,7 @@ from pathlib import Path
 
 import pytest
 
-from rsk.kb.namespace import RS
+from rsk.kb.ontology.terms import RS
 
 ROOT = Path(__file__).resolve().parents[1]
 SHARED = ROOT.parent / "shared"

@@ -1,4 +1,4 @@
-"""Writes ontology/robot_semantics.owl (RDF/XML) and the term list of kb/namespace.py from the tables below.
+"""Writes ontology/robot_semantics.owl (RDF/XML) and the term list of kb/ontology/terms.py from the tables below.
 
     .venv/bin/python tools/build_ontology.py          # rewrite both files; the .owl file is committed
 
@@ -17,7 +17,7 @@ from rdflib.namespace import DCTERMS, OWL, RDF, RDFS, SKOS, XSD
 
 ROOT = Path(__file__).resolve().parents[1]
 OWL_FILE = ROOT / "ontology" / "robot_semantics.owl"
-NAMESPACE_FILE = ROOT / "kb" / "namespace.py"
+NAMESPACE_FILE = ROOT / "kb" / "ontology" / "terms.py"
 
 IRI = "https://w3id.org/rsk/onto"
 VERSION = "0.1.0"
@@ -623,9 +623,9 @@ def rs_terms() -> list[str]:
 
 NAMESPACE_TEMPLATE = '''"""rdflib DefinedNamespace of every term of the robot_semantics ontology (rs:), generated from the OWL file.
 
-    from rsk.kb.namespace import RS; RS.ColdWater   # an unknown name raises AttributeError
+    from rsk.kb.ontology.terms import RS; RS.ColdWater   # an unknown name raises AttributeError
 
-Regenerate with `.venv/bin/python tools/build_ontology.py`; tests/kb/test_ontology_content.py checks
+Regenerate with `.venv/bin/python tools/build_ontology.py`; tests/kb/ontology/test_ontology_content.py checks
 that this list and ontology/robot_semantics.owl name the same terms.
 """
 from __future__ import annotations

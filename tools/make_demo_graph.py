@@ -12,8 +12,8 @@ import sys
 from datetime import datetime, timezone
 from pathlib import Path
 
-from rsk.kb.dynamic_graph import DynamicGraph, model_iri
-from rsk.kb.sources import serialize
+from rsk.kb.graph.dynamic_graph import DynamicGraph, model_iri
+from rsk.kb.graph.sources import serialize
 
 WAM = [
     ("none", 2),

@@ -102,7 +102,7 @@ def test_jsonl_one_object_per_clip(media):
 
 
 def test_store_gets_each_clip(media, tmp_path):
-    from rsk.kb.store import open_store
+    from rsk.kb.graph.store import open_store
 
     store = tmp_path / "store"
     result = caption(media["video"], "--checkpoint", media["ckpt"], "--store", store, "--base", BASE)

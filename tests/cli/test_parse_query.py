@@ -9,9 +9,9 @@ from rdflib.compare import isomorphic
 from typer.testing import CliRunner
 
 from rsk.cli.main import app
-from rsk.kb.command import command_graph, parse
-from rsk.kb.namespace import RS
-from rsk.kb.ontology import entity_rdf
+from rsk.kb.ontology.command import command_graph, parse
+from rsk.kb.ontology.terms import RS
+from rsk.kb.ontology.knowledge import entity_rdf
 
 runner = CliRunner()
 POUR = "human pour cold_water from glass_cup to centric_bowl"

@@ -18,7 +18,7 @@ from rosbags.rosbag2 import StoragePlugin
 from typer.testing import CliRunner
 
 from rsk.cli.main import app
-from rsk.kb.serve import SERVE_FILE, served_write_url, start
+from rsk.kb.graph.serve import SERVE_FILE, served_write_url, start
 from tests.captioner._bags import FPS, T0, write_ros1, write_ros2
 from tests.captioner._media import ROOT, sentence_checkpoint, write_video
 

@@ -110,8 +110,8 @@ def test_info_not_a_store(tmp_path):
 
 
 def test_info_loads_and_reports_a_killed_writers_clip_log(tmp_path):
-    from rsk.kb.dynamic_graph import DynamicGraph
-    from rsk.kb.store import END_MARK, LOG_PREFIX, LOG_SUFFIX, EmbeddedStore
+    from rsk.kb.graph.dynamic_graph import DynamicGraph
+    from rsk.kb.graph.store import END_MARK, LOG_PREFIX, LOG_SUFFIX, EmbeddedStore
 
     bodies = []
     src = EmbeddedStore(tmp_path / "src", clip_log=False)

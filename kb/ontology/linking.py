@@ -1,0 +1,190 @@
+"""Entity linking: a command-language token to an ontology term, exact first, then close match.
+
+    Linker.default().link("centric_mugg")   # Link(token='centric_mugg', term=rs:CentricMug, score=0.96, method='close')
+
+An index of normalised names is built once per ontology graph: every rdfs:label, skos:prefLabel and
+skos:altLabel, then every local name split on CamelCase (`WAMArm` -> `wam arm`), so a foreign ontology
+without labels (the authors' file) links too. Normalising lower-cases and treats `_`, `-` and spaces
+alike. A token equal to a label is an `exact` link (score 1.0); otherwise the closest name by
+difflib's ratio (the paper's close matching) is a `close` link when its score reaches the threshold
+(0.8 by default) and no other term ties with it; anything else is `unknown` with `term=None`,
+never a silent guess.
+"""
+from __future__ import annotations
+
+import difflib
+import re
+import weakref
+from dataclasses import dataclass
+
+from rdflib import OWL, RDF, RDFS, SKOS, Graph, URIRef
+
+DEFAULT_THRESHOLD = 0.8
+_CACHE_SIZE = 65536
+
+_CAMEL = re.compile(r"(?<=[a-z0-9])(?=[A-Z])|(?<=[A-Z])(?=[A-Z][a-z])")
+_SEPARATORS = re.compile(r"[\s_\-]+")
+
+# Which kind of term wins when one name belongs to several: classes are what tokens denote.
+_RANK = {OWL.Class: 0, RDFS.Class: 0, OWL.NamedIndividual: 1, OWL.ObjectProperty: 2,
+         OWL.DatatypeProperty: 2, OWL.AnnotationProperty: 3, RDF.Property: 3}
+_LABELS = (RDFS.label, SKOS.prefLabel, SKOS.altLabel)
+
+
+@dataclass(frozen=True)
+class Link:
+    """How one token was tied to the ontology; `term` is None when `method` is "unknown"."""
+
+    token: str
+    term: URIRef | None
+    score: float
+    method: str  # "exact" | "close" | "unknown"
+
+    @property
+    def known(self) -> bool:
+        return self.term is not None
+
+
+def normalise(text: str) -> str:
+    """`Centric_Mug`, `centric mug`, `centric-mug` -> `centric mug`; CamelCase is NOT split here."""
+    return _SEPARATORS.sub(" ", text.strip()).lower()
+
+
+def split_name(name: str) -> str:
+    """A local name as words: `CentricMug` -> `centric mug`, `WAMArm` -> `wam arm`."""
+    return normalise(_CAMEL.sub(" ", name))
+
+
+def local_name(term: URIRef) -> str:
+    text = str(term)
+    for sep in ("#", "/", ":"):
+        if sep in text:
+            text = text.rsplit(sep, 1)[1] or text
+            break
+    return text
+
+
+class Linker:
+    """Links tokens to the terms of one ontology graph; build it once, link many times."""
+
+    def __init__(self, graph: Graph, threshold: float = DEFAULT_THRESHOLD):
+        if not 0.0 < threshold <= 1.0:
+            raise ValueError(f"threshold must be in (0, 1], got {threshold}")
+        self.graph = graph
+        self.threshold = threshold
+        self._labels: dict[str, URIRef] = {}  # normalised label -> term (labels beat names)
+        self._names: dict[str, URIRef] = {}  # split local name -> term
+        self._terms: set[URIRef] = set()
+        self._build()
+        self._keys = sorted(set(self._labels) | set(self._names))
+        self._cache: dict[str, Link] = {}
+
+    @classmethod
+    def default(cls) -> "Linker":
+        """The linker of the bundled ontology, built once per process."""
+        from rsk.kb.ontology.knowledge import load_graph
+
+        return cls.for_graph(load_graph(None))
+
+    @classmethod
+    def for_graph(cls, graph: Graph) -> "Linker":
+        """One shared linker per graph object (rebuilt if the graph changed size)."""
+        key = id(graph)
+        entry = _LINKERS.get(key)
+        if entry is not None and entry[0] == len(graph):
+            return entry[1]
+        linker = cls(graph)
+        if entry is None:
+            weakref.finalize(graph, _LINKERS.pop, key, None)
+        _LINKERS[key] = (len(graph), linker)
+        return linker
+
+    def _rank(self, term: URIRef) -> tuple[int, str]:
+        kinds = [_RANK.get(t, 4) for t in self.graph.objects(term, RDF.type)]
+        return (min(kinds, default=5), str(term))
+
+    def _build(self) -> None:
+        candidates: dict[str, dict[str, list[URIRef]]] = {"label": {}, "name": {}}
+        for prop in _LABELS:
+            for subject, label in self.graph.subject_objects(prop):
+                if isinstance(subject, URIRef):
+                    candidates["label"].setdefault(normalise(str(label)), []).append(subject)
+                    self._terms.add(subject)
+        declared = set()
+        for kind in _RANK:
+            declared.update(s for s in self.graph.subjects(RDF.type, kind) if isinstance(s, URIRef))
+        self._terms |= declared
+        for term in declared:
+            name = split_name(local_name(term))
+            if name:
+                candidates["name"].setdefault(name, []).append(term)
+        for kind, target in (("label", self._labels), ("name", self._names)):
+            for key, terms in candidates[kind].items():
+                target[key] = min(set(terms), key=self._rank)
+
+    def _exact(self, key: str) -> URIRef | None:
+        return self._labels.get(key) or self._names.get(key)
+
+    def _resolve_iri(self, token: str) -> URIRef | None:
+        """A CURIE (`rs:CentricMug`) or a full IRI naming a term of this ontology."""
+        text = token.strip("<>")
+        if "://" in text or text.startswith("urn:"):
+            term = URIRef(text)
+        elif ":" in text:
+            prefix, _, name = text.partition(":")
+            namespace = dict(self.graph.namespaces()).get(prefix)
+            if namespace is None:
+                return None
+            term = URIRef(str(namespace) + name)
+        else:
+            return None
+        return term if term in self._terms else None
+
+    def _link(self, token: str) -> Link:
+        term = self._resolve_iri(token)
+        if term is not None:
+            return Link(token, term, 1.0, "exact")
+        key = normalise(token)
+        term = self._exact(key) or self._exact(split_name(token))
+        if term is not None:
+            return Link(token, term, 1.0, "exact")
+        # First only names that can reach the threshold (the quick bounds prune most of them);
+        # the closest score of an unknown word is worth a second, full pass: it is rare and cached.
+        best, best_terms = self._scan(key, self.threshold)
+        if best >= self.threshold and len(best_terms) == 1:
+            return Link(token, best_terms.pop(), round(best, 4), "close")
+        if not best_terms:
+            best, best_terms = self._scan(key, 0.0)
+        score = round(best, 4)
+        return Link(token, None, score, "unknown")
+
+    def _scan(self, key: str, floor: float) -> tuple[float, set]:
+        """The best difflib ratio of `key` over every name, at or above `floor`, and its terms."""
+        best, terms = floor, set()
+        matcher = difflib.SequenceMatcher(autojunk=False)
+        matcher.set_seq2(key)
+        for candidate in self._keys:
+            matcher.set_seq1(candidate)
+            if matcher.real_quick_ratio() < best or matcher.quick_ratio() < best:
+                continue
+            ratio = matcher.ratio()
+            if ratio > best or (ratio == best and not terms):
+                best, terms = ratio, {self._exact(candidate)}
+            elif ratio == best:
+                terms.add(self._exact(candidate))
+        return (best, terms) if terms else (0.0, set())
+
+    def link(self, token: str) -> Link:
+        """The Link of one word (cached: a stream repeats its words)."""
+        hit = self._cache.get(token)
+        if hit is None:
+            if len(self._cache) >= _CACHE_SIZE:
+                self._cache.clear()
+            hit = self._cache[token] = self._link(token)
+        return hit
+
+    def clear_cache(self) -> None:
+        self._cache.clear()
+
+
+_LINKERS: dict[int, tuple[int, Linker]] = {}
