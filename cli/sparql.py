@@ -59,7 +59,9 @@ def _read(path: Path) -> str:
     from rsk.errors import UsageError
 
     try:
-        return path.read_text()
+        return path.read_text(encoding="utf-8")
+    except UnicodeDecodeError as exc:
+        raise UsageError(f"{path}: not a SPARQL text file (not UTF-8 at byte {exc.start}); give a .rq file") from None
     except OSError as exc:
         raise UsageError(f"{path}: cannot read the query file ({exc.strerror})") from None
 

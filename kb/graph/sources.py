@@ -17,6 +17,7 @@ from typing import Iterable
 import pyoxigraph as ox
 
 from rsk.errors import GraphLoadError, QueryError, StoreError, UsageError
+from rsk.kb.safe_parse import load_oxigraph
 from rsk.kb.graph.store import (
     EmbeddedStore,
     QueryResult,
@@ -27,6 +28,7 @@ from rsk.kb.graph.store import (
     open_store,
     trig_body,
 )
+from rsk.kb.graph.sparql_limits import check_query, check_timeout
 from rsk.kb.graph.timeindex import RS, TimeIndex, bind_graphs, store_stamp, strip_opaque
 
 FORMATS = {
@@ -76,7 +78,7 @@ def load_file(path: Path, into: EmbeddedStore | None = None) -> EmbeddedStore:
     if not path.exists():
         raise GraphLoadError(f"{path}: no such file")
     try:
-        store.load_file(path, fmt)
+        load_oxigraph(store.ox, path, fmt)  # bounded: entities, nesting, bytes, triples; nothing fetched
     except SyntaxError as exc:
         where = ""
         if exc.lineno:
@@ -144,7 +146,6 @@ _UPDATE = re.compile(
     r"(INSERT|DELETE|LOAD|CLEAR|CREATE|DROP|COPY|MOVE|ADD|WITH)\b",
     re.I,
 )
-_SERVICE = re.compile(r"(?<![?$:\w])SERVICE\b", re.I)  # not ?service, not ex:service
 
 
 def is_update(query: str) -> bool:
@@ -191,13 +192,8 @@ def sparql(
     """Run one SPARQL query (or, when allowed, an update) with the time window bound to ?g."""
     if at is not None and between is not None:
         raise UsageError("give --at or --between, not both")
-    if timeout is not None and timeout <= 0:
-        raise UsageError(f"--timeout {timeout:g}: must be positive")
-    code = strip_opaque(query)
-    if _SERVICE.search(code) and not allow_service:
-        raise QueryError(
-            "the query calls SERVICE (a remote endpoint); rsk refuses that unless --allow-service"
-        )
+    check_timeout(timeout)
+    check_query(query, allow_service=allow_service)
     if is_update(query):
         if not allow_update:
             raise QueryError("this is a SPARQL update; rsk sparql is read-only unless --allow-update")

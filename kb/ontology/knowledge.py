@@ -34,6 +34,7 @@ from rdflib.util import guess_format
 
 from rsk.errors import OntologyLoadError, ReasonerError, RenderError, UnknownEntityError, UsageError
 from rsk.kb.ontology.linking import local_name
+from rsk.kb.safe_parse import parse_rdflib
 
 __all__ = ["load_graph", "entity_graph", "entity_rdf", "entity_triples", "entity_dot", "entity_json",
            "entity_text", "render_dot", "resolve_entity", "query", "edge_text", "iter_edges"]
@@ -80,7 +81,9 @@ def _load(path: str, mtime_ns: int, size: int) -> Graph:
         fmt = "xml"
     graph = Graph()
     try:
-        graph.parse(path, format=fmt)
+        parse_rdflib(graph, path, fmt, error=OntologyLoadError)  # bounded, nothing fetched
+    except OntologyLoadError:
+        raise
     except Exception as exc:  # rdflib raises parser-specific types; all mean "not loadable"
         line = _error_line(exc)
         where = f"{path}:{line}" if line else path

@@ -27,6 +27,7 @@ from typing import Iterator
 
 from rsk.errors import OntologyLoadError, ReasonerError
 from rsk.kb import resources
+from rsk.kb.safe_parse import allowed_local, check_file
 
 # Bumped whenever the report's meaning or the axioms fed to HermiT change, so old cache entries die.
 CACHE_VERSION = "reason-3"
@@ -147,6 +148,8 @@ def _inputs(paths: list[Path] | None) -> Iterator[list[Path]]:
 
 
 def _read(path: Path) -> bytes:
+    if path.is_file():
+        check_file(path, error=OntologyLoadError)  # bytes, entities, nesting bounded before owlready2
     try:
         return path.read_bytes()
     except FileNotFoundError:
@@ -202,7 +205,14 @@ def _locate(iri: str, importer: Path, declared: dict[str, Path]) -> Path | None:
         return None
     else:
         candidate = importer.parent / iri
-    return candidate if candidate.is_file() else None
+    if not candidate.is_file():
+        return None
+    if not allowed_local(candidate):  # an untrusted ontology must not read any local file it names
+        raise OntologyLoadError(
+            f"{importer}: owl:imports <{iri}> reads a local file; pass it with another --ontology, "
+            f"or allow its folder with `rsk --allow-imports DIR reason ...`"
+        )
+    return candidate
 
 
 # --- cache ----------------------------------------------------------------------------------------

@@ -21,8 +21,9 @@ from typing import Iterable, Mapping, Sequence
 from rdflib import OWL, RDF, RDFS, BNode, Dataset, Graph, Literal, Namespace, URIRef
 from rdflib.term import Node
 
-from rsk.errors import GraphLoadError, OntologyLoadError, ShapesError, UsageError
+from rsk.errors import GraphLoadError, OntologyLoadError, RskError, ShapesError, UsageError
 from rsk.kb import resources
+from rsk.kb.safe_parse import parse_rdflib
 from rsk.kb.rules.temporal_rules import Event, OntologyIndex, RuleState, local, recognised_rules
 
 SH = Namespace("http://www.w3.org/ns/shacl#")
@@ -115,7 +116,9 @@ class ValidationReport:
 
 def _parse(graph: Graph, path: Path, fmt: str, error: type[Exception]) -> None:
     try:
-        graph.parse(path, format=fmt)
+        parse_rdflib(graph, path, fmt, error=error)  # bounded, nothing fetched
+    except RskError:
+        raise
     except FileNotFoundError:
         raise error(f"{path}: no such file") from None
     except Exception as exc:  # rdflib raises many kinds; report the line where it has one
