@@ -31,17 +31,28 @@ class State:
 
 
 def command(fn: F) -> F:
-    """Wrap a sub-command so an RskError becomes one line on stderr and its exit code."""
+    """Wrap a sub-command: an RskError becomes one line on stderr and its exit code; SIGTERM is
+    handled as Ctrl-C (exit 143 instead of 130); third-party warnings are silenced (--debug shows
+    them) and rsk's own notes printed as `rsk: note: ...`."""
 
     @functools.wraps(fn)
     def wrapper(*args, **kwargs):
-        try:
-            return fn(*args, **kwargs)
-        except RskError as exc:
-            if State.debug:
-                traceback.print_exc(file=sys.stderr)
-            typer.echo(f"rsk: error: {exc}", err=True)
-            raise typer.Exit(exc.exit_code) from None
+        from rsk.cli.contract import quiet_third_party
+        from rsk.cli.signals import exit_code, sigterm_as_interrupt
+
+        with sigterm_as_interrupt() as got, quiet_third_party(State.debug):
+            try:
+                return fn(*args, **kwargs)
+            except RskError as exc:
+                if State.debug:
+                    traceback.print_exc(file=sys.stderr)
+                typer.echo(f"rsk: error: {exc}", err=True)
+                raise typer.Exit(exc.exit_code) from None
+            except typer.Exit as exc:
+                raise typer.Exit(exit_code(got, exc.exit_code)) from None
+            except KeyboardInterrupt:
+                typer.echo("rsk: interrupted" + (" (SIGTERM)" if got.signal else ""), err=True)
+                raise typer.Exit(exit_code(got, 130)) from None
 
     return wrapper  # type: ignore[return-value]
 

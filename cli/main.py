@@ -5,13 +5,17 @@
 from __future__ import annotations
 
 import importlib
+from pathlib import Path
+from typing import List, Optional
 
 import typer
 
 from rsk import __version__
 from rsk.cli.common import EXIT_CODES_HELP, State
+from rsk.cli.contract import RskCommand, RskGroup
 
 app = typer.Typer(
+    cls=RskGroup,
     no_args_is_help=True,
     pretty_exceptions_show_locals=False,
     add_completion=False,
@@ -50,12 +54,25 @@ def _version(value: bool) -> None:
 
 @app.callback()
 def main(
-    debug: bool = typer.Option(False, "--debug", help="Show the traceback of rsk errors too."),
+    ctx: typer.Context,
+    debug: bool = typer.Option(False, "--debug", help="Show the traceback of rsk errors, and third-party warnings, too."),
+    allow_imports: Optional[List[Path]] = typer.Option(
+        None, "--allow-imports", metavar="DIR", help="Let JSON-LD @context and owl:imports read local files "
+        "under DIR (repeatable); by default rsk reads no file an input names, and fetches nothing."),
     version: bool = typer.Option(
         False, "--version", callback=_version, is_eager=True, help="Print the version and exit."
     ),
 ) -> None:
     State.debug = debug
+    if allow_imports:
+        from rsk.errors import RskError
+        from rsk.kb.safe_parse import allow_imports as allowing
+
+        try:
+            ctx.with_resource(allowing(allow_imports))
+        except RskError as exc:
+            typer.echo(f"rsk: error: {exc}", err=True)
+            raise typer.Exit(exc.exit_code) from None
 
 
 for _module, _function, _name in COMMANDS:
@@ -68,4 +85,4 @@ for _module, _function, _name in COMMANDS:
     _fn = getattr(_mod, _function)
     # Every --help states the exit codes; commands that explain their own keep theirs.
     _epilog = None if "Exit codes" in (_fn.__doc__ or "") else EXIT_CODES_HELP
-    app.command(_name, epilog=_epilog)(_fn)
+    app.command(_name, epilog=_epilog, cls=RskCommand)(_fn)

@@ -77,3 +77,9 @@ class CheckpointError(RskError):
 
 class RenderError(RskError):
     """A picture could not be made: Graphviz missing, failing or too slow."""
+
+
+class RskNote(UserWarning):
+    """Not an error: something the library found that a user should hear of (a store that set a
+    corrupt clip-log record aside, an output kept from an interrupted run). Raised with
+    `warnings.warn(RskNote(...))`; the CLI prints it as `rsk: note: ...` on stderr."""

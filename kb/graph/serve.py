@@ -3,36 +3,91 @@
     with serve_store(Path("run.store"), port=7878) as server:   # http://127.0.0.1:7878/query
         server.wait()
 
-The Oxigraph server (from the `oxigraph` PyPI package) opens the store read-write on a private
-loopback port: an on-disk Oxigraph store has one writer at a time, and opening it read-only beside a
-writer is undefined behaviour, so the server itself must be that writer. A small proxy on the public
-address passes only SPARQL queries through, which makes the public endpoint read-only. A file
-`<store>/rsk-serve.json` tells `rsk caption --store <store>` to write through the private port.
+An on-disk Oxigraph store has one writer at a time, and opening it read-only beside a writer is
+undefined behaviour, so the Oxigraph server (the `oxigraph` PyPI package) owns the store, as a child
+of this process, and two listeners of ours stand in front of it:
+
+- the public endpoint (`query_url`) answers SPARQL queries only. Each query is checked before the
+  server sees it (size, nesting, SERVICE: kb.graph.sparql_limits), requests are held to their
+  Host and Origin (no DNS rebinding, no cross-site form POSTs) and to the SPARQL content types,
+  the server stops a query at `timeout`, and the answer is streamed, cut at `max_result_bytes`;
+- a private endpoint on 127.0.0.1 (`write_url`) passes everything, to a caller who presents the
+  token of the note `<store>/rsk-serve.json` (mode 0600): `rsk caption --store`, `rsk merge`,
+  `rsk sparql --allow-update` on the served store write through it.
+
+The Oxigraph server listens on a random port of a random 127.x.y.z address that is written nowhere;
+it cannot authenticate a caller (oxigraph 0.5 listens on TCP only, no Unix socket), so the address
+is what keeps web pages from it. It runs in its own process group, gets SIGKILL when this process
+dies (PR_SET_PDEATHSIG, Linux), and is stopped with it otherwise. While serving, this process holds
+an exclusive lock on `<store>/rsk-serve.lock`; a client trusts the note only while that lock is
+held, the note's pid owns the listening socket of `write_url`, and the endpoint proves it holds the
+note's token (`served_remote`), before it sends anything else.
 """
 from __future__ import annotations
 
 import contextlib
+import ctypes
 import errno
+import hashlib
+import hmac
 import http.client
 import http.server
+import ipaddress
 import json
 import os
+import random
+import secrets
 import shutil
+import signal
 import socket
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 import urllib.parse
-from dataclasses import dataclass
+import urllib.request
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Iterator
 
-from rsk.errors import StoreError, UsageError
+from rsk.errors import QueryError, StoreError, UsageError
+from rsk.kb.graph.sparql_limits import check_query, check_timeout
 from rsk.kb.graph.store import EmbeddedStore, pending_segments
 
 SERVE_FILE = "rsk-serve.json"
+LOCK_FILE = "rsk-serve.lock"
 QUERY_PATHS = ("/query", "/sparql")
+HELLO_PATH = "/rsk/hello"
+SPARQL_QUERY = "application/sparql-query"
+FORM = "application/x-www-form-urlencoded"
+CHUNK = 64 * 1024
+LOOPBACK_NAMES = ("127.0.0.1", "localhost", "[::1]")
+
+
+@dataclass(frozen=True)
+class Limits:
+    """What one request to the public endpoint may cost."""
+
+    timeout: float = 60.0  # seconds a query may run (the Oxigraph server stops it)
+    max_result_bytes: int = 256 << 20  # an answer is cut (the connection closed) past this
+    max_request_bytes: int = 1 << 20  # a request body (the query) larger than this is refused: 413
+    max_clients: int = 8  # requests answered at once; more get 503
+    read_timeout: float = 30.0  # seconds a client may take to send its request
+
+
+@dataclass
+class Counters:
+    """What the public endpoint refused or cut since it started (for `rsk serve`'s closing line)."""
+
+    answered: int = 0
+    refused: int = 0
+    truncated: int = 0
+    lock: threading.Lock = field(default_factory=threading.Lock, repr=False)
+
+    def add(self, name: str) -> None:
+        with self.lock:
+            setattr(self, name, getattr(self, name) + 1)
 
 
 def oxigraph_binary() -> str:
@@ -46,185 +101,636 @@ def oxigraph_binary() -> str:
     return found
 
 
-def _free_port() -> int:
+def _free_port(host: str = "127.0.0.1") -> int:
     with socket.socket() as sock:
-        sock.bind(("127.0.0.1", 0))
+        sock.bind((host, 0))
         return sock.getsockname()[1]
 
 
-def served_write_url(store: Path) -> str | None:
-    """The private write endpoint of a live `rsk serve` on this store, if there is one."""
-    info_file = Path(store) / SERVE_FILE
+def _private_host() -> str:
+    """A random loopback address on Linux (all of 127/8 is local there), else 127.0.0.1."""
+    if sys.platform != "linux":
+        return "127.0.0.1"
+    rng = random.SystemRandom()
+    for _ in range(8):
+        host = f"127.{rng.randrange(1, 255)}.{rng.randrange(0, 256)}.{rng.randrange(1, 255)}"
+        try:
+            _free_port(host)
+            return host
+        except OSError:
+            continue
+    return "127.0.0.1"
+
+
+def is_loopback(host: str) -> bool:
+    """Whether `host` (a name or an address) is this machine's loopback only."""
+    name = host.strip("[]")
+    if name == "localhost":
+        return True
     try:
-        info = json.loads(info_file.read_text())
-        os.kill(int(info["pid"]), 0)
-    except (OSError, ValueError, KeyError):
+        return ipaddress.ip_address(name).is_loopback
+    except ValueError:
+        pass
+    try:
+        infos = socket.getaddrinfo(name, None)
+    except OSError:
+        return False
+    return bool(infos) and all(ipaddress.ip_address(info[4][0]).is_loopback for info in infos)
+
+
+# --- the note: how a writer finds the server, and how it checks that the note is true --------------
+
+
+@dataclass(frozen=True)
+class Served:
+    """A live `rsk serve` of a store, checked: where to send queries and writes, and how."""
+
+    url: str
+    headers: dict[str, str]
+    pid: int
+
+
+def served_remote(store: Path) -> Served | None:
+    """The private endpoint of the `rsk serve` holding this store, checked; None if none is.
+
+    None when the store is not being served (no note, or the serve lock is free: a stale or
+    copied note is ignored, so the store opens as usual). StoreError when a server holds the store
+    but its note does not check out (pid, socket, token), so a forged note never gets a byte."""
+    store = Path(store)
+    note_file = store / SERVE_FILE
+    if not note_file.exists() or not _lock_held(store / LOCK_FILE):
         return None
-    return info["write_url"]
+    try:
+        stat = note_file.lstat()
+        note = json.loads(note_file.read_text())
+        pid, url, token = int(note["pid"]), str(note["write_url"]), str(note["token"])
+    except (OSError, ValueError, KeyError, TypeError):
+        raise StoreError(f"{note_file}: a server holds {store} but its note cannot be read; stop that "
+                         "`rsk serve`, or remove the note if none runs") from None
+    why = _note_problem(stat, pid, url)
+    if why is None:
+        why = _hello_problem(url, token, store)
+    if why is not None:
+        raise StoreError(f"{note_file}: does not check out ({why}); nothing was sent. Stop the "
+                         f"`rsk serve` of {store}, or remove the note if it is not yours")
+    return Served(url, {"Authorization": f"Bearer {token}"}, pid)
 
 
-class _ReadOnlyProxy(http.server.ThreadingHTTPServer):
+def served_write_url(store: Path) -> str | None:
+    """The private write endpoint of a live, checked `rsk serve` on this store, if there is one."""
+    served = served_remote(store)
+    return served.url if served is not None else None
+
+
+def _lock_held(lock_file: Path) -> bool:
+    import fcntl
+
+    try:
+        fd = os.open(lock_file, os.O_RDONLY | os.O_CLOEXEC)
+    except OSError:
+        return False
+    try:
+        fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
+    except OSError:
+        return True
+    finally:
+        os.close(fd)  # closing drops a lock we took
+    return False
+
+
+def _note_problem(stat: os.stat_result, pid: int, url: str) -> str | None:
+    import stat as stat_mod
+
+    if not stat_mod.S_ISREG(stat.st_mode):
+        return "not a regular file"
+    if hasattr(os, "getuid") and stat.st_uid != os.getuid():
+        return "written by another user"
+    if stat.st_mode & 0o077:
+        return "readable or writable by others (a note rsk writes is mode 0600)"
+    parts = urllib.parse.urlsplit(url)
+    if parts.scheme != "http" or not parts.hostname or not is_loopback(parts.hostname) or not parts.port:
+        return f"write_url {url!r} is not an http URL on this machine's loopback"
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return f"no process {pid}"
+    except PermissionError:
+        return f"process {pid} is not yours"
+    if Path("/proc/net/tcp").exists() and not _listens(pid, parts.hostname, parts.port):
+        return f"process {pid} does not listen on {parts.hostname}:{parts.port}"
+    return None
+
+
+def _listens(pid: int, host: str, port: int) -> bool:
+    """Whether process `pid` holds the socket listening on host:port (Linux /proc)."""
+    inodes = set()
+    try:
+        packed = socket.inet_aton(socket.gethostbyname(host))
+    except OSError:
+        return False
+    want = f"{int.from_bytes(packed, 'little'):08X}:{port:04X}"
+    with contextlib.suppress(OSError), open("/proc/net/tcp") as table:
+        for line in table.readlines()[1:]:
+            cols = line.split()
+            if len(cols) > 9 and cols[1] == want and cols[3] == "0A":  # 0A: LISTEN
+                inodes.add(f"socket:[{cols[9]}]")
+    if not inodes:
+        return False
+    try:
+        return any(os.readlink(f"/proc/{pid}/fd/{fd}") in inodes for fd in os.listdir(f"/proc/{pid}/fd"))
+    except OSError:
+        return False
+
+
+def _proof(token: str, nonce: str) -> str:
+    return hmac.new(token.encode(), nonce.encode(), hashlib.sha256).hexdigest()
+
+
+def _hello_problem(url: str, token: str, store: Path) -> str | None:
+    """Ask the endpoint to prove it holds the token (an HMAC of a fresh nonce), and which store it
+    serves; the token itself is not sent."""
+    nonce = secrets.token_hex(16)
+    try:
+        with urllib.request.urlopen(f"{url.rstrip('/')}{HELLO_PATH}?nonce={nonce}", timeout=5) as resp:
+            answer = json.loads(resp.read(4096))
+    except (OSError, ValueError) as exc:
+        return f"the endpoint did not answer rsk's check ({type(exc).__name__})"
+    if not isinstance(answer, dict) or not hmac.compare_digest(str(answer.get("proof", "")), _proof(token, nonce)):
+        return "the endpoint does not hold the note's token"
+    if str(answer.get("store")) != str(store.resolve()):
+        return f"the endpoint serves {answer.get('store')}, not {store.resolve()}"
+    return None
+
+
+# --- the listeners --------------------------------------------------------------------------------
+
+
+class _Listener(http.server.ThreadingHTTPServer):
     daemon_threads = True
+    request_queue_size = 64
     upstream: tuple[str, int]
+    limits: Limits
+    allow_service: bool
+    allowed_hosts: frozenset[str] | None  # None: any Host (a public bind)
+    counters: Counters
+    token: str
+    store_path: str
+
+    def __init__(self, address, handler):
+        host = address[0]
+        self.address_family = socket.AF_INET6 if ":" in host.strip("[]") else socket.AF_INET
+        super().__init__((host.strip("[]"), address[1]), handler)
+        self.slots = threading.BoundedSemaphore(8)
 
 
-class _ProxyHandler(http.server.BaseHTTPRequestHandler):
-    server: _ReadOnlyProxy
+class _Handler(http.server.BaseHTTPRequestHandler):
+    """What both listeners share: refusals, forwarding with a streamed, capped answer."""
+
+    server: _Listener
     protocol_version = "HTTP/1.1"
+    timeout = 30.0  # a client that does not send its request in time is dropped (slowloris)
 
     def log_message(self, format, *args):  # noqa: A002 - the base class's name
         pass
 
-    def _refuse(self, status: int, text: str) -> None:
+    def setup(self):
+        self.timeout = self.server.limits.read_timeout
+        super().setup()
+
+    def _refuse(self, status: int, text: str, close: bool = False) -> None:
         body = (text + "\n").encode()
         self.send_response(status)
         self.send_header("Content-Type", "text/plain; charset=utf-8")
         self.send_header("Content-Length", str(len(body)))
+        if status == 503:
+            self.send_header("Retry-After", "1")
+        if close:
+            self.send_header("Connection", "close")
+            self.close_connection = True
         self.end_headers()
         self.wfile.write(body)
+        self.server.counters.add("refused")
 
-    def _forward(self, body: bytes | None) -> None:
-        path = urllib.parse.urlsplit(self.path).path
-        if path not in QUERY_PATHS:
-            self._refuse(403, "read-only endpoint: only SPARQL queries at /query are served")
+    def _body(self) -> bytes | None:
+        """The request body within the size limit; None after refusing (the answer is sent)."""
+        if self.headers.get("Transfer-Encoding", "").lower() == "chunked":
+            self._refuse(411, "send the request with a Content-Length", close=True)
+            return None
+        try:
+            length = int(self.headers.get("Content-Length") or 0)
+        except ValueError:
+            self._refuse(400, "Content-Length is not a number", close=True)
+            return None
+        if length < 0 or length > self.server.limits.max_request_bytes:
+            self._refuse(413, f"request over {self.server.limits.max_request_bytes} bytes", close=True)
+            return None
+        return self.rfile.read(length) if length else b""
+
+    def _forward(self, method: str, path: str, body: bytes | None, headers: dict[str, str], cap: int | None) -> None:
+        limits = self.server.limits
+        upstream = http.client.HTTPConnection(*self.server.upstream, timeout=limits.timeout + 10)
+        try:
+            upstream.request(method, path, body, headers)
+            response = upstream.getresponse()
+        except OSError as exc:
+            upstream.close()
+            self._refuse(502, f"the store's server did not answer: {exc}", close=True)
             return
-        content_type = self.headers.get("Content-Type", "")
-        if body is not None and content_type.startswith("application/sparql-update"):
-            self._refuse(403, "read-only endpoint: SPARQL updates are refused")
+        try:
+            self.send_response(response.status)
+            for key, value in response.getheaders():
+                if key.lower() not in ("transfer-encoding", "connection", "content-length", "server"):
+                    self.send_header(key, value)
+            self.send_header("Transfer-Encoding", "chunked")
+            self.end_headers()
+            sent, deadline = 0, time.monotonic() + limits.timeout + 10
+            while True:
+                try:
+                    chunk = response.read1(CHUNK) if hasattr(response, "read1") else response.read(CHUNK)
+                except (OSError, http.client.HTTPException):
+                    self.close_connection = True  # the server stopped mid-answer (its time-out)
+                    break
+                if not chunk:
+                    self.wfile.write(b"0\r\n\r\n")
+                    self.server.counters.add("answered")
+                    break
+                if (cap is not None and sent + len(chunk) > cap) or time.monotonic() > deadline:
+                    # Cut: no final chunk, so a client sees an incomplete answer, never a short one.
+                    self.close_connection = True
+                    self.server.counters.add("truncated")
+                    break
+                self.wfile.write(b"%X\r\n%s\r\n" % (len(chunk), chunk))
+                sent += len(chunk)
+        except OSError:  # the client went away
+            self.close_connection = True
+        finally:
+            upstream.close()  # the server sees the connection drop and stops the query
+
+
+class _PublicHandler(_Handler):
+    """Queries only, each checked; Host and Origin held to this endpoint; answers capped."""
+
+    def _held(self) -> bool:
+        """Refuse what a browser on another site, or a DNS-rebinding page, would send."""
+        host = (self.headers.get("Host") or "").strip().lower()
+        allowed = self.server.allowed_hosts
+        if allowed is not None and host not in allowed:
+            self._refuse(403, f"Host {host or '(none)'!r} is not this endpoint; use http://{sorted(allowed)[0]}/query",
+                         close=True)
+            return False
+        origin = self.headers.get("Origin")
+        if origin is not None and origin.rstrip("/").lower() != f"http://{host}":
+            self._refuse(403, f"cross-origin request from {origin!r} refused", close=True)
+            return False
+        if self.headers.get("Sec-Fetch-Site", "none").lower() not in ("none", "same-origin"):
+            self._refuse(403, "cross-site request refused", close=True)
+            return False
+        return True
+
+    def _serve(self, method: str) -> None:
+        if not self._held():
             return
-        if body is not None and content_type.startswith("application/x-www-form-urlencoded"):
-            if "update" in urllib.parse.parse_qs(body.decode("utf-8", "replace")):
+        if not self.server.slots.acquire(blocking=False):
+            self._refuse(503, "busy: too many queries at once; try again")
+            return
+        try:
+            self._query(method)
+        finally:
+            self.server.slots.release()
+
+    def _query(self, method: str) -> None:
+        parts = urllib.parse.urlsplit(self.path)
+        if parts.path not in QUERY_PATHS:
+            self._refuse(403 if parts.path in ("/update", "/store") else 404,
+                         "read-only endpoint: only SPARQL queries at /query are served")
+            return
+        params = urllib.parse.parse_qs(parts.query, keep_blank_values=True)
+        if method == "POST":
+            body = self._body()
+            if body is None:
+                return
+            content_type = self.headers.get("Content-Type", "").split(";")[0].strip().lower()
+            if content_type == SPARQL_QUERY:
+                try:
+                    params["query"] = [body.decode("utf-8")]
+                except UnicodeDecodeError:
+                    self._refuse(400, "the query is not UTF-8 text")
+                    return
+            elif content_type == FORM:
+                try:
+                    form = urllib.parse.parse_qs(body.decode("ascii"), keep_blank_values=True, strict_parsing=False)
+                except UnicodeDecodeError:
+                    self._refuse(400, "the form is not URL-encoded text")
+                    return
+                for key, values in form.items():
+                    params.setdefault(key, []).extend(values)
+            elif content_type == "application/sparql-update":
                 self._refuse(403, "read-only endpoint: SPARQL updates are refused")
                 return
-        upstream = http.client.HTTPConnection(*self.server.upstream, timeout=300)
-        headers = {k: v for k, v in self.headers.items() if k.lower() not in ("host", "connection")}
-        try:
-            upstream.request(self.command, self.path.replace("/sparql", "/query", 1), body, headers)
-            response = upstream.getresponse()
-            payload = response.read()
-        except OSError as exc:
-            self._refuse(502, f"the store's server did not answer: {exc}")
+            else:
+                self._refuse(415, f"POST a query as {SPARQL_QUERY} or {FORM}, not {content_type or '(none)'}")
+                return
+        if "update" in params:
+            self._refuse(403, "read-only endpoint: SPARQL updates are refused")
             return
-        finally:
-            upstream.close()
-        self.send_response(response.status)
-        for key, value in response.getheaders():
-            if key.lower() not in ("transfer-encoding", "connection", "content-length"):
-                self.send_header(key, value)
-        self.send_header("Content-Length", str(len(payload)))
-        self.end_headers()
-        self.wfile.write(payload)
+        queries = params.get("query", [])
+        if len(queries) != 1:
+            self._refuse(400, "give exactly one query (the `query` parameter)")
+            return
+        text = queries[0]
+        from rsk.kb.graph.sources import is_update
+
+        try:
+            check_query(text, allow_service=self.server.allow_service, flag="rsk serve --allow-service")
+        except QueryError as exc:
+            self._refuse(400, str(exc))
+            return
+        if is_update(text):
+            self._refuse(403, "read-only endpoint: SPARQL updates are refused")
+            return
+        form = [("query", text)] + [(k, v) for k in ("default-graph-uri", "named-graph-uri") for v in params.get(k, [])]
+        headers = {"Content-Type": FORM, "Accept": (self.headers.get("Accept") or "*/*")[:512]}
+        self._forward("POST", "/query", urllib.parse.urlencode(form).encode(), headers,
+                      self.server.limits.max_result_bytes)
 
     def do_GET(self):  # noqa: N802 - http.server's naming
-        self._forward(None)
+        self._serve("GET")
 
     def do_POST(self):  # noqa: N802
-        length = int(self.headers.get("Content-Length") or 0)
-        self._forward(self.rfile.read(length))
+        self._serve("POST")
+
+    def _read_only(self):
+        self._refuse(405, "read-only endpoint: GET or POST SPARQL queries at /query", close=True)
+
+    do_PUT = do_DELETE = do_PATCH = do_HEAD = do_OPTIONS = _read_only
+
+
+class _PrivateHandler(_Handler):
+    """Everything, for the holder of the token (rsk's own writers on this machine)."""
+
+    def _authorised(self) -> bool:
+        given = self.headers.get("Authorization", "")
+        if not hmac.compare_digest(given.encode(), f"Bearer {self.server.token}".encode()):
+            self._refuse(401, "this endpoint needs the token of the store's rsk-serve.json", close=True)
+            return False
+        host = (self.headers.get("Host") or "").split(":")[0]
+        if not is_loopback(host) or self.headers.get("Origin") is not None:
+            self._refuse(403, "local writers only", close=True)
+            return False
+        return True
+
+    def _pass(self, method: str) -> None:
+        parts = urllib.parse.urlsplit(self.path)
+        if method == "GET" and parts.path == HELLO_PATH:
+            nonce = urllib.parse.parse_qs(parts.query).get("nonce", [""])[0][:128]
+            body = json.dumps({"proof": _proof(self.server.token, nonce), "pid": os.getpid(),
+                               "store": self.server.store_path}).encode()
+            self.send_response(200)
+            self.send_header("Content-Type", "application/json")
+            self.send_header("Content-Length", str(len(body)))
+            self.end_headers()
+            self.wfile.write(body)
+            return
+        if not self._authorised():
+            return
+        body = self._body() if method in ("POST", "PUT") else None
+        if body is None and method in ("POST", "PUT"):
+            return
+        headers = {k: v for k, v in self.headers.items()
+                   if k.lower() in ("content-type", "accept")}
+        self._forward(method, self.path, body, headers, None)
+
+    def do_GET(self):  # noqa: N802
+        self._pass("GET")
+
+    def do_POST(self):  # noqa: N802
+        self._pass("POST")
 
     def do_PUT(self):  # noqa: N802
-        self._refuse(403, "read-only endpoint")
+        self._pass("PUT")
 
-    do_DELETE = do_PUT
-    do_PATCH = do_PUT
+    def do_DELETE(self):  # noqa: N802
+        self._pass("DELETE")
+
+
+# --- the server -----------------------------------------------------------------------------------
 
 
 @dataclass
 class Server:
-    """A running endpoint: `query_url` for readers, `write_url` (loopback only) for rsk caption."""
+    """A running endpoint: `query_url` for readers, `write_url` (loopback, token) for rsk's writers."""
 
     store: Path
     query_url: str
     write_url: str
     process: subprocess.Popen
-    proxy: _ReadOnlyProxy
+    proxy: _Listener
+    private: _Listener
+    token: str
+    lock_fd: int
+    log: object
+    counters: Counters
+
+    @property
+    def headers(self) -> dict[str, str]:
+        """What a writer sends with each request to `write_url`."""
+        return {"Authorization": f"Bearer {self.token}"}
 
     def wait(self, seconds: float | None = None) -> int | None:
-        """Block until the server exits, or `seconds` pass; its exit code, or None if still up."""
+        """Block until the Oxigraph server exits, or `seconds` pass; its exit code, or None if up."""
         try:
             return self.process.wait(seconds)
         except subprocess.TimeoutExpired:
             return None
 
+    def stopped_because(self) -> str:
+        """Why the Oxigraph server stopped by itself: its exit code or signal and last line."""
+        code = self.process.returncode
+        how = f"signal {-code}" if code is not None and code < 0 else f"exit code {code}"
+        return f"{how}: {_last_line(self.log)}" if _last_line(self.log) else how
+
     def stop(self) -> None:
-        self.proxy.shutdown()
-        self.proxy.server_close()
-        if self.process.poll() is None:
-            self.process.terminate()
-            try:
-                self.process.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                self.process.kill()
-                self.process.wait()
+        for listener in (self.proxy, self.private):
+            listener.shutdown()
+            listener.server_close()
+        _stop_process(self.process)
         with contextlib.suppress(FileNotFoundError):
             (self.store / SERVE_FILE).unlink()
+        with contextlib.suppress(OSError):
+            os.close(self.lock_fd)  # releases the serve lock
+        with contextlib.suppress(Exception):
+            self.log.close()
 
 
-def _wait_ready(process: subprocess.Popen, port: int, timeout: float) -> None:
+def _stop_process(process: subprocess.Popen) -> None:
+    if process.poll() is None:
+        with contextlib.suppress(OSError):
+            os.killpg(process.pid, signal.SIGTERM)
+        try:
+            process.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            with contextlib.suppress(OSError):
+                os.killpg(process.pid, signal.SIGKILL)
+            process.wait()
+
+
+def _last_line(log) -> str:
+    try:
+        log.seek(0)
+        lines = [line for line in log.read().decode(errors="replace").splitlines() if line.strip()]
+    except (OSError, ValueError):
+        return ""
+    return lines[-1][:300] if lines else ""
+
+
+def _die_with_parent(parent: int):
+    """preexec_fn of the Oxigraph server: SIGKILL when rsk serve dies, however it dies."""
+    def run() -> None:
+        if sys.platform == "linux":
+            with contextlib.suppress(Exception):
+                libc = ctypes.CDLL(None, use_errno=True)
+                libc.prctl(1, signal.SIGKILL, 0, 0, 0)  # PR_SET_PDEATHSIG
+        if os.getppid() != parent:  # the parent died before prctl took effect
+            os._exit(1)
+    return run
+
+
+def _wait_ready(process: subprocess.Popen, host: str, port: int, timeout: float, log) -> None:
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
         if process.poll() is not None:
-            err = (process.stderr.read() if process.stderr else b"").decode(errors="replace").strip()
-            last = err.splitlines()[-1] if err else f"exit code {process.returncode}"
+            last = _last_line(log) or f"exit code {process.returncode}"
             raise StoreError(f"the Oxigraph server stopped at start: {last}")
-        with contextlib.suppress(OSError), socket.create_connection(("127.0.0.1", port), 0.2):
+        with contextlib.suppress(OSError), socket.create_connection((host, port), 0.2):
             return
         time.sleep(0.05)
-    process.kill()
+    _stop_process(process)
     raise StoreError(f"the Oxigraph server did not start within {timeout:.0f} s")
 
 
-def start(store: Path, bind: str = "127.0.0.1", port: int = 7878, timeout: float = 30.0) -> Server:
-    """Serve `store` read-only at http://bind:port/query; raises if the port or store is taken."""
-    store = Path(store)
+def check_store_folder(store: Path, init: bool) -> None:
+    """`rsk serve` serves a store; it makes one only with --init, and only in a new or empty folder."""
     if store.exists() and not store.is_dir():
         raise UsageError(f"{store}: not a store directory (a store is a folder made by rsk caption --store)")
-    if served_write_url(store):
-        raise StoreError(f"{store}: already served by another `rsk serve` (see {store / SERVE_FILE})")
+    if store.is_dir() and (store / "CURRENT").exists():
+        return
+    if store.is_dir() and any(store.iterdir()):
+        raise UsageError(f"{store}: a folder of other files, not a store (no RocksDB CURRENT file); "
+                         "serve a store made by `rsk caption --store` or `rsk merge`")
+    if not init:
+        raise UsageError(f"{store}: no store there; make one with `rsk merge {store} FILE`, or pass --init "
+                         "to serve a new, empty store")
+
+
+def start(
+    store: Path,
+    bind: str = "127.0.0.1",
+    port: int = 7878,
+    timeout: float = 30.0,
+    *,
+    init: bool = False,
+    public: bool = False,
+    allow_service: bool = False,
+    limits: Limits | None = None,
+) -> Server:
+    """Serve `store` read-only at http://bind:port/query; raises if the port or store is taken.
+
+    A bind address other than loopback needs `public=True` (anyone who reaches the machine can
+    then query the store, never write to it)."""
+    store = Path(store)
+    limits = limits or Limits()
+    check_timeout(limits.timeout, "--query-timeout")
+    if not 0 <= port <= 65535:
+        raise UsageError(f"--port {port}: must be 0-65535")
+    loopback = is_loopback(bind)
+    if not loopback and not public:
+        raise UsageError(f"--bind {bind}: not a loopback address, so anyone who reaches this machine could "
+                         "query the store; add --public if that is what you want")
+    check_store_folder(store, init)
+    store.mkdir(parents=True, exist_ok=True)
+    lock_fd = _take_lock(store)
     try:
-        proxy = _ReadOnlyProxy((bind, port), _ProxyHandler)
+        return _start_locked(store, bind, port, timeout, loopback, allow_service, limits, lock_fd)
+    except BaseException:
+        os.close(lock_fd)
+        raise
+
+
+def _take_lock(store: Path) -> int:
+    import fcntl
+
+    fd = os.open(store / LOCK_FILE, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o600)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        os.close(fd)
+        raise StoreError(f"{store}: already served by another `rsk serve` (it holds {store / LOCK_FILE})") from None
+    return fd
+
+
+def _start_locked(store, bind, port, timeout, loopback, allow_service, limits, lock_fd) -> Server:
+    try:
+        proxy = _Listener((bind, port), _PublicHandler)
     except OSError as exc:
         if exc.errno == errno.EADDRINUSE:
             raise StoreError(f"{bind}:{port} is already in use: pick another with --port") from exc
         raise StoreError(f"cannot listen on {bind}:{port}: {exc.strerror}") from exc
-    store.mkdir(parents=True, exist_ok=True)
-    if pending_segments(store):  # a killed writer's clip log: load it before the server owns the store
-        try:
-            EmbeddedStore(store).close()
-        except StoreError:
-            proxy.server_close()
-            raise
-    private = _free_port()
-    process = subprocess.Popen(
-        [oxigraph_binary(), "serve", "--location", str(store), "--bind", f"127.0.0.1:{private}"],
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.PIPE,
-    )
+    cleanup: list = [proxy.server_close]
     try:
-        _wait_ready(process, private, timeout)
-    except StoreError:
-        proxy.server_close()
+        private = _Listener(("127.0.0.1", 0), _PrivateHandler)
+        cleanup.append(private.server_close)
+        if pending_segments(store):  # a killed writer's clip log: load it before the server owns the store
+            EmbeddedStore(store).close()
+        host = _private_host()
+        inner_port = _free_port(host)
+        log = tempfile.TemporaryFile()
+        cleanup.append(log.close)
+        process = subprocess.Popen(
+            [oxigraph_binary(), "serve", "--location", str(store), "--bind", f"{host}:{inner_port}",
+             "--timeout-s", str(max(1, int(limits.timeout + 0.999)))],
+            stdin=subprocess.DEVNULL, stdout=log, stderr=log,
+            start_new_session=True, preexec_fn=_die_with_parent(os.getpid()),
+        )
+        _wait_ready(process, host, inner_port, timeout, log)
+    except BaseException:
+        for close in reversed(cleanup):
+            close()
         raise
-    proxy.upstream = ("127.0.0.1", private)
-    threading.Thread(target=proxy.serve_forever, daemon=True).start()
-    host, real_port = proxy.server_address[:2]
-    server = Server(
-        store=store,
-        query_url=f"http://{host}:{real_port}/query",
-        write_url=f"http://127.0.0.1:{private}",
-        process=process,
-        proxy=proxy,
-    )
-    info = {"pid": process.pid, "write_url": server.write_url, "query_url": server.query_url}
+    token = secrets.token_urlsafe(32)
+    real_host, real_port = proxy.server_address[:2]
+    shown = f"[{real_host}]" if ":" in real_host else real_host
+    counters = Counters()
+    for listener in (proxy, private):
+        listener.upstream = (host, inner_port)
+        listener.limits = limits
+        listener.allow_service = allow_service
+        listener.counters = counters
+        listener.token = token
+        listener.store_path = str(store.resolve())
+        listener.slots = threading.BoundedSemaphore(limits.max_clients)
+    names = (LOOPBACK_NAMES + (shown,)) if loopback else None
+    proxy.allowed_hosts = None if names is None else frozenset(
+        [f"{n}:{real_port}" for n in names] + ([*names] if real_port == 80 else []))
+    private.allowed_hosts = None
+    for listener in (proxy, private):
+        threading.Thread(target=listener.serve_forever, name="rsk-serve", daemon=True).start()
+    server = Server(store=store, query_url=f"http://{shown}:{real_port}/query",
+                    write_url=f"http://127.0.0.1:{private.server_address[1]}", process=process,
+                    proxy=proxy, private=private, token=token, lock_fd=lock_fd, log=log, counters=counters)
+    note = {"pid": os.getpid(), "write_url": server.write_url, "query_url": server.query_url, "token": token}
     tmp = store / f".{SERVE_FILE}.tmp"
-    tmp.write_text(json.dumps(info))
+    with contextlib.suppress(FileNotFoundError):
+        tmp.unlink()
+    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
+    with os.fdopen(fd, "w") as f:
+        f.write(json.dumps(note))
     tmp.replace(store / SERVE_FILE)
     return server
 
 
 @contextlib.contextmanager
-def serve_store(store: Path, bind: str = "127.0.0.1", port: int = 7878) -> Iterator[Server]:
-    server = start(store, bind, port)
+def serve_store(store: Path, bind: str = "127.0.0.1", port: int = 7878, **options) -> Iterator[Server]:
+    server = start(store, bind, port, **options)
     try:
         yield server
     finally:

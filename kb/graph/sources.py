@@ -99,7 +99,7 @@ def load_source(spec: str | Path | Store) -> Store:
     path = Path(spec)
     served = served_endpoint(path)
     if served is not None:
-        return RemoteStore(served, read_only=True)
+        return RemoteStore(served.url, read_only=True, headers=served.headers)
     if path.is_dir():
         if not (path / "CURRENT").exists():
             raise GraphLoadError(

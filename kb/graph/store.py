@@ -704,8 +704,10 @@ class RemoteStore(Store):
         backoff: float = 0.2,
         read_only: bool = False,
         default_graph: str | None = None,
+        headers: dict[str, str] | None = None,
     ):
         ends = endpoints_for(url)
+        self.headers = dict(headers or {})  # e.g. the token of a served store's private endpoint
         self.query_url = ends.query
         self.update_url = update_url or ends.update
         self.location = url
@@ -720,7 +722,7 @@ class RemoteStore(Store):
         for attempt in range(self.retries + 1):
             req = urllib.request.Request(
                 url, data=data, method="POST",
-                headers={"Content-Type": content_type, "Accept": accept, "User-Agent": "rsk"},
+                headers={"Content-Type": content_type, "Accept": accept, "User-Agent": "rsk", **self.headers},
             )
             try:
                 with urllib.request.urlopen(req, timeout=timeout) as resp:
@@ -778,17 +780,23 @@ class RemoteStore(Store):
                 raise QueryError(f"query ran past --timeout {timeout:g} s at {self.location}") from None
             raise GraphLoadError(str(exc)) from None
         text = raw.lstrip()
-        if text.startswith(b"{"):
-            result = _materialise(ox.parse_query_results(raw, ox.QueryResultsFormat.JSON))
-            if result.variables == ["__ASK_RETVAL"]:  # Virtuoso answers ASK as a one-cell table
-                return QueryResult("ask", boolean=bool(result.rows and term_value(result.rows[0][0])))
-            return result
         try:
-            return QueryResult("graph", triples=[q.triple for q in ox.parse(raw, ox.RdfFormat.N_TRIPLES)])
-        except SyntaxError:
-            return QueryResult(
-                "graph", triples=[q.triple for q in ox.parse(raw, ox.RdfFormat.TURTLE)]
-            )
+            if text.startswith(b"{"):
+                result = _materialise(ox.parse_query_results(raw, ox.QueryResultsFormat.JSON))
+                if result.variables == ["__ASK_RETVAL"]:  # Virtuoso answers ASK as a one-cell table
+                    return QueryResult("ask", boolean=bool(result.rows and term_value(result.rows[0][0])))
+                return result
+            try:
+                return QueryResult("graph", triples=[q.triple for q in ox.parse(raw, ox.RdfFormat.N_TRIPLES)])
+            except SyntaxError:
+                return QueryResult(
+                    "graph", triples=[q.triple for q in ox.parse(raw, ox.RdfFormat.TURTLE)]
+                )
+        except (SyntaxError, ValueError, OSError) as exc:  # a web page, an error page, a truncated answer
+            head = text[:60].decode("utf-8", "replace").splitlines()[0] if text else "(empty)"
+            raise GraphLoadError(f"{self.query_url}: did not answer with SPARQL results ({head!r}...: "
+                                 f"{str(exc).splitlines()[0][:120] if str(exc) else type(exc).__name__}); "
+                                 "is it a SPARQL endpoint?") from None
 
 
 def is_url(spec: str | Path | None) -> bool:
@@ -805,18 +813,17 @@ def open_store(spec: str | Path | Store | None = None, read_only: bool = False) 
         return RemoteStore(str(spec), read_only=read_only)
     served = served_endpoint(Path(spec))
     if served is not None:
-        return RemoteStore(served, read_only=read_only)
+        return RemoteStore(served.url, read_only=read_only, headers=served.headers)
     return EmbeddedStore(Path(spec), read_only=read_only)
 
 
-def served_endpoint(path: Path) -> str | None:
-    """The loopback endpoint of a live `rsk serve` on this store directory, if one is running.
+def served_endpoint(path: Path):
+    """The checked private endpoint (`Served`: url, headers) of a live `rsk serve` on this store
+    directory, if one is running. The server then holds the store's only writer lock, so writers
+    and readers go through it."""
+    from rsk.kb.graph.serve import served_remote
 
-    The server then holds the store's only writer lock, so writers and readers go through it.
-    """
-    from rsk.kb.graph.serve import served_write_url
-
-    return served_write_url(path) if path.is_dir() else None
+    return served_remote(path) if path.is_dir() else None
 
 
 def load_source(spec: str | Path | Store) -> Store:
