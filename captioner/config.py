@@ -89,6 +89,30 @@ def check_extra(extra: Any, where: str) -> None:
         raise UsageError(f"{where}: unknown train extra option {unknown[0]!r}{hint}; known: {', '.join(EXTRA_OPTIONS)}")
 
 
+# Command-line overrides of `rsk train` -> (smallest allowed, what it is); checked before any work.
+OVERRIDE_LIMITS: dict[str, tuple[float, str]] = {
+    "epochs": (1, "epochs"),
+    "batch_size": (1, "clips per batch"),
+    "hidden": (1, "hidden units"),
+    "threads": (1, "threads"),
+}
+
+
+def check_overrides(overrides: dict[str, Any]) -> None:
+    """A UsageError for an override that cannot train: --epochs -1, --lr nan, --batch-size 0, --hidden 0."""
+    import math
+
+    for name, value in overrides.items():
+        flag = "--" + name.replace("_", "-")
+        if name == "lr":
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and 0 < value <= 10):
+                raise UsageError(f"{flag} {value}: must be a learning rate above 0 and at most 10, e.g. 1e-4")
+        elif name in OVERRIDE_LIMITS:
+            low, what = OVERRIDE_LIMITS[name]
+            if not isinstance(value, int) or value < low:
+                raise UsageError(f"{flag} {value}: must be at least {low:g} ({what})")
+
+
 def variant_config(name: str, base: ModelConfig | None = None) -> ModelConfig:
     """The model config of a named variant (see VARIANTS), other fields taken from `base`."""
     if name not in VARIANTS:

@@ -10,6 +10,7 @@ the other formats are written once, atomically, at the end (or on Ctrl-C).
 from __future__ import annotations
 
 import json
+import os
 import sys
 import time
 from dataclasses import dataclass, field
@@ -19,8 +20,10 @@ from typing import IO, Any, Optional
 
 import typer
 
-from rsk.cli.common import EXIT_CODES_HELP, command, write_output
+from rsk.cli.common import EXIT_CODES_HELP, check_writable, command, write_output
 from rsk.errors import UsageError
+
+MAX_WINDOW = 3600
 
 
 class CaptionEmit(str, Enum):
@@ -214,8 +217,12 @@ def run_caption(
     if store is not None and emit not in (None, CaptionEmit.jsonl):
         raise UsageError("with --store only --emit jsonl goes to stdout; the store holds the RDF "
                          "(export it with `rsk merge STORE FILE`)")
-    if window is not None and window < 1:
-        raise UsageError(f"--window {window}: must be at least 1 frame")
+    if window is not None and not 1 <= window <= MAX_WINDOW:
+        raise UsageError(f"--window {window}: must be 1-{MAX_WINDOW} frames (a clip of 2 minutes at 30 fps at most)")
+    check_writable(out, "--out")  # before anything is captioned
+    check_writable(attention_video, "--attention-video")
+    if out is not None and emit in STREAMED:
+        _note_stale_partials(out)
 
     src = open_source(source, realtime=realtime, topic=topic)  # first: a bad source fails before torch loads
 
@@ -255,7 +262,8 @@ def run_caption(
             inner.close()
         raise
     sink: IO[str] | None = None
-    partial = out.with_name(f".{out.name}.partial") if out is not None and streaming else None
+    # Streamed under a name of this run's own: a killed run's clips are never overwritten by the next.
+    partial = out.with_name(f".{out.name}.{os.getpid()}.partial") if out is not None and streaming else None
     if streaming:  # a file is streamed under a hidden name and renamed at the end: never half-replaced
         sink = stdout if partial is None else open(partial, "w", encoding="utf-8")
     if emit is CaptionEmit.nquads:
@@ -308,7 +316,20 @@ def run_caption(
                 else:
                     partial.unlink()
             inner.close()
+        if out is not None and not out.exists():
+            run.out = None  # nothing was written: never say it was
     return run
+
+
+def _note_stale_partials(out: Path) -> None:
+    """Say where a killed run's streamed clips are (they are kept, never overwritten)."""
+    import warnings
+
+    from rsk.errors import RskNote
+
+    for stale in sorted(out.parent.glob(f".{out.name}.*partial")):
+        warnings.warn(RskNote(f"{stale} holds the clips of an interrupted run (kept; rename it to a .nq/.jsonl "
+                              "name to use it, or delete it)"))
 
 
 @command
@@ -331,7 +352,8 @@ def caption(
 ) -> None:
     """Caption a video stream into the time-stamped dynamic knowledge graph, clip by clip.
 
-    Ctrl-C stops cleanly: every clip captioned so far is in the output (exit 130).
+    Ctrl-C or SIGTERM stops cleanly: every clip captioned so far is in the output (exit 130, or
+    143 after SIGTERM).
     """
     run = run_caption(source, checkpoint, emit, out, store, attention_video, validate, realtime, base, window,
                       tail, topic, backbone_weights, progress=progress and sys.stderr.isatty())

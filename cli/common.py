@@ -5,7 +5,9 @@
 """
 from __future__ import annotations
 
+import contextlib
 import functools
+import os
 import sys
 import traceback
 from enum import Enum
@@ -14,7 +16,7 @@ from typing import Callable, TypeVar
 
 import typer
 
-from rsk.errors import RskError
+from rsk.errors import RskError, UsageError
 
 F = TypeVar("F", bound=Callable)
 
@@ -77,7 +79,38 @@ def write_output(data: str | bytes, out: Path | None) -> None:
         else:
             typer.echo(data, nl=not data.endswith("\n"))
         return
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(f".{out.name}.tmp")
-    tmp.write_bytes(data if isinstance(data, bytes) else data.encode())
-    tmp.replace(out)
+    tmp = out.with_name(f".{out.name}.{os.getpid()}.tmp")
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        tmp.write_bytes(data if isinstance(data, bytes) else data.encode())
+        tmp.replace(out)
+    except OSError as exc:
+        with contextlib.suppress(OSError):
+            tmp.unlink()
+        raise UsageError(f"{out}: cannot write the output ({exc.strerror or exc}); pick another path") from None
+
+
+def check_writable(path: Path | None, flag: str = "-o") -> None:
+    """Fail before any work when `path` cannot be written: a folder, a file under a file, a
+    read-only place. Creates nothing (a probe file in the nearest existing folder is removed)."""
+    if path is None:
+        return
+    if path.is_dir():
+        raise UsageError(f"{flag} {path}: is a folder; give a file name")
+    folder = path.parent
+    while not folder.exists():
+        if folder == folder.parent:
+            break
+        folder = folder.parent
+    if not folder.is_dir():
+        raise UsageError(f"{flag} {path}: {folder} is a file, not a folder; pick another path")
+    probe = folder / f".rsk-probe-{os.getpid()}"
+    try:
+        probe.touch(exist_ok=False)
+        probe.unlink()
+        if path.exists() and not os.access(path, os.W_OK):
+            raise PermissionError(13, "Permission denied")
+    except FileExistsError:
+        pass
+    except OSError as exc:
+        raise UsageError(f"{flag} {path}: cannot write there ({exc.strerror or exc}); pick another path") from None

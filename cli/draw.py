@@ -11,7 +11,7 @@ from typing import Optional, Tuple
 
 import typer
 
-from rsk.cli.common import EXIT_CODES_HELP, command, write_output
+from rsk.cli.common import EXIT_CODES_HELP, check_writable, command, write_output
 
 
 class Layout(str, Enum):
@@ -35,6 +35,8 @@ def draw(
     file's suffix: .svg, .png or .dot.
     """
     from rsk.kb.views.draw import draw as draw_graph
+
+    check_writable(output)
 
     fmt = output.suffix.lower().lstrip(".") if output is not None else "dot"
     data = draw_graph(source, at=at, between=between, layout=layout.value, fmt=fmt, ontology=ontology)

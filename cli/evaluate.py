@@ -11,7 +11,7 @@ from typing import List, Optional
 
 import typer
 
-from rsk.cli.common import EXIT_CODES_HELP, command, write_output
+from rsk.cli.common import EXIT_CODES_HELP, check_writable, command, write_output
 
 
 @command
@@ -32,6 +32,8 @@ def evaluate(
     """
     from rsk.captioner.evaluate import evaluate_dataset, markdown_table, results_page, predictions_jsonl
 
+    check_writable(markdown, "--markdown")
+    check_writable(predictions, "--predictions")
     reports = evaluate_dataset(data, checkpoints=list(checkpoint or []), variants_dir=all_variants,
                                splits=list(split or []), beam_size=beam, meteor=meteor, features_dir=features,
                                progress=not quiet)

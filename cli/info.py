@@ -20,16 +20,32 @@ class InfoFormat(str, Enum):
 def info(
     source: str = typer.Argument(..., help="Saved graph, store directory or http(s) endpoint."),
     fmt: InfoFormat = typer.Option(InfoFormat.text, "--format", help="text or json."),
+    repair: bool = typer.Option(False, "--repair", help="Move a store's set-aside clip-log records out of it, "
+                                "into STORE.set-aside.trig beside it (nothing is deleted)."),
 ) -> None:
-    """Summarise a dynamic graph: runs, clips, time span, events, entities, quads."""
+    """Summarise a dynamic graph: runs, clips, time span, events, entities, quads.
+
+    A store that could not load some records of a killed writer's clip log says so on every open;
+    --repair moves those records out (to read and fix by hand), and the notes stop.
+    """
+    from pathlib import Path
+
     from rsk.kb.graph.sources import describe, load_source
 
+    if repair:
+        from rsk.errors import UsageError
+        from rsk.kb.graph.clip_log_recovery import repair as repair_store
+
+        if not Path(source).is_dir():
+            raise UsageError(f"--repair: {source} is not a store folder")
+        done = repair_store(Path(source))
+        typer.echo(f"{source}: moved {done.records} set-aside record(s) to {done.moved_to}" if done.moved_to
+                   else f"{source}: nothing set aside", err=True)
     store = load_source(source)
     recovery = getattr(store, "recovery", None)
-    if recovery is not None and (recovery.bodies or recovery.rejected):
+    if recovery is not None and recovery.bodies:
         typer.echo(f"rsk: note: {source}: loaded {recovery.bodies} clip(s) an interrupted writer left in "
-                   f"its clip log" + (f"; kept aside, not loaded: {'; '.join(recovery.rejected)}"
-                                      if recovery.rejected else ""), err=True)
+                   "its clip log", err=True)
     try:
         summary = describe(store, source)
     finally:

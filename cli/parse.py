@@ -5,13 +5,14 @@
 from __future__ import annotations
 
 import json
+import re
 from enum import Enum
 from pathlib import Path
 from typing import Optional
 
 import typer
 
-from rsk.cli.common import EXIT_CODES_HELP, command, write_output
+from rsk.cli.common import EXIT_CODES_HELP, check_writable, command, write_output
 
 
 class ParseEmit(str, Enum):
@@ -39,6 +40,10 @@ def parse(
     from rsk.kb.ontology.command import Linker, command_json, command_text, parse as parse_sentence, sentence_graph
     from rsk.kb.ontology.knowledge import load_graph
 
+    check_writable(output)
+    if not re.fullmatch(r"[A-Za-z][A-Za-z0-9+.-]*:[^\s<>\"{}|^`\\]*", base):
+        raise UsageError(f"--base {base!r}: not an IRI (give a scheme, e.g. urn:rsk:parse/, and no spaces, "
+                         "<, >, quotes or braces)")
     if with_knowledge and emit is ParseEmit.json:
         raise UsageError("--with-knowledge adds triples: use --emit ttl, nt, json-ld or text (json shows the parse)")
     graph = load_graph(ontology)

@@ -11,7 +11,7 @@ from typing import Optional
 
 import typer
 
-from rsk.cli.common import EXIT_CODES_HELP, command, write_output
+from rsk.cli.common import EXIT_CODES_HELP, check_writable, command, write_output
 
 
 class QueryEmit(str, Enum):
@@ -35,6 +35,8 @@ def query(
 ) -> None:
     """Show the commonsense graph G_e of an entity: superclasses, subclasses, definitions, restrictions, disjoint classes."""
     from rsk.kb.ontology import knowledge as onto
+
+    check_writable(output)
 
     link, graph, source = onto.query(entity, ontology, depth=depth, inferred=inferred, individuals=individuals)
     if link.method != "exact" and emit is not QueryEmit.text:

@@ -10,7 +10,7 @@ from typing import Optional
 
 import typer
 
-from rsk.cli.common import EXIT_CODES_HELP, command, write_output
+from rsk.cli.common import EXIT_CODES_HELP, check_writable, command, write_output
 
 
 class ResultFormat(str, Enum):
@@ -43,6 +43,7 @@ def sparql(
     from rsk.kb.graph.sources import sparql as run_sparql
     from rsk.kb.graph.store import open_store
 
+    check_writable(output)
     if (query is None) == (file is None):
         raise UsageError("give the query as an argument or with --file, not both or neither")
     text = query if query is not None else _read(file)

@@ -35,21 +35,27 @@ def synth(
     except ValueError:
         raise UsageError(f"--size {size!r}: expected WxH, e.g. 320x240") from None
     done = 0
-    with tqdm(unit="video", desc="rsk synth", leave=False) as bar:
-        def tick(frames: int, total: int) -> None:
-            nonlocal done
-            done += 1
-            bar.total = total
-            bar.update(1)
-            bar.set_postfix(frames=frames)
+    bar = None  # made with the first finished video, so a refused argument prints no empty bar
 
-        try:
-            report = write_dataset(out_dir, videos, seed, split.lower(), width, height, fmt.lower(), workers,
-                                   overwrite, progress=tick)
-        except KeyboardInterrupt:
-            typer.echo(f"rsk: interrupted; {done} complete videos kept in {out_dir} (rerun with --overwrite "
-                       "to redo them)", err=True)
-            raise typer.Exit(130) from None
+    def tick(frames: int, total: int) -> None:
+        nonlocal done, bar
+        done += 1
+        if bar is None:
+            bar = tqdm(unit="video", desc="rsk synth", leave=False, total=total)
+        bar.total = total
+        bar.update(1)
+        bar.set_postfix(frames=frames)
+
+    try:
+        report = write_dataset(out_dir, videos, seed, split.lower(), width, height, fmt.lower(), workers,
+                               overwrite, progress=tick)
+    except KeyboardInterrupt:
+        typer.echo(f"rsk: interrupted; {done} complete videos kept in {out_dir} (rerun with --overwrite "
+                   "to redo them)", err=True)
+        raise typer.Exit(130) from None
+    finally:
+        if bar is not None:
+            bar.close()
     typer.echo(f"{len(report.videos)} videos, {report.frames} frames in {report.seconds:.1f} s -> {out_dir}")
 
 

@@ -9,7 +9,7 @@ from typing import List, Optional
 
 import typer
 
-from rsk.cli.common import EXIT_CODES_HELP, command
+from rsk.cli.common import EXIT_CODES_HELP, check_writable, command
 
 
 @command
@@ -32,9 +32,12 @@ def train(
     """Train the seq2seq captioner: features once per frame, model selection on held-out training videos.
 
     """
+    from rsk.captioner.config import check_overrides
     from rsk.captioner.train import train_dataset
 
     overrides = {"epochs": epochs, "lr": lr, "batch_size": batch_size, "hidden": hidden, "seed": seed, "threads": threads}
+    check_overrides({k: v for k, v in overrides.items() if v is not None})  # before any data is read
+    check_writable(out / "best.pt", "--out")
     results = train_dataset(data, out, preset, variants=list(variant or []), all_variants=all_variants,
                             overrides={k: v for k, v in overrides.items() if v is not None},
                             features_dir=features, resume=resume, progress=not quiet)

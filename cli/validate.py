@@ -10,7 +10,7 @@ from typing import List, Optional
 
 import typer
 
-from rsk.cli.common import EXIT_CODES_HELP, command, write_output
+from rsk.cli.common import EXIT_CODES_HELP, check_writable, command, write_output
 
 
 class ReportFormat(str, Enum):
@@ -48,6 +48,8 @@ def validate(
     Exit 1 on any result of severity Violation; warnings are shown but do not fail.
     """
     from rsk.kb.rules import shacl
+
+    check_writable(out)
 
     report = shacl.validate(source, shapes=list(shapes) if shapes else None, inference=inference.value,
                             engine=engine.value, ontology=shacl.load_ontology(ontology) if ontology else None)

@@ -6,11 +6,11 @@ from __future__ import annotations
 
 import inspect
 from pathlib import Path
-from typing import Optional, Tuple
+from typing import List, Optional, Tuple
 
 import typer
 
-from rsk.cli.common import EXIT_CODES_HELP, command, write_output
+from rsk.cli.common import EXIT_CODES_HELP, check_writable, command, write_output
 
 
 @command
@@ -19,11 +19,15 @@ def view(
     output: Path = typer.Option(..., "-o", "--output", help="The HTML file to write (one file, works offline)."),
     between: Optional[Tuple[float, float]] = typer.Option(None, "--between", help="Only the clips overlapping [A, B] seconds."),
     title: Optional[str] = typer.Option(None, "--title", help="Page title (default: the source's name)."),
+    assets: Optional[List[Path]] = typer.Option(None, "--assets", help="Folder whose images a clip may name "
+                                               "(repeatable); by default only images under the graph's folder are embedded."),
 ) -> None:
     """Write an HTML viewer: clips with captions and confidence, the graph at each moment, attention maps."""
     from rsk.kb.views.viewer import build_report
 
-    write_output(build_report(source, title=title, between=between), output)
+    check_writable(output)
+
+    write_output(build_report(source, title=title, between=between, assets=list(assets or [])), output)
 
 
 view.__doc__ = inspect.cleandoc(view.__doc__ or "") + "\n\n" + EXIT_CODES_HELP

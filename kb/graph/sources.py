@@ -8,11 +8,14 @@ endpoint. Saved files are parsed into an in-memory Oxigraph store.
 """
 from __future__ import annotations
 
+import itertools
 import json
+import os
 import re
+import shutil
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Iterable
+from typing import Iterable, Iterator
 
 import pyoxigraph as ox
 
@@ -223,33 +226,108 @@ class MergeReport:
     quads: int
     runs: int
     clips: int
+    skipped: list[str] = field(default_factory=list)  # run IRIs OUT already held, not copied again
 
 
 def merge(out: str | Path, sources: list[str | Path], fmt: str | None = None) -> tuple[MergeReport, bytes | None]:
     """Merge saved graphs, stores and endpoints into one. Runs have distinct base IRIs, so
-    their clips never collide. OUT is a file (written by the caller from the returned bytes),
-    a store directory, or an endpoint URL (both written source by source)."""
+    their clips never collide; a run OUT already holds (by its run IRI) is skipped, so merging
+    the same run twice adds nothing (its G_e has blank nodes, which would be copied again).
+
+    Every source is opened before anything is written, so a missing or broken one leaves OUT as
+    it was. OUT is a file (written by the caller from the returned bytes), a new store folder
+    (built beside it and renamed into place when complete), an existing store (all sources in
+    one transaction) or an endpoint URL (written in batches of one request each)."""
     if not sources:
         raise UsageError("merge needs at least one SOURCE")
     out_s = str(out)
-    to_file = not is_url(out_s) and Path(out_s).suffix.lstrip(".").lower() in FORMATS
-    target = EmbeddedStore(None) if to_file else open_store(out_s)
+    kind = _target_kind(out_s)
+    for src in sources:
+        if str(src) == out_s:
+            raise UsageError(f"{src}: OUT is also a SOURCE; merge into a new target")
+    opened: list[Store] = []
     try:
-        for src in sources:
-            if str(src) == out_s:
-                raise UsageError(f"{src}: OUT is also a SOURCE; merge into a new target")
-            source = load_source(src)
-            try:
-                _copy(source, target)
-            finally:
-                if source is not target:
-                    source.close()
-        info = describe(target)
-        data = serialize(target, fmt or _emit_name(Path(out_s))) if to_file else None
-        report = MergeReport(out_s, len(sources), info.quads, len(info.runs), info.clips)
-    finally:
+        for src in sources:  # all of them first: nothing is written unless every source opens
+            opened.append(load_source(src))
+        if kind == "file":
+            target: Store = EmbeddedStore(None)
+        elif kind == "new-store":
+            building = Path(out_s).with_name(f".{Path(out_s).name}.merging-{os.getpid()}")
+            target = EmbeddedStore(building, clip_log=False)
+        else:
+            target = open_store(out_s)
+        try:
+            skipped = _copy_runs(opened, target, one_transaction=kind == "store")
+            info = describe(target)
+            data = serialize(target, fmt or _emit_name(Path(out_s))) if kind == "file" else None
+            report = MergeReport(out_s, len(sources), info.quads, len(info.runs), info.clips, skipped)
+        except BaseException:
+            target.close()
+            if kind == "new-store":
+                shutil.rmtree(building, ignore_errors=True)
+            raise
         target.close()
+        if kind == "new-store":
+            os.replace(building, out_s)
+    finally:
+        for source in opened:
+            source.close()
     return report, data
+
+
+def _target_kind(out: str) -> str:
+    """'url', 'file' (by its RDF suffix), 'store' (an existing folder) or 'new-store' (a new
+    name without a suffix); any other name is refused rather than made a folder."""
+    if is_url(out):
+        return "url"
+    path = Path(out)
+    suffix = path.suffix.lstrip(".").lower()
+    if path.is_dir():
+        return "store"
+    if suffix in FORMATS:
+        return "file"
+    if path.exists():
+        raise UsageError(f"{out}: exists and is neither a store folder nor an RDF file; pick another OUT")
+    if suffix:
+        raise UsageError(f"{out}: unknown graph file extension .{suffix} (use .trig .nq keeping clip graphs, "
+                         ".ttl .nt .jsonld flattening them, or a name without one for a store folder)")
+    return "new-store"
+
+
+def _run_bases(store: Store) -> set[str]:
+    rows = store.query(f"SELECT DISTINCT ?run WHERE {{ ?run a <{RS}Run> }}").rows
+    return {r[0].value for r in rows if isinstance(r[0], ox.NamedNode)}
+
+
+def _copy_runs(sources: list[Store], target: Store, one_transaction: bool) -> list[str]:
+    """Copy each source into target, leaving out the runs target already holds."""
+    present = _run_bases(target)
+    skipped: list[str] = []
+    streams = []
+    for source in sources:
+        runs = _run_bases(source)
+        skip = sorted(runs & present)
+        skipped += [r for r in skip if r not in skipped]
+        present |= runs
+        bases = tuple(r[: -len("run")] for r in skip if r.endswith("run"))
+        streams.append(_without(source.quads(), bases) if bases else source.quads())
+    if one_transaction and isinstance(target, EmbeddedStore) and target.path is not None:
+        target.ox.extend(itertools.chain.from_iterable(streams))  # one transaction: all or nothing
+    else:
+        for quads in streams:
+            _copy(quads, target)
+    return skipped
+
+
+def _without(quads: Iterable[ox.Quad], bases: tuple[str, ...]) -> Iterator[ox.Quad]:
+    """The quads not about a run under one of `bases` (its clip graphs, G_e graph, individuals)."""
+    for q in quads:
+        g, subject = q.graph_name, q.subject
+        if isinstance(g, ox.NamedNode) and g.value.startswith(bases):
+            continue
+        if isinstance(subject, ox.NamedNode) and subject.value.startswith(bases):
+            continue
+        yield q
 
 
 def _emit_name(path: Path) -> str:
@@ -257,14 +335,14 @@ def _emit_name(path: Path) -> str:
     return {"nq": "nquads", "jsonld": "json-ld", "json": "json-ld", "turtle": "ttl"}.get(suffix, suffix)
 
 
-def _copy(source: Store, target: Store, batch: int = 20000) -> None:
+def _copy(quads: Iterable[ox.Quad], target: Store, batch: int = 20000) -> None:
     if isinstance(target, EmbeddedStore):
-        target.ox.extend(source.quads()) if target.path is None else target.ox.bulk_extend(source.quads())
+        target.ox.extend(quads) if target.path is None else target.ox.bulk_extend(quads)
         return
     default: list[str] = []
     graphs: dict[str, list[str]] = {}
     n = 0
-    for q in source.quads():
+    for q in quads:
         line = f"{q.subject} {q.predicate} {q.object}"
         if isinstance(q.graph_name, ox.DefaultGraph):
             default.append(line)

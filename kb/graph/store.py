@@ -342,7 +342,8 @@ class Recovery:
     segments: int = 0
     bodies: int = 0
     torn_bytes: int = 0  # an incomplete last write, dropped
-    rejected: list[str] = field(default_factory=list)  # segments that did not parse, kept aside
+    set_aside: int = 0  # records of this open that did not parse (kb.graph.clip_log_recovery)
+    rejected: list[str] = field(default_factory=list)  # every set-aside file in the store, reported on each open
 
 
 class ClipLog:
@@ -495,12 +496,18 @@ class ClipLog:
             report.torn_bytes += len(data) - len(part)
             try:
                 if part:
-                    store.bulk_load(part, ox.RdfFormat.TRIG, lenient=True)
-            except SyntaxError as exc:
-                aside = path.with_name(path.name + ".rejected")
-                path.replace(aside)
-                report.rejected.append(f"{aside.name}: {str(exc).splitlines()[0]}")
+                    ox.Store().bulk_load(part, ox.RdfFormat.TRIG, lenient=True)  # parses? nothing loaded yet
+            except SyntaxError:  # record by record: every valid one loaded, the others set aside
+                from rsk.kb.graph.clip_log_recovery import replay
+
+                loaded, aside = replay(store, path, part, END_MARK)
+                report.segments += 1
+                report.bodies += loaded
+                report.set_aside += aside
+                path.unlink()
                 continue
+            if part:
+                store.bulk_load(part, ox.RdfFormat.TRIG, lenient=True)
             report.segments += 1
             report.bodies += part.count(b"\n" + END_MARK)
             path.unlink()
@@ -544,6 +551,16 @@ class EmbeddedStore(Store):
             self.recovery = ClipLog.recover(self.ox, self.path)
             if clip_log:
                 self.log = ClipLog(self.ox, self.path)
+        self._note_set_aside()
+
+    def _note_set_aside(self) -> None:
+        """Every open of a store with set-aside clip-log records says so, until they are moved out."""
+        from rsk.kb.graph.clip_log_recovery import note_set_aside
+
+        found = note_set_aside(self.path)
+        if found:
+            self.recovery = self.recovery or Recovery()
+            self.recovery.rejected = [s.line() for s in found]
 
     def _open_error(self, exc: OSError) -> StoreError:
         text = str(exc)

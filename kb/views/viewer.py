@@ -78,8 +78,11 @@ def _asset(name: str) -> str:
 
 
 def build_report(source: "str | Path | Dataset | Graph | Quads", title: str | None = None,
-                 between: tuple[float, float] | None = None) -> str:
-    """The HTML page for a saved graph, store or endpoint (optionally only a window of it)."""
+                 between: tuple[float, float] | None = None, assets: "list[Path] | None" = None) -> str:
+    """The HTML page for a saved graph, store or endpoint (optionally only a window of it).
+
+    Attention images a clip names are embedded only when they lie under the graph's own folder or
+    one of `assets` (a graph from elsewhere must not put any local image into the page)."""
     data = load_source(source)
     clips, when = select_clips(read_clips(data), between=between)
     facts = clip_facts(data, clips)
@@ -87,8 +90,9 @@ def build_report(source: "str | Path | Dataset | Graph | Quads", title: str | No
     scene = build_scene(data, clips, "", ontology=True, facts=facts)
     svg = _layout_svg(scene)
     base_dir = Path(str(source)).parent if isinstance(source, (str, Path)) and Path(str(source)).exists() else None
+    roots = [Path(a).resolve() for a in (assets or [])] + ([base_dir.resolve()] if base_dir is not None else [])
     payload = _payload(data, scene, clips, facts, base_dir,
-                       window=[c.iri for c in clips] if between is not None else None)
+                       window=[c.iri for c in clips] if between is not None else None, roots=roots)
     payload["title"] = f"{name} · {len(clips)} clips · {when}"
     return _page(payload, svg)
 
@@ -102,7 +106,7 @@ def _layout_svg(scene: Scene) -> str:
 
 
 def _payload(data, scene: Scene, clips: list[ClipInfo], facts: dict[str, ClipFacts],
-             base_dir: Path | None, window: list[str] | None = None) -> dict:
+             base_dir: Path | None, window: list[str] | None = None, roots: list[Path] | None = None) -> dict:
     ids = edge_ids(scene)
     _, labels = entity_types(data)
     images: list[str] = []
@@ -130,7 +134,7 @@ def _payload(data, scene: Scene, clips: list[ClipInfo], facts: dict[str, ClipFac
             first.setdefault(i, pos)
         att = None
         if clip.attention:
-            att, found = _image(clip.attention, base_dir, images, image_index)
+            att, found = _image(clip.attention, base_dir, images, image_index, roots or [])
             missing += not found
         rows.append({"i": clip.index, "s": round(clip.start, 3), "e": round(clip.end, 3), "cap": clip.caption,
                      "conf": None if clip.confidence is None else round(clip.confidence, 4), "att": att,
@@ -192,7 +196,11 @@ def _class_closure(scene: Scene, ids: dict) -> dict[str, list[str]]:
     return closure
 
 
-def _image(path: str, base_dir: Path | None, images: list[str], index: dict[str, int]) -> tuple[int | None, bool]:
+MAX_IMAGE_BYTES = 32 << 20
+
+
+def _image(path: str, base_dir: Path | None, images: list[str], index: dict[str, int],
+           roots: list[Path]) -> tuple[int | None, bool]:
     p = Path(path)
     if not p.is_absolute() and base_dir is not None:
         p = base_dir / p
@@ -200,7 +208,12 @@ def _image(path: str, base_dir: Path | None, images: list[str], index: dict[str,
     if key in index:
         return index[key], True
     try:
-        raw = p.read_bytes()
+        real = p.resolve()
+        if not any(real.is_relative_to(root) for root in roots) or not real.is_file():
+            return None, False  # outside the graph's folder and --assets: never read
+        if real.stat().st_size > MAX_IMAGE_BYTES:
+            return None, False
+        raw = real.read_bytes()
     except OSError:
         return None, False
     mime = "image/png" if raw[:8] == b"\x89PNG\r\n\x1a\n" else "image/jpeg" if raw[:2] == b"\xff\xd8" else None

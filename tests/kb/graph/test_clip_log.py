@@ -9,7 +9,7 @@ import pyoxigraph as ox
 import pytest
 from rdflib import Namespace
 
-from rsk.errors import StoreError
+from rsk.errors import RskNote, StoreError
 from rsk.kb.graph.dynamic_graph import DynamicGraph
 from rsk.kb.graph.store import END_MARK, LOG_PREFIX, LOG_SUFFIX, ClipLog, EmbeddedStore, pending_segments
 
@@ -109,13 +109,14 @@ def test_replaying_a_body_already_loaded_changes_nothing(tmp_path):
     assert set(again.quads()) == before
 
 
-def test_a_segment_that_does_not_parse_is_kept_aside_and_the_store_opens(tmp_path):
+def test_a_segment_that_does_not_parse_is_set_aside_and_the_store_opens(tmp_path):
     EmbeddedStore(tmp_path / "s").close()
     segment(tmp_path / "s", 0, b"<urn:a> <urn:b> \"unterminated .\n" + END_MARK)
-    store = EmbeddedStore(tmp_path / "s")
-    assert len(store.recovery.rejected) == 1 and ".rejected" in store.recovery.rejected[0]
+    with pytest.warns(RskNote, match="1 clip-log record"):
+        store = EmbeddedStore(tmp_path / "s")
+    assert len(store.recovery.rejected) == 1 and "rsk-set-aside-" in store.recovery.rejected[0]
     assert pending_segments(tmp_path / "s") == []
-    assert list((tmp_path / "s").glob("*.rejected"))  # nothing is deleted
+    assert list((tmp_path / "s").glob("rsk-set-aside-*"))  # nothing is deleted
     assert len(store) == 0
 
 
@@ -129,7 +130,8 @@ def test_a_failed_background_load_is_reported_and_its_segment_kept(tmp_path):
     with pytest.raises(StoreError):
         store.close()
     assert len(pending_segments(tmp_path / "s")) == 1  # kept
-    again = EmbeddedStore(tmp_path / "s")
+    with pytest.warns(RskNote):
+        again = EmbeddedStore(tmp_path / "s")
     assert again.recovery.rejected and len(again) == 0
 
 
