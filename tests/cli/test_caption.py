@@ -223,7 +223,7 @@ def test_ctrl_c_keeps_every_finished_clip(media, tmp_path):
          "--out", str(out), "--realtime", "--no-progress"],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
     )
-    partial = out.with_name(f".{out.name}.partial")
+    partial = out.with_name(f".{out.name}.{proc.pid}.partial")  # the run's own: a next run never overwrites it
     deadline = time.time() + 60
     while time.time() < deadline and (not partial.exists() or "clip/1>" not in partial.read_text()):
         time.sleep(0.2)

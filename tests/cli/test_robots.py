@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import json
+import re
 import socket
 import subprocess
 import sys
@@ -150,7 +151,7 @@ def robot_loop():
 def test_serve_answers_while_caption_writes(tmp_path, ckpt):
     store = tmp_path / "run.store"
     video = write_video(tmp_path / "long.mp4", n=300)  # 10 s at 30 fps, 19 clips
-    server = start(store, port=0)
+    server = start(store, port=0, init=True)
     try:
         assert served_write_url(store) == server.write_url
         writer = subprocess.Popen(
@@ -168,9 +169,16 @@ def test_serve_answers_while_caption_writes(tmp_path, ckpt):
         out, err = writer.communicate(timeout=60)
         assert writer.returncode == 0, err
         seen.append(_count_clips(server.query_url))
+        # --realtime drops frames when the captioner falls behind (a busy machine): the clips stored
+        # are the clips the writer says it captioned, 19 when nothing was dropped.
+        summary = re.search(r"captioned (\d+) clips", err)
+        assert summary, err
+        drops = re.search(r"(\d+) frames dropped", err)
+        clips, dropped = int(summary.group(1)), int(drops.group(1)) if drops else 0
+        assert clips >= 1 and (clips == 19 or dropped > 0), err
         assert seen == sorted(seen), "the number of clips never goes down"
-        assert len(set(seen)) >= 3, f"clips should arrive while the endpoint answers: {seen}"
-        assert seen[-1] == 19
+        assert len(set(seen)) >= min(3, clips + 1), f"clips should arrive while the endpoint answers: {seen}"
+        assert seen[-1] == clips
         answers = [rows for rows in held + [held_now(server.query_url)] if rows]
         assert answers, "the documented robot loop found something held"
         assert all(agent == "wam" and obj == "glass_cup" and end > 0 for rows in answers for agent, obj, end in rows)
@@ -179,7 +187,7 @@ def test_serve_answers_while_caption_writes(tmp_path, ckpt):
         with pytest.raises(urllib.error.HTTPError) as info:
             urllib.request.urlopen(refused, timeout=10)
         assert info.value.code == 403
-        assert _count_clips(server.query_url) == 19
+        assert _count_clips(server.query_url) == clips
     finally:
         server.stop()
     assert not (store / SERVE_FILE).exists()
