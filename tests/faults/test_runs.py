@@ -1,0 +1,256 @@
+"""No lost runs (issue 18, cases 9-11): SIGTERM as Ctrl-C, partial outputs kept, corrupt clip-log
+records set aside one by one, merge all or nothing, outputs checked before work, no false 'wrote'.
+
+Timing-free: a run is signalled once it has spent enough CPU (not wall-clock) time to have captioned
+clips, or once its streamed output shows them, so a busy machine only makes these tests slower.
+"""
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import time
+from pathlib import Path
+
+import pytest
+from rdflib import Dataset, URIRef
+
+from rsk.kb.graph.dynamic_graph import DynamicGraph
+from rsk.kb.graph.sources import load_source, merge
+from rsk.kb.graph.store import END_MARK, LOG_PREFIX, LOG_SUFFIX, EmbeddedStore
+from tests._proc import RSK, run_rsk
+from tests.captioner._media import ROOT, sentence_checkpoint, write_video
+
+RS = "https://w3id.org/rsk/onto#"
+DEMO = ROOT / "examples" / "demo_graph.trig"
+HUMAN = ROOT / "examples" / "demo_human.trig"
+CLIP_COUNT = f"SELECT (COUNT(?c) AS ?n) WHERE {{ ?c a <{RS}Clip> }}"
+
+
+@pytest.fixture(scope="module")
+def media(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("faults")
+    return {"ckpt": sentence_checkpoint(folder / "grasp.pt", "wam grasp glass_cup"),
+            "long": write_video(folder / "long.mp4", n=1800),
+            "one_frame": write_video(folder / "one.mp4", n=1)}
+
+
+def cpu_seconds(pid: int) -> float:
+    with open(f"/proc/{pid}/stat") as f:
+        utime, stime = f.read().rsplit(")", 1)[1].split()[11:13]
+    return (int(utime) + int(stime)) / os.sysconf("SC_CLK_TCK")
+
+
+def caption(media, out: Path, *extra: str) -> subprocess.Popen:
+    env = dict(os.environ, RSK_CACHE_DIR=os.environ.get("RSK_CACHE_DIR", str(ROOT / ".rsk-cache")))
+    return subprocess.Popen([str(RSK), "caption", str(media["long"]), "--checkpoint", str(media["ckpt"]),
+                             "--out", str(out), "--no-progress", *extra],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+
+
+def clips_in(path: Path, fmt: str) -> int:
+    ds = Dataset()
+    ds.parse(path, format=fmt)
+    return len(set(ds.subjects(URIRef(RS + "clipIndex"), None)))
+
+
+def streamed_clips(partial: Path) -> int:
+    try:
+        return partial.read_text().count("clipIndex")
+    except OSError:
+        return 0
+
+
+# --- case 9: SIGTERM is Ctrl-C ----------------------------------------------------------------------
+
+@pytest.mark.slow
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="reads CPU time from /proc")
+def test_sigterm_during_caption_to_trig_keeps_the_clips(media, tmp_path):
+    out = tmp_path / "run.trig"
+    proc = caption(media, out)
+    deadline = time.monotonic() + 300
+    while proc.poll() is None and cpu_seconds(proc.pid) < 6.0 and time.monotonic() < deadline:
+        time.sleep(0.2)  # first clip after ~2.5 s of CPU here; all 119 clips take ~25 s
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 143, err
+    assert "interrupted" in err and "Traceback" not in err
+    n = int(err.split("captioned ", 1)[1].split(" clips", 1)[0])
+    assert n >= 1 and f"wrote {out}" in err
+    assert clips_in(out, "trig") == n
+    assert not list(tmp_path.glob(".*tmp"))
+
+
+@pytest.mark.slow
+def test_sigterm_during_caption_to_nquads_renames_the_partial(media, tmp_path):
+    out = tmp_path / "run.nq"
+    proc = caption(media, out)
+    partial = out.with_name(f".{out.name}.{proc.pid}.partial")
+    deadline = time.monotonic() + 300
+    while proc.poll() is None and streamed_clips(partial) < 2 and time.monotonic() < deadline:
+        time.sleep(0.2)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 143, err
+    assert out.exists() and not partial.exists()
+    assert clips_in(out, "nquads") >= 2
+
+
+@pytest.mark.slow
+def test_a_killed_runs_partial_is_never_overwritten_by_the_next_run(media, tmp_path):
+    out = tmp_path / "run.nq"
+    proc = caption(media, out)
+    mine = out.with_name(f".{out.name}.{proc.pid}.partial")
+    stale = out.with_name(f".{out.name}.partial")  # what a killed run of an older rsk left
+    deadline = time.monotonic() + 300
+    while proc.poll() is None and streamed_clips(mine) < 2 and time.monotonic() < deadline:
+        time.sleep(0.2)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait(timeout=60)
+    mine.replace(stale)
+    kept = stale.read_bytes()
+    assert kept
+    run = run_rsk("caption", media["one_frame"], "--checkpoint", media["ckpt"], "--out", out, "--tail",
+                  "--no-progress", cpu=120, memory=8 << 30)
+    assert run.code == 0, run.err
+    assert stale.read_bytes() == kept, "the interrupted run's clips are still there"
+    assert f"rsk: note: {stale} holds the clips of an interrupted run" in run.err
+
+
+# --- case 10: a corrupt clip-log segment ---------------------------------------------------------
+
+class Recording(EmbeddedStore):
+    def __init__(self, *a, **kw):
+        super().__init__(*a, **kw)
+        self.bodies: list[str] = []
+
+    def append_clip(self, body: str) -> None:
+        self.bodies.append(body)
+        super().append_clip(body)
+
+
+def test_a_corrupt_record_costs_only_itself_and_is_reported_until_repaired(tmp_path):
+    source = Recording(None)
+    dg = DynamicGraph(source, base="urn:rsk:run:log/")
+    for k in range(6):
+        dg.add_clip("wam grasp glass_cup", 15 * k, 15 * k + 29, 30.0)
+    bodies = [b.encode() for b in source.bodies]
+    assert len(bodies) == 6
+    store_dir = tmp_path / "s"
+    EmbeddedStore(store_dir).close()
+    corrupt = b'<urn:rsk:run:log/clip/99> <urn:p> "unterminated .\n'
+    data = b"".join(b + END_MARK for b in bodies[:3]) + corrupt + END_MARK + b"".join(b + END_MARK for b in bodies[3:])
+    (store_dir / f"{LOG_PREFIX}{0:08d}{LOG_SUFFIX}").write_bytes(data)
+
+    for _ in range(2):  # every open says so
+        run = run_rsk("info", store_dir)
+        assert run.code == 0, run.err
+        assert "clips       6" in run.out  # the valid records before and after the bad one
+        assert "1 clip-log record(s) could not be loaded and are set aside" in run.err
+        assert "--repair" in run.err
+    run = run_rsk("sparql", store_dir, CLIP_COUNT, "--format", "csv")
+    assert run.code == 0 and run.out.split()[-1] == "6" and "set aside" in run.err
+
+    run = run_rsk("info", store_dir, "--repair")
+    assert run.code == 0, run.err
+    moved = tmp_path / "s.set-aside.trig"
+    assert f"moved 1 set-aside record(s) to {moved}" in run.err
+    assert b"unterminated" in moved.read_bytes()
+    run = run_rsk("info", store_dir)
+    assert run.code == 0 and "set aside" not in run.err and "clips       6" in run.out
+
+
+# --- case 11: outputs, merge -----------------------------------------------------------------------
+
+def test_an_unwritable_out_is_refused_before_captioning(media, tmp_path):
+    blocker = tmp_path / "a-file"
+    blocker.write_text("")
+    run = run_rsk("caption", media["long"], "--checkpoint", media["ckpt"], "--out", blocker / "run.trig",
+                  "--no-progress", cpu=60, memory=8 << 30)
+    assert run.code == 2 and run.one_line and "is a file, not a folder" in run.err
+    assert run.cpu < 5, "refused before the 1,800 frames were captioned"
+
+
+@pytest.mark.parametrize("argv", [
+    ["sparql", str(DEMO), "ASK {{ ?s ?p ?o }}", "-o", "{bad}"],
+    ["parse", "wam grasp glass_cup", "-o", "{bad}"],
+    ["query", "glass_cup", "-o", "{bad}"],
+    ["validate", str(DEMO), "-o", "{bad}"],
+    ["draw", str(DEMO), "-o", "{bad}.dot"],
+    ["view", str(DEMO), "-o", "{bad}"],
+    ["merge", "{bad}.trig", str(DEMO)],
+], ids=lambda a: a[0])
+def test_unwritable_outputs_are_one_line(tmp_path, argv):
+    blocker = tmp_path / "a-file"
+    blocker.write_text("")
+    run = run_rsk(*[a.format(bad=blocker / "out") for a in argv], cpu=60, memory=4 << 30)
+    assert run.code == 2, run.err[-400:]
+    assert run.one_line, run.err[-400:]
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="reads CPU time from /proc")
+def test_no_wrote_when_nothing_was_written(media, tmp_path):
+    """Ctrl-C before the first clip: the summary must not claim a file. With --realtime and a
+    window of 1,800 frames the first clip cannot come before 60 s of video have been read."""
+    out = tmp_path / "none.trig"
+    proc = caption(media, out, "--realtime", "--window", "1800")
+    started = time.monotonic()
+    while proc.poll() is None and cpu_seconds(proc.pid) < 4.0 and time.monotonic() - started < 40:
+        time.sleep(0.2)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    assert not out.exists()
+    assert "wrote" not in err and "interrupted" in err
+
+
+def test_train_refuses_bad_overrides_before_any_work(tmp_path):
+    for flag, value, words in (("--epochs", "-1", "at least 1"), ("--lr", "nan", "finite"),
+                               ("--lr", "0", "above 0"), ("--batch-size", "0", "at least 1"),
+                               ("--hidden", "0", "at least 1")):
+        run = run_rsk("train", tmp_path / "no-data", "--out", tmp_path / "model", flag, value, cpu=60, memory=8 << 30)
+        assert run.code == 2 and run.one_line and words in run.err, (flag, run.err)
+        assert "best.pt" not in run.out
+    assert not (tmp_path / "model").exists()
+
+
+def test_merge_with_a_failing_source_leaves_out_as_it_was(tmp_path):
+    store = tmp_path / "store"
+    run = run_rsk("merge", store, DEMO, tmp_path / "missing.trig")
+    assert run.code == 3 and run.one_line
+    assert not store.exists() and not list(tmp_path.glob(".store*")), "no partial store"
+    run = run_rsk("merge", store, DEMO)
+    assert run.code == 0
+    before = run_rsk("sparql", store, "SELECT (COUNT(*) AS ?n) WHERE { GRAPH ?g { ?s ?p ?o } }", "--format", "csv").out
+    broken = tmp_path / "broken.trig"
+    broken.write_text("<urn:a> <urn:b> .")
+    run = run_rsk("merge", store, HUMAN, broken)
+    assert run.code == 3 and run.one_line
+    after = run_rsk("sparql", store, "SELECT (COUNT(*) AS ?n) WHERE { GRAPH ?g { ?s ?p ?o } }", "--format", "csv").out
+    assert after == before, "the human run was not half added"
+
+
+def test_merging_a_run_twice_adds_nothing(tmp_path):
+    once = tmp_path / "once.trig"
+    once.write_bytes(merge(once, [DEMO])[1])
+    twice = tmp_path / "twice.trig"
+    report, data = merge(twice, [DEMO, DEMO])
+    twice.write_bytes(data)
+    assert report.skipped == ["urn:rsk:run:demo-wam/run"]
+    a, b = load_source(once), load_source(twice)
+    assert len(a.ox) == len(b.ox)  # G_e's blank nodes were not copied a second time
+    store = tmp_path / "store"
+    merge(store, [DEMO])
+    n = len(EmbeddedStore(store, read_only=True).ox)
+    report, _ = merge(store, [DEMO, HUMAN])
+    assert report.skipped == ["urn:rsk:run:demo-wam/run"] and report.runs == 2
+    run = run_rsk("merge", store, DEMO)
+    assert run.code == 0 and "already in" in run.err
+    assert len(EmbeddedStore(store, read_only=True).ox) > n
+
+
+def test_merge_into_an_unknown_suffix_makes_no_folder(tmp_path):
+    run = run_rsk("merge", tmp_path / "out.pdf", DEMO)
+    assert run.code == 2 and run.one_line and "unknown graph file extension .pdf" in run.err
+    assert not (tmp_path / "out.pdf").exists()
