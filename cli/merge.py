@@ -24,9 +24,10 @@ def merge(
     """
     from rsk.kb.graph.sources import merge as merge_sources
 
+    from rsk.kb.graph.sources import FORMATS
     from rsk.kb.graph.store import is_url
 
-    if not is_url(out) and Path(out).suffix:
+    if not is_url(out) and Path(out).suffix.lstrip(".").lower() in FORMATS:  # a file: writable before any work
         check_writable(Path(out), "OUT")
     report, data = merge_sources(out, sources)
     if data is not None:

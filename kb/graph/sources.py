@@ -288,10 +288,15 @@ def _target_kind(out: str) -> str:
         return "file"
     if path.exists():
         raise UsageError(f"{out}: exists and is neither a store folder nor an RDF file; pick another OUT")
-    if suffix:
+    if suffix and suffix not in STORE_SUFFIXES:
         raise UsageError(f"{out}: unknown graph file extension .{suffix} (use .trig .nq keeping clip graphs, "
-                         ".ttl .nt .jsonld flattening them, or a name without one for a store folder)")
+                         ".ttl .nt .jsonld flattening them, or a folder name without one, or ending .store, "
+                         "for a store)")
     return "new-store"
+
+
+# Names a new store folder may end with; any other extension is a file rsk cannot write.
+STORE_SUFFIXES = ("store", "oxigraph", "db", "rocksdb")
 
 
 def _run_bases(store: Store) -> set[str]:

@@ -253,4 +253,6 @@ def test_merging_a_run_twice_adds_nothing(tmp_path):
 def test_merge_into_an_unknown_suffix_makes_no_folder(tmp_path):
     run = run_rsk("merge", tmp_path / "out.pdf", DEMO)
     assert run.code == 2 and run.one_line and "unknown graph file extension .pdf" in run.err
+    run = run_rsk("merge", tmp_path / "run.store", DEMO)
+    assert run.code == 0 and (tmp_path / "run.store" / "CURRENT").exists()
     assert not (tmp_path / "out.pdf").exists()
