@@ -50,11 +50,15 @@ def ask(url: str, query: str, read_all: bool = True) -> tuple[str, int]:
     request = urllib.request.Request(url, data=urllib.parse.urlencode({"query": query}).encode(),
                                      headers={"Content-Type": "application/x-www-form-urlencoded",
                                               "Accept": "application/sparql-results+json"})
-    got = 0
+    got, body = 0, b""
     try:
         with urllib.request.urlopen(request, timeout=600) as response:
             while chunk := response.read(1 << 20):
                 got += len(chunk)
+                body = body if len(body) > 4096 else body + chunk
+            if query == COUNT:
+                n = json.loads(body)["results"]["bindings"][0]["n"]["value"]
+                return f"HTTP {response.status}, {int(n):,} quads", got
             return f"HTTP {response.status}", got
     except urllib.error.HTTPError as exc:
         return f"HTTP {exc.code}: {exc.read().decode().strip()[:70]}", got
