@@ -162,7 +162,8 @@ g.add((ONTO, VANN.preferredNamespacePrefix, Literal("rs")))
 g.add((ONTO, VANN.preferredNamespaceUri, Literal(IRI + "#")))
 
 for ap in (DCTERMS.title, DCTERMS.description, DCTERMS.license, DCTERMS.creator, DCTERMS.source,
-           SKOS.altLabel, VANN.preferredNamespacePrefix, VANN.preferredNamespaceUri):
+           SKOS.altLabel, SKOS.exactMatch, SKOS.closeMatch, VANN.preferredNamespacePrefix,
+           VANN.preferredNamespaceUri):
     g.add((ap, RDF.type, OWL.AnnotationProperty))
 
 # foreign classes used as parents, declared so the file stays in OWL 2 DL without owl:imports
@@ -209,8 +210,8 @@ disjoint(PhysicalObject, Substance)
 # --- qualities: value partitions -------------------------------------------------------------------
 
 MaterialPartition = cls("MaterialPartition", ValuePartition, "material",
-    "What a container is made of, as a value partition: exactly one of centric, glass, hard, iron, "
-    "paper, plastic and thin plastic.")
+    "What a container or utensil is made of, as a value partition: exactly one of centric, glass, "
+    "hard, iron, paper, plastic, thin plastic and wood.")
 TemperatureValuePartition = cls("TemperatureValuePartition", ValuePartition, "temperature",
     "How hot a substance is, as a value partition: exactly one of cold, hot and burning hot.")
 disjoint(MaterialPartition, TemperatureValuePartition)
@@ -230,7 +231,9 @@ Plastic = cls("Plastic", MaterialPartition, "plastic",
     "Soft plastic, as in disposable bottles and cups; withstands cold contents only.")
 ThinPlastic = cls("ThinPlastic", MaterialPartition, "thin plastic",
     "Thin plastic film, as in rice bags; withstands cold contents only.")
-MATERIALS = (Centric, Glass, Hard, Iron, Paper, Plastic, ThinPlastic)
+Wood = cls("Wood", MaterialPartition, "wood",
+    "Wood, as in wooden spoons; withstands any temperature a kitchen utensil meets, burning hot included.")
+MATERIALS = (Centric, Glass, Hard, Iron, Paper, Plastic, ThinPlastic, Wood)
 equiv(MaterialPartition, or_(*MATERIALS))
 disjoint(*MATERIALS)
 
@@ -413,7 +416,7 @@ equiv(HotSubstance, and_(Substance, some(hasTemperature, Hot)))
 # --- containers -----------------------------------------------------------------------------------
 
 Container = cls("Container", PhysicalObject, "container", "An object that can hold a substance.")
-Cup = cls("Cup", Container, "cup", "A small open container to drink from.")
+Cup = cls("Cup", Container, "cup", "A small open container, usually to drink from.")
 Mug = cls("Mug", Container, "mug", "A cup with a handle.")
 Bowl = cls("Bowl", Container, "bowl", "A round open container.")
 Bottle = cls("Bottle", Container, "bottle", "A container with a narrow neck.")
@@ -426,7 +429,7 @@ Can = cls("Can", Container, "can", "A closed container for a drink such as milk 
 disjoint(Cup, Mug, Bowl, Bottle, WaterKettle, Pot, Pan, Box, Bag, Can)
 
 MATERIAL_OF = {Centric: "centric", Glass: "glass", Hard: "hard", Iron: "iron", Paper: "paper",
-               Plastic: "plastic", ThinPlastic: "thin plastic"}
+               Plastic: "plastic", ThinPlastic: "thin plastic", Wood: "wooden"}
 
 
 def made_of(name, parent, material, token, comment) -> URIRef:
@@ -483,6 +486,7 @@ sub(CentricMug, some(canHold, HotWater))
 WITHSTANDS = {
     Centric: (Cold, Hot), Glass: (Cold, Hot, BurningHot), Hard: (Cold, Hot),
     Iron: (Cold, Hot, BurningHot), Paper: (Cold, Hot), Plastic: (Cold,), ThinPlastic: (Cold,),
+    Wood: (Cold, Hot, BurningHot),
 }
 for material, temps in WITHSTANDS.items():
     sub(material, *(some(canWithstandTemperature, t) for t in temps))
@@ -502,8 +506,13 @@ for temp in TEMPERATURES:
 Manipulator = cls("Manipulator", PhysicalObject, "manipulator",
     "A hand or robot arm that grasps, holds, moves, pours and releases things.", alt=["Operator"])
 disjoint(Manipulator, Container)
-RobotArm = cls("RobotArm", Manipulator, "robot arm", "A robot manipulator arm with a gripper.")
-HumanHand = cls("HumanHand", Manipulator, "human hand", "A person's hand.", tokens=["human"])
+RobotArm = cls("RobotArm", Manipulator, "robot arm",
+    "A robot manipulator arm with a gripper or hand. The words 'robot' and 'robot_arm' name an arm "
+    "whose make cannot be told; a known make is one of the subclasses.",
+    tokens=["robot", "robot_arm"], alt=["robotic arm", "robot manipulator"])
+HumanHand = cls("HumanHand", Manipulator, "human hand",
+    "A person's hand: the manipulator of a person (the word 'human'), bare or working a hand-held tool.",
+    tokens=["human", "hand", "person"])
 WAMArm = cls("WAMArm", RobotArm, "WAM arm", "The Barrett WAM arm with its hand.", tokens=["wam"])
 KinovaArm = cls("KinovaArm", RobotArm, "Kinova arm", "A Kinova arm with its gripper.", tokens=["kinova"])
 disjoint(HumanHand, RobotArm)
@@ -590,6 +599,248 @@ StaticContext = cls("StaticContext", Context, "static context",
     "A scene in which things are present but nothing is being done to them.")
 sub(StaticContext, some(presents, PhysicalThing))
 disjoint(PourContext, StaticContext)
+
+
+# --- open-world manipulators and their end effectors ------------------------------------------------
+# One class per make of arm (a camera seldom tells a UR5 from a UR10, or an xArm6 from an xArm7): the
+# model names people use are skos:altLabels of the make, and `robot` (RobotArm) is the word for an
+# arm whose make cannot be told.
+
+EndEffector = cls("EndEffector", PhysicalObject, "end effector",
+    "The part at the end of a manipulator that touches and holds what is grasped: a robot's gripper "
+    "or hand, a person's hand, or the hand-held gripper a person works.", tokens=["end_effector"])
+sub(HumanHand, EndEffector)
+ParallelGripper = cls("ParallelGripper", EndEffector, "parallel gripper",
+    "A robot gripper with two jaws that close in parallel (the Franka Hand, a Robotiq 2F, the xArm "
+    "Gripper), with rigid or fin-ray fingers.", tokens=["parallel_gripper", "two_finger_gripper"],
+    alt=["parallel-jaw gripper", "Franka Hand", "Robotiq 2F-85"])
+DexterousHand = cls("DexterousHand", EndEffector, "dexterous hand",
+    "A robot hand with three or more jointed fingers (the Barrett Hand, Allegro, Shadow or an "
+    "anthropomorphic hand).", tokens=["dexterous_hand", "robot_hand"],
+    alt=["multi-fingered hand", "anthropomorphic hand", "Barrett Hand", "Allegro Hand", "Shadow Hand"])
+HandHeldGripper = cls("HandHeldGripper", EndEffector, "hand-held gripper",
+    "A grasping tool that a person holds and closes by a trigger: a reacher-grabber, or the "
+    "parallel-jaw gripper of a hand-held demonstration rig (UMI style). The person is the "
+    "manipulator; the tool is its end effector.", tokens=["hand_held_gripper", "grabber"],
+    alt=["reacher-grabber", "UMI gripper", "pick-up tool"])
+disjoint(ParallelGripper, DexterousHand, HandHeldGripper, HumanHand)
+
+hasEndEffector = oprop("hasEndEffector", Manipulator, EndEffector, "has end effector",
+    "The gripper or hand a manipulator grasps with; a person's hand is its own end effector or "
+    "works a hand-held gripper.")
+isEndEffectorOf = oprop("isEndEffectorOf", EndEffector, Manipulator, "is end effector of",
+    "The manipulator that grasps with this gripper or hand (inverse of has end effector).",
+    inverse=hasEndEffector)
+sub(HandHeldGripper, some(isEndEffectorOf, HumanHand))
+sub(RobotArm, some(hasEndEffector, EndEffector))
+sub(WAMArm, some(hasEndEffector, DexterousHand))
+
+FrankaArm = cls("FrankaArm", RobotArm, "Franka arm",
+    "A 7-joint arm of Franka Robotics (Franka Emika Panda, Franka Research 3): white links, "
+    "usually with the Franka Hand parallel gripper.",
+    tokens=["franka", "panda", "fr3", "franka_panda"],
+    alt=["Franka Emika Panda", "Franka Research 3", "Franka Emika"])
+URArm = cls("URArm", RobotArm, "UR arm",
+    "A 6-joint arm of Universal Robots (UR3, UR5, UR10, UR16 and their e-series): grey links "
+    "with blue joint caps, carrying a gripper or hand of the user's choice.",
+    tokens=["ur_arm", "ur", "ur3", "ur5", "ur10", "ur16", "ur3e", "ur5e", "ur10e", "ur16e"],
+    alt=["Universal Robots arm", "Universal Robots UR"])
+XArm = cls("XArm", RobotArm, "xArm",
+    "A 5-, 6- or 7-joint arm of UFACTORY (xArm 5, xArm 6, xArm 7), usually with the xArm parallel "
+    "gripper.", tokens=["xarm", "xarm5", "xarm6", "xarm7"], alt=["UFACTORY xArm", "xArm 7"])
+MORE_WORDS = {KinovaArm: (["jaco", "gen3", "kinova_gen3"], ["Kinova Gen3", "Kinova Jaco"]),
+         WAMArm: (["barrett_wam"], ["Barrett WAM"])}
+for term, (tokens, alt) in MORE_WORDS.items():
+    for word in [*tokens, *alt]:
+        g.add((term, SKOS.altLabel, Literal(word)))
+disjoint(FrankaArm, URArm, XArm, WAMArm, KinovaArm)
+
+
+# --- kitchen objects that ImageNet knows -------------------------------------------------------------
+# Placed by what they are for and their shape in our taxonomy (a saucepan is a deep Pot, not WordNet's
+# pan; a teapot is a PouringVessel, not WordNet's cooking pot); each carries its WordNet synset below.
+
+for term, tokens in ((Container, ["container"]), (Cup, ["cup"]), (Mug, ["mug"]), (Bowl, ["bowl"]),
+                     (Bottle, ["bottle"]), (WaterKettle, ["kettle"]), (Pot, ["pot"]), (Pan, ["pan"]),
+                     (Box, ["box"]), (Bag, ["bag"]), (Can, ["can"])):
+    for token in tokens:
+        g.add((term, SKOS.altLabel, Literal(token)))
+
+PouringVessel = cls("PouringVessel", Container, "pouring vessel",
+    "A vessel with a handle and a spout or lip, made to pour a liquid from: a kettle, teapot, "
+    "coffeepot, pitcher or watering can.", tokens=["pouring_vessel"])
+sub(WaterKettle, PouringVessel)
+Teapot = cls("Teapot", PouringVessel, "teapot", "A pot with a spout and a handle in which tea is brewed and poured.",
+             tokens=["teapot"])
+sub(Teapot, some(canHold, HotWater))
+Coffeepot = cls("Coffeepot", PouringVessel, "coffeepot", "A tall pot in which coffee is brewed and poured.",
+                tokens=["coffeepot", "coffee_pot"])
+sub(Coffeepot, some(canHold, Beverage))
+Pitcher = cls("Pitcher", PouringVessel, "pitcher",
+    "An open vessel with a handle and a lip or spout, to pour water, milk or juice at the table.",
+    tokens=["pitcher", "ewer"])
+sub(Pitcher, some(canHold, FluidFood))
+WateringCan = cls("WateringCan", PouringVessel, "watering can",
+    "A can with a handle and a long spout ending in a rose, to sprinkle water over plants.",
+    tokens=["watering_can"])
+sub(WateringCan, some(canHold, Water))
+disjoint(WaterKettle, Teapot, Coffeepot, Pitcher, WateringCan)
+
+Plate = cls("Plate", Container, "plate", "A flat dish from which food is eaten or served.", tokens=["plate"])
+sub(Plate, some(canHold, Food))
+Bucket = cls("Bucket", Container, "bucket", "A round vessel open at the top with a handle, to carry water.",
+             tokens=["bucket", "pail"])
+sub(Bucket, some(canHold, Water))
+Packet = cls("Packet", Container, "packet",
+    "A small package of dry food or goods: a sachet, a paper packet or a bag of crisps.", tokens=["packet"])
+sub(Packet, some(canHold, GranularFood))
+disjoint(PouringVessel, Plate, Bucket, Cup, Mug, Bowl, Bottle, Pot, Pan, Box, Bag, Can)
+
+WaterBottle = cls("WaterBottle", Bottle, "water bottle", "A bottle made to hold drinking water.",
+                  tokens=["water_bottle"])
+sub(WaterBottle, some(canHold, Water))
+PopBottle = cls("PopBottle", Bottle, "pop bottle", "A bottle of plastic or glass made to hold a soft drink.",
+                tokens=["pop_bottle", "soda_bottle"])
+sub(PopBottle, some(canHold, Beverage), some(hasMaterial, or_(Plastic, Glass)))
+WineBottle = cls("WineBottle", Bottle, "wine bottle", "A glass bottle made to hold wine.",
+                 tokens=["wine_bottle"])
+sub(WineBottle, some(canHold, Beverage), some(hasMaterial, Glass))
+BeerBottle = cls("BeerBottle", Bottle, "beer bottle", "A glass bottle made to hold beer.",
+                 tokens=["beer_bottle"])
+sub(BeerBottle, some(canHold, Beverage), some(hasMaterial, Glass))
+PillBottle = cls("PillBottle", Bottle, "pill bottle", "A small bottle of hard plastic or glass for pills or tablets.",
+                 tokens=["pill_bottle"])
+sub(PillBottle, some(hasMaterial, or_(Hard, Glass)))
+disjoint(WaterBottle, PopBottle, WineBottle, BeerBottle, PillBottle, OilBottle)
+Jug = cls("Jug", Bottle, "jug", "A large bottle with a narrow mouth and a handle.", tokens=["jug"])
+WaterJug = cls("WaterJug", Jug, "water jug", "A jug made to hold water.", tokens=["water_jug"])
+sub(WaterJug, some(canHold, Water))
+WhiskeyJug = cls("WhiskeyJug", Jug, "whiskey jug", "A stoneware or glass jug made to hold whiskey.",
+                 tokens=["whiskey_jug"])
+sub(WhiskeyJug, some(canHold, Beverage), some(hasMaterial, or_(Centric, Glass)))
+disjoint(WaterJug, WhiskeyJug)
+
+MeasuringCup = cls("MeasuringCup", Cup, "measuring cup",
+    "A graduated cup to measure liquid or granular ingredients.", tokens=["measuring_cup"])
+sub(MeasuringCup, some(canHold, Pourable))
+BeerGlass = cls("BeerGlass", Cup, "beer glass", "A large drinking glass for beer; a glass cup.",
+                tokens=["beer_glass"])
+sub(BeerGlass, some(hasMaterial, Glass), some(canHold, Beverage))
+Goblet = cls("Goblet", Cup, "goblet", "A drinking glass with a base and a stem; a glass cup.", tokens=["goblet"])
+sub(Goblet, some(hasMaterial, Glass), some(canHold, Beverage))
+CoffeeMug = cls("CoffeeMug", Mug, "coffee mug", "A mug made to serve coffee or tea.", tokens=["coffee_mug"])
+sub(CoffeeMug, some(canHold, Beverage))
+MixingBowl = cls("MixingBowl", Bowl, "mixing bowl", "A large bowl in which ingredients are mixed.",
+                 tokens=["mixing_bowl"])
+sub(MixingBowl, some(canHold, Pourable))
+SoupBowl = cls("SoupBowl", Bowl, "soup bowl", "A bowl from which soup is eaten.", tokens=["soup_bowl"])
+sub(SoupBowl, some(canHold, FluidFood))
+disjoint(MixingBowl, SoupBowl)
+
+Caldron = cls("Caldron", Pot, "caldron", "A very large pot in which water or food is boiled.",
+              tokens=["caldron", "cauldron"])
+sub(Caldron, some(canHold, Water))
+DutchOven = cls("DutchOven", Pot, "Dutch oven", "A heavy lidded cooking pot of cast iron or earthenware, for stews.",
+                tokens=["dutch_oven"])
+sub(DutchOven, some(hasMaterial, or_(Iron, Centric)))
+Saucepan = cls("Saucepan", Pot, "saucepan",
+    "A deep cooking vessel with one long handle, usually with a lid, for boiling or stewing "
+    "(deep, so a Pot here, where WordNet calls it a pan).", tokens=["saucepan"])
+sub(Saucepan, some(canHold, Water))
+disjoint(Caldron, DutchOven, Saucepan)
+FryingPan = cls("FryingPan", Pan, "frying pan", "A shallow pan with a long handle, for frying food in oil.",
+                tokens=["frying_pan", "skillet", "frypan"])
+sub(FryingPan, some(canHold, Oil))
+Wok = cls("Wok", Pan, "wok", "A pan with a convex bottom, for stir-frying in Chinese cooking.", tokens=["wok"])
+sub(Wok, some(canHold, Oil))
+disjoint(FryingPan, Wok)
+
+Carton = cls("Carton", Box, "carton", "Defined: a box made of paper or cardboard (cereal and pasta boxes are cartons).",
+             tokens=["carton"])
+equiv(Carton, and_(Box, some(hasMaterial, Paper)))
+PlasticBag = cls("PlasticBag", Bag, "plastic bag", "Defined: a bag made of thin plastic (a rice bag is one).",
+                 tokens=["plastic_bag"])
+equiv(PlasticBag, and_(Bag, some(hasMaterial, ThinPlastic)))
+MilkChurn = cls("MilkChurn", Can, "milk churn",
+    "A large metal can with a lid, to carry milk (ImageNet's 'milk can'; the dataset's milk_can is "
+    "a paper carton, rs:MilkCan).", tokens=["milk_churn"])
+sub(MilkChurn, some(canHold, Milk))
+
+KitchenUtensil = cls("KitchenUtensil", PhysicalObject, "kitchen utensil",
+    "A hand tool used to prepare or serve food: a spoon, a ladle, a spatula.",
+    tokens=["kitchen_utensil", "utensil"])
+Spoon = cls("Spoon", KitchenUtensil, "spoon", "A utensil with a small shallow bowl on a handle, to stir, serve or eat.",
+            tokens=["spoon"])
+WoodenSpoon = cls("WoodenSpoon", Spoon, "wooden spoon", "Defined: a spoon made of wood.", tokens=["wooden_spoon"])
+equiv(WoodenSpoon, and_(Spoon, some(hasMaterial, Wood)))
+Ladle = cls("Ladle", KitchenUtensil, "ladle",
+    "A deep spoon with a long handle, to move soup or another liquid from one container to another; "
+    "it holds what it carries, so it is a container too.", tokens=["ladle"])
+sub(Ladle, some(canHold, FluidFood))
+Spatula = cls("Spatula", KitchenUtensil, "spatula", "A turner with a flat flexible blade, to lift or turn food in a pan.",
+              tokens=["spatula", "turner"])
+disjoint(Spoon, Ladle, Spatula)
+Lid = cls("Lid", PhysicalObject, "lid", "A removable cover for the opening of a pot, pan, jar or box.",
+          tokens=["lid", "pot_lid"])
+disjoint(Lid, KitchenUtensil, EndEffector)
+disjoint(Lid, Container, Manipulator)
+disjoint(KitchenUtensil, Manipulator)
+disjoint(EndEffector, Container)
+
+# a person can grasp every one of them (the dataset's objects are in GRASPS)
+KITCHEN_OBJECTS = (Teapot, Coffeepot, Pitcher, WateringCan, Plate, Bucket, Packet, WaterBottle, PopBottle,
+                   WineBottle, BeerBottle, PillBottle, Jug, MeasuringCup, BeerGlass, Goblet, CoffeeMug,
+                   MixingBowl, SoupBowl, Caldron, DutchOven, Saucepan, FryingPan, Wok, Carton, PlasticBag,
+                   MilkChurn, Spoon, Ladle, Spatula, Lid)
+for thing in KITCHEN_OBJECTS:
+    sub(thing, some(isGraspableBy, HumanHand))
+
+
+# --- WordNet 3.0 synsets ------------------------------------------------------------------------------
+# skos:exactMatch: the synset means what the class means (at most one per class, one class per synset).
+# skos:closeMatch: a different concept that overlaps the class, so that seeing one is evidence for the
+# other: a water bottle is usually a plastic bottle; ImageNet's 'cup' is WordNet's drink (a punch) but
+# its photographs are cups. IRIs: http://wordnet-rdf.princeton.edu/wn30/<8-digit offset>-n, the offset
+# of an ImageNet id (n04557648 -> 04557648-n). docs/ontology.md lists why, and every synset that is not
+# an ImageNet-1k class; tests check each offset against captioner/data/imagenet_synsets.txt and that list.
+
+WN30 = Namespace("http://wordnet-rdf.princeton.edu/wn30/")
+
+
+def synset(offset: str) -> URIRef:
+    return WN30[f"{offset}-n"]
+
+
+SYNSETS = [  # class, exactMatch offset or None, closeMatch offsets
+    (Food, "00021265", ()), (Water, "07935504", ()), (Milk, "07844042", ()), (Oil, "07673145", ()),
+    (Beverage, None, ("07881800",)), (Rice, "07804323", ()), (Cereal, "07702796", ()),
+    (Pasta, "07698915", ()),
+    (Container, "03094503", ()), (Cup, "03147509", ("07930864",)), (Mug, "03797390", ()),
+    (Bowl, "02881193", ("02880940",)), (Bottle, "02876657", ()), (WaterKettle, "04397768", ("03612814",)),
+    (Pot, "03990474", ()), (Pan, "03880531", ()), (Box, "02883344", ()), (Bag, "02773037", ()),
+    (Can, None, ("02946921",)),
+    (GlassCup, None, ("03438257",)), (PaperCup, "03216710", ()), (CentricMug, None, ("03063599",)),
+    (HardBottle, None, ("04557648",)), (PlasticBottle, None, ("04557648", "03983396")),
+    (IronPan, None, ("03400231",)), (MilkCan, None, ("02971356",)),
+    (Teapot, "04398044", ()), (Coffeepot, "03063689", ()), (Pitcher, "03950228", ()),
+    (WateringCan, "04560292", ()), (Plate, "03959485", ("07579787",)), (Bucket, "02909870", ()),
+    (Packet, "03871628", ()), (WaterBottle, "04557648", ()), (PopBottle, "03983396", ()),
+    (WineBottle, "04591713", ()), (BeerBottle, "02823428", ()), (PillBottle, "03937543", ()),
+    (Jug, "03603722", ()), (WaterJug, "04560804", ()), (WhiskeyJug, "04579145", ()),
+    (MeasuringCup, "03733805", ()), (BeerGlass, "02823750", ()), (Goblet, "03443371", ()),
+    (CoffeeMug, "03063599", ()), (MixingBowl, "03775546", ()), (SoupBowl, "04263257", ()),
+    (Caldron, "02939185", ()), (DutchOven, "03259401", ("03259280",)), (Saucepan, "04138977", ()),
+    (FryingPan, "03400231", ()), (Wok, "04596742", ()), (Carton, "02971356", ()),
+    (PlasticBag, "03958227", ()), (MilkChurn, "03764736", ()),
+    (KitchenUtensil, "03621049", ()), (Spoon, "04284002", ()), (WoodenSpoon, "04597913", ()),
+    (Ladle, "03633091", ()), (Spatula, "04270147", ()), (Lid, "03661340", ()),
+    (HumanHand, "05564590", ()), (RobotArm, None, ("02761392",)),
+]
+for term, exact, close in SYNSETS:
+    if exact:
+        g.add((term, SKOS.exactMatch, synset(exact)))
+    for offset in close:
+        g.add((term, SKOS.closeMatch, synset(offset)))
 
 
 # --- individuals: the objects and manipulators of the RS-RGBD scenes -------------------------------

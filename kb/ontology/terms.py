@@ -19,20 +19,27 @@ class RS(DefinedNamespace):
 
     Action: URIRef
     Bag: URIRef
+    BeerBottle: URIRef
+    BeerGlass: URIRef
     Beverage: URIRef
     BlenderCup: URIRef
     Bottle: URIRef
     Bowl: URIRef
     Box: URIRef
+    Bucket: URIRef
     BurningHot: URIRef
     BurningHotWater: URIRef
+    Caldron: URIRef
     Can: URIRef
+    Carton: URIRef
     Centric: URIRef
     CentricBowl: URIRef
     CentricMug: URIRef
     Cereal: URIRef
     CerealBox: URIRef
     Clip: URIRef
+    CoffeeMug: URIRef
+    Coffeepot: URIRef
     Cold: URIRef
     ColdMilk: URIRef
     ColdOil: URIRef
@@ -40,17 +47,24 @@ class RS(DefinedNamespace):
     Container: URIRef
     Context: URIRef
     Cup: URIRef
+    DexterousHand: URIRef
+    DutchOven: URIRef
     Empty: URIRef
     EmptyMoving: URIRef
+    EndEffector: URIRef
     Event: URIRef
     FluidFood: URIRef
     Food: URIRef
+    FrankaArm: URIRef
+    FryingPan: URIRef
     Glass: URIRef
     GlassCup: URIRef
     GlassMug: URIRef
     GlassWaterKettle: URIRef
+    Goblet: URIRef
     GranularFood: URIRef
     Grasping: URIRef
+    HandHeldGripper: URIRef
     Hard: URIRef
     HardBottle: URIRef
     HardWaterKettle: URIRef
@@ -66,47 +80,77 @@ class RS(DefinedNamespace):
     Iron: URIRef
     IronPan: URIRef
     IronPot: URIRef
+    Jug: URIRef
     KinovaArm: URIRef
     KinovaGraspable: URIRef
+    KitchenUtensil: URIRef
+    Ladle: URIRef
+    Lid: URIRef
     Manipulator: URIRef
     MaterialPartition: URIRef
+    MeasuringCup: URIRef
     Milk: URIRef
     MilkCan: URIRef
+    MilkChurn: URIRef
+    MixingBowl: URIRef
     Model: URIRef
     Moving: URIRef
     Mug: URIRef
     NoAction: URIRef
     Oil: URIRef
     OilBottle: URIRef
+    Packet: URIRef
     Pan: URIRef
     Paper: URIRef
     PaperCup: URIRef
+    ParallelGripper: URIRef
     Pasta: URIRef
     PastaBox: URIRef
     PhysicalObject: URIRef
     PhysicalThing: URIRef
+    PillBottle: URIRef
+    Pitcher: URIRef
     Plastic: URIRef
+    PlasticBag: URIRef
     PlasticBottle: URIRef
     PlasticCup: URIRef
+    Plate: URIRef
     Pointing: URIRef
+    PopBottle: URIRef
     Pot: URIRef
     PourContext: URIRef
     Pourable: URIRef
     Pouring: URIRef
+    PouringVessel: URIRef
     Releasing: URIRef
     Rice: URIRef
     RiceBag: URIRef
     RobotArm: URIRef
     Run: URIRef
+    Saucepan: URIRef
+    SoupBowl: URIRef
+    Spatula: URIRef
+    Spoon: URIRef
     StaticContext: URIRef
     Substance: URIRef
+    Teapot: URIRef
     TemperatureValuePartition: URIRef
     ThinPlastic: URIRef
+    URArm: URIRef
     ValuePartition: URIRef
     WAMArm: URIRef
     WAMGraspable: URIRef
     Water: URIRef
+    WaterBottle: URIRef
+    WaterJug: URIRef
     WaterKettle: URIRef
+    WateringCan: URIRef
+    WhiskeyJug: URIRef
+    WineBottle: URIRef
+    Wok: URIRef
+    Wood: URIRef
+    WoodenSpoon: URIRef
+    XArm: URIRef
     actsOn: URIRef
     attentionFile: URIRef
     blenderCup1: URIRef
@@ -139,6 +183,7 @@ class RS(DefinedNamespace):
     hardWaterKettle1: URIRef
     hasAgent: URIRef
     hasDestination: URIRef
+    hasEndEffector: URIRef
     hasInstrument: URIRef
     hasMaterial: URIRef
     hasParticipant: URIRef
@@ -152,6 +197,7 @@ class RS(DefinedNamespace):
     intends: URIRef
     ironPan1: URIRef
     ironPot1: URIRef
+    isEndEffectorOf: URIRef
     isGraspableBy: URIRef
     isTemperatureOf: URIRef
     kinova1: URIRef

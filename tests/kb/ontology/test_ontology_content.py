@@ -169,7 +169,7 @@ def test_command_edges_have_domain_and_range(onto, edge):
 
 
 def test_value_partitions_are_covering_unions_of_disjoint_values(onto):
-    for partition, values in ((RS.MaterialPartition, {"Centric", "Glass", "Hard", "Iron", "Paper", "Plastic", "ThinPlastic"}),
+    for partition, values in ((RS.MaterialPartition, {"Centric", "Glass", "Hard", "Iron", "Paper", "Plastic", "ThinPlastic", "Wood"}),
                               (RS.TemperatureValuePartition, {"BurningHot", "Cold", "Hot"})):
         union = onto.value(onto.value(partition, OWL.equivalentClass), OWL.unionOf)
         assert {str(m)[len(str(RS)):] for m in onto.items(union)} == values

@@ -50,8 +50,14 @@ def test_bundled_ontology_is_consistent_and_coherent(bundled_report):
     (RS.HotMilk, RS.HotSubstance),
     (RS.GlassCup, RS.WAMGraspable),          # which manipulator can grasp what
     (RS.PaperCup, RS.KinovaGraspable),
-    (RS.RiceBag, RS.HumanGraspable),
+    (RS.OilBottle, RS.HumanGraspable),
     (RS.FluidFood, RS.Pourable),
+    (RS.RiceBag, RS.PlasticBag),             # a bag of thin plastic (so graspable by a hand through it)
+    (RS.BeerGlass, RS.GlassCup),             # a cup made of glass
+    (RS.Goblet, RS.GlassCup),
+    (RS.CerealBox, RS.Carton),               # a paper box
+    (RS.PastaBox, RS.Carton),
+    (RS.Ladle, RS.Container),                # it can hold a liquid (canHold's domain)
 ])
 def test_expected_inferred_subsumptions(bundled_report, sub, sup):
     assert (str(sub), str(sup)) in bundled_report.inferred
@@ -59,7 +65,8 @@ def test_expected_inferred_subsumptions(bundled_report, sub, sup):
 
 @pytest.mark.java
 @pytest.mark.parametrize("sub, sup", [(RS.RiceBag, RS.WAMGraspable), (RS.PaperCup, RS.WAMGraspable),
-                                      (RS.ColdWater, RS.HotSubstance)])
+                                      (RS.ColdWater, RS.HotSubstance), (RS.MilkCan, RS.Carton),
+                                      (RS.Spatula, RS.Container), (RS.Teapot, RS.Pot)])
 def test_no_unwarranted_subsumptions(bundled_report, sub, sup):
     assert (str(sub), str(sup)) not in bundled_report.inferred
 
