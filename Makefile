@@ -22,13 +22,15 @@ $(STAMP): pyproject.toml Makefile
 	@touch $(STAMP)
 
 # Programs rsk drives: Java for HermiT and METEOR, Graphviz for pictures, Chromium for the viewer
-# tests, Virtuoso as a second real SPARQL server. Installed only where missing.
+# tests, Virtuoso as a second real SPARQL server; WordNet 3.0 (wordnet-base) for the tests that check
+# the ontology's synset offsets. Installed only where missing.
 system-deps:
 	@missing=""; \
 	command -v java >/dev/null 2>&1 || missing="$$missing default-jre-headless"; \
 	command -v dot >/dev/null 2>&1 || missing="$$missing graphviz"; \
 	command -v chromium >/dev/null 2>&1 || missing="$$missing chromium"; \
 	command -v virtuoso-t >/dev/null 2>&1 || missing="$$missing virtuoso-opensource"; \
+	test -f /usr/share/wordnet/data.noun || missing="$$missing wordnet-base"; \
 	if [ -n "$$missing" ]; then \
 	  echo "installing system packages:$$missing"; \
 	  $(SUDO) apt-get update -qq && \

@@ -14,6 +14,7 @@ REFERENCE = SHARED / "reference"
 
 # Every word of the RS-RGBD command language (../shared/reference/README.md), the older IROS words,
 # the Kinova arm and the special and relation words -> the one ontology term it must resolve to.
+# The 26 object words of RS-RGBD keep their meaning whatever is added below them.
 VOCABULARY = {
     "beverage": RS.Beverage, "blender_cup": RS.BlenderCup, "centric_bowl": RS.CentricBowl,
     "centric_mug": RS.CentricMug, "cereal_box": RS.CerealBox, "cereal_flake": RS.Cereal,
@@ -30,6 +31,30 @@ VOCABULARY = {
     "none": RS.NoAction, "empty": RS.Empty,
     "from": RS.hasSource, "to": RS.hasDestination, "with": RS.contains,
 }
+# Open-world words (issue 16): the arms of the real-clip labels (franka, xarm7, ur_arm, robot_arm), the
+# generic words that name the superclasses, and the ImageNet kitchen objects.
+VOCABULARY.update({
+    "robot": RS.RobotArm, "robot_arm": RS.RobotArm, "franka": RS.FrankaArm, "panda": RS.FrankaArm,
+    "fr3": RS.FrankaArm, "xarm": RS.XArm, "xarm7": RS.XArm, "ur_arm": RS.URArm, "ur5": RS.URArm,
+    "ur10e": RS.URArm, "jaco": RS.KinovaArm, "gen3": RS.KinovaArm, "barrett_wam": RS.WAMArm,
+    "hand": RS.HumanHand, "person": RS.HumanHand, "end_effector": RS.EndEffector,
+    "parallel_gripper": RS.ParallelGripper, "dexterous_hand": RS.DexterousHand,
+    "hand_held_gripper": RS.HandHeldGripper,
+    "container": RS.Container, "bottle": RS.Bottle, "cup": RS.Cup, "mug": RS.Mug, "bowl": RS.Bowl,
+    "kettle": RS.WaterKettle, "pot": RS.Pot, "pan": RS.Pan, "box": RS.Box, "bag": RS.Bag, "can": RS.Can,
+    "pouring_vessel": RS.PouringVessel, "teapot": RS.Teapot, "coffeepot": RS.Coffeepot,
+    "pitcher": RS.Pitcher, "watering_can": RS.WateringCan, "plate": RS.Plate, "bucket": RS.Bucket,
+    "packet": RS.Packet, "water_bottle": RS.WaterBottle, "pop_bottle": RS.PopBottle,
+    "wine_bottle": RS.WineBottle, "beer_bottle": RS.BeerBottle, "pill_bottle": RS.PillBottle,
+    "jug": RS.Jug, "water_jug": RS.WaterJug, "whiskey_jug": RS.WhiskeyJug,
+    "measuring_cup": RS.MeasuringCup, "beer_glass": RS.BeerGlass, "goblet": RS.Goblet,
+    "coffee_mug": RS.CoffeeMug, "mixing_bowl": RS.MixingBowl, "soup_bowl": RS.SoupBowl,
+    "caldron": RS.Caldron, "cauldron": RS.Caldron, "dutch_oven": RS.DutchOven, "saucepan": RS.Saucepan,
+    "frying_pan": RS.FryingPan, "skillet": RS.FryingPan, "wok": RS.Wok, "carton": RS.Carton,
+    "plastic_bag": RS.PlasticBag, "milk_churn": RS.MilkChurn, "kitchen_utensil": RS.KitchenUtensil,
+    "spoon": RS.Spoon, "wooden_spoon": RS.WoodenSpoon, "ladle": RS.Ladle, "spatula": RS.Spatula,
+    "lid": RS.Lid,
+})
 
 
 @pytest.fixture

@@ -9,6 +9,7 @@ from rsk.errors import ParseError
 from rsk.kb.ontology.command import Command, Linker, command_graph, knowledge_terms, parse, sentence_graph
 from rsk.kb.ontology.terms import RS
 from rsk.kb.ontology.knowledge import entity_triples, load_graph
+from rsk.kb.ontology.synsets import ancestors
 
 
 @pytest.fixture(scope="module")
@@ -183,3 +184,45 @@ def test_parse_against_a_foreign_ontology(authors_owl):
     cmd = parse("wam_arm grasp glass_cup", linker)
     assert cmd.action.term == RS.Grasping  # grammar words fall back to rs: action classes
     assert cmd.roles[RS.hasPatient].term.endswith("object_onto#GlassCup")
+
+
+@pytest.mark.parametrize("sentence, agent, patient", [
+    ("robot grasp bottle", RS.RobotArm, RS.Bottle),            # an arm whose make cannot be told
+    ("robot_arm release iron_pot", RS.RobotArm, RS.IronPot),
+    ("franka grasp plastic_bottle", RS.FrankaArm, RS.PlasticBottle),
+    ("xarm7 hold hard_water_kettle", RS.XArm, RS.HardWaterKettle),
+    ("ur_arm move centric_mug", RS.URArm, RS.CentricMug),
+    ("kinova grasp cup", RS.KinovaArm, RS.Cup),
+    ("wam hold container", RS.WAMArm, RS.Container),
+    ("human grasp teapot", RS.HumanHand, RS.Teapot),
+    ("robot move lid", RS.RobotArm, RS.Lid),
+    ("human release kettle", RS.HumanHand, RS.WaterKettle),
+])
+def test_open_world_words_parse_and_link_exactly(linker, sentence, agent, patient):
+    cmd = parse(sentence, linker)
+    assert (cmd.roles[RS.hasAgent].term, cmd.roles[RS.hasPatient].term) == (agent, patient)
+    assert all(link.method == "exact" for link in (cmd.action, *cmd.entities))
+
+
+def test_generic_words_in_a_pour(linker):
+    cmd = parse("robot pour water from water_bottle to coffee_mug", linker)
+    assert shape(cmd)[1] == {RS.hasAgent: RS.RobotArm, RS.hasPatient: RS.Water,
+                             RS.hasSource: RS.WaterBottle, RS.hasDestination: RS.CoffeeMug}
+
+
+def test_every_real_clip_label_parses_with_exact_links(linker):
+    """The commands of ../shared/realvideo/labels.jsonl (arms franka, xarm7, ur_arm, robot_arm)."""
+    import json
+
+    from ...conftest import SHARED
+
+    labels = SHARED / "realvideo" / "labels.jsonl"
+    if not labels.exists():
+        pytest.skip(f"{labels} not present (../shared is only beside rsk's own checkout)")
+    commands = {segment["command"] for line in labels.read_text().splitlines() if line.strip()
+                for segment in json.loads(line)["segments"]}
+    assert len(commands) > 10
+    for sentence in sorted(commands):
+        cmd = parse(sentence, linker)
+        assert cmd.unknown == () and all(link.method == "exact" for link in cmd.entities), sentence
+        assert RS.Manipulator in ancestors(cmd.roles[RS.hasAgent].term, linker.graph), sentence
