@@ -1,10 +1,11 @@
 """Wall time of `rsk reason` as a user sees it (a new process, Python start included), cold and cached.
 
-    .venv/bin/python benchmarks/bench_reason.py [--repeat 5]
+    .venv/bin/python benchmarks/bench_reason.py [--repeat 5] [--also NAME=FILE.owl ...]
 
 Cold: a fresh cache directory, so owlready2 loads the file and HermiT runs in a new JVM. Cached:
 the same command again; the report comes from the cache and neither owlready2 nor Java starts.
-Prints a markdown table (median and best of --repeat runs).
+`--also` adds the rows of another ontology file (such as an earlier version of the bundled one, for a
+side-by-side comparison in the same run). Prints a markdown table (median and best of --repeat runs).
 """
 from __future__ import annotations
 
@@ -61,7 +62,10 @@ def measure(name: str, args: list[str], repeat: int) -> list[tuple[str, float, f
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=5)
-    repeat = parser.parse_args().repeat
+    parser.add_argument("--also", action="append", default=[], metavar="NAME=FILE",
+                        help="also time `rsk reason --ontology FILE`, in rows called NAME")
+    args = parser.parse_args()
+    repeat = args.repeat
     load = os.getloadavg()[0]
     rows = [("`python -c pass` (interpreter start)", *series([sys.executable, "-c", "pass"], dict(os.environ), repeat)),
             ("`rsk --help` (CLI start, with rich help)", *series([RSK, "--help"], dict(os.environ), repeat))]
@@ -69,6 +73,9 @@ def main() -> None:
     rows += measure("`rsk reason` ours + SOMA bridge",
                     ["--ontology", str(ROOT / "ontology/robot_semantics.owl"), "--ontology", str(ROOT / "ontology/bridges/soma.owl")],
                     repeat)
+    for also in args.also:
+        name, _, path = also.partition("=")
+        rows += measure(f"`rsk reason` {name}", ["--ontology", path], repeat)
     if AUTHORS.exists():
         rows += measure("`rsk reason` authors' ontology", ["--ontology", str(AUTHORS)], repeat)
     print(f"| run ({os.cpu_count()} CPUs, load average {load:.1f} at start) | median wall s | best wall s | median CPU s |")
