@@ -69,6 +69,8 @@ def annotate(term: URIRef, label: str, comment: str, tokens=(), alt=()) -> None:
     g.add((term, RDFS.comment, Literal(comment, lang="en")))
     for token in tokens:  # command-language words: plain literals equal to the token
         g.add((term, SKOS.altLabel, Literal(token)))
+    if tokens:  # the word a caption uses for the term (class -> word; linking is word -> term)
+        g.add((term, RS.commandWord, Literal(tokens[0])))
     for name in alt:  # the authors' names for the same concept
         g.add((term, SKOS.altLabel, Literal(name)))
 
@@ -165,6 +167,12 @@ for ap in (DCTERMS.title, DCTERMS.description, DCTERMS.license, DCTERMS.creator,
            SKOS.altLabel, SKOS.exactMatch, SKOS.closeMatch, VANN.preferredNamespacePrefix,
            VANN.preferredNamespaceUri):
     g.add((ap, RDF.type, OWL.AnnotationProperty))
+
+g.add((RS.commandWord, RDF.type, OWL.AnnotationProperty))
+g.add((RS.commandWord, RDFS.subPropertyOf, SKOS.altLabel))
+annotate(RS.commandWord, "command word",
+    "The one word of the command language a caption uses for the term (a plain literal, also a "
+    "skos:altLabel); the term's other altLabels are words that link to it as well.")
 
 # foreign classes used as parents, declared so the file stays in OWL 2 DL without owl:imports
 for term, label, comment in (
@@ -665,6 +673,8 @@ for term, tokens in ((Container, ["container"]), (Cup, ["cup"]), (Mug, ["mug"]),
                      (Box, ["box"]), (Bag, ["bag"]), (Can, ["can"])):
     for token in tokens:
         g.add((term, SKOS.altLabel, Literal(token)))
+    if g.value(term, RS.commandWord) is None:
+        g.add((term, RS.commandWord, Literal(tokens[0])))
 
 PouringVessel = cls("PouringVessel", Container, "pouring vessel",
     "A vessel with a handle and a spout or lip, made to pour a liquid from: a kettle, teapot, "

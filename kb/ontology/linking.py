@@ -8,7 +8,8 @@ without labels (the authors' file) links too. Normalising lower-cases and treats
 alike. A token equal to a label is an `exact` link (score 1.0); otherwise the closest name by
 difflib's ratio (the paper's close matching) is a `close` link when its score reaches the threshold
 (0.8 by default) and no other term ties with it; anything else is `unknown` with `term=None`,
-never a silent guess.
+never a silent guess. The other way, `command_word(term, graph)` is the one word a caption uses for a
+term (its `rs:commandWord`), so a recogniser that decides on a class writes the ontology's word for it.
 """
 from __future__ import annotations
 
@@ -18,6 +19,8 @@ import weakref
 from dataclasses import dataclass
 
 from rdflib import OWL, RDF, RDFS, SKOS, Graph, URIRef
+
+from rsk.kb.ontology.terms import RS
 
 DEFAULT_THRESHOLD = 0.8
 _CACHE_SIZE = 65536
@@ -62,6 +65,12 @@ def local_name(term: URIRef) -> str:
             text = text.rsplit(sep, 1)[1] or text
             break
     return text
+
+
+def command_word(term: URIRef, graph: Graph) -> str | None:
+    """The command-language word for `term` (`rs:commandWord`); None when the term has none."""
+    word = graph.value(term, RS.commandWord)
+    return str(word) if word is not None else None
 
 
 class Linker:

@@ -169,6 +169,7 @@ class RS(DefinedNamespace):
     cerealBox1: URIRef
     cerealBox2: URIRef
     clipIndex: URIRef
+    commandWord: URIRef
     confidence: URIRef
     contains: URIRef
     endFrame: URIRef

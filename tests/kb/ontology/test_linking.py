@@ -92,3 +92,19 @@ def test_normalise_and_split():
     assert normalise(" Cold_Water ") == "cold water"
     assert split_name("WAMArm") == "wam arm"
     assert split_name("HotWater") == "hot water"
+
+
+def test_command_word_is_the_inverse_of_linking(linker: Linker):
+    """Each term's rs:commandWord links back to it exactly, and the words are unique."""
+    from rsk.kb.ontology.linking import command_word
+
+    graph = linker.graph
+    terms = set(graph.subjects(RS.commandWord, None))
+    assert len(terms) > 100
+    words = [command_word(term, graph) for term in terms]
+    assert len(set(words)) == len(words)
+    for term, word in zip(terms, words):
+        assert linker.link(word) == Link(word, term, 1.0, "exact")
+    assert (command_word(RS.RobotArm, graph), command_word(RS.HumanHand, graph)) == ("robot", "human")
+    assert command_word(RS.WaterKettle, graph) == "kettle" and command_word(RS.Cereal, graph) == "cereal_flake"
+    assert command_word(RS.PhysicalObject, graph) is None
