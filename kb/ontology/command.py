@@ -155,7 +155,7 @@ def parse(sentence: str, linker: Linker | None = None) -> Command:
         action = reader._action_link("none", "none", 1.0, "exact")
         reader.end("nothing after 'none'")
         return Command(reader.sentence, tokens, action, {}, ())
-    agent = reader.entity("a manipulator (e.g. human, wam) or 'none'")
+    agent = reader.entity("a manipulator (e.g. human, robot, franka, wam) or 'none'")
     canonical, action = reader.action()
     roles: dict[URIRef, Link] = {RS.hasAgent: agent}
     edges: list[tuple[Link, URIRef, Link]] = []
