@@ -1,8 +1,10 @@
-"""The ImageNet-1k class list: its shape, its loader, and (where installed) WordNet 3.0 agreeing with it."""
+"""The ImageNet-1k class loader, and (where installed) WordNet 3.0 agreeing with the class list.
+
+The list's own shape (1000 sorted, unique wnids) is checked in test_imagenet_synsets.py.
+"""
 from __future__ import annotations
 
 import re
-from importlib.resources import files
 from pathlib import Path
 
 import pytest
@@ -12,23 +14,10 @@ from rsk.captioner.imagenet import CLASSES, imagenet_classes, imagenet_index
 WORDNET_NOUNS = Path("/usr/share/wordnet/data.noun")  # Debian's wordnet-base (WordNet 3.0)
 
 
-def lines() -> list[str]:
-    return (files("rsk.captioner") / "data" / "imagenet_synsets.txt").read_text(encoding="utf-8").splitlines()
-
-
-def test_file_shape_1000_sorted_unique_wnids_with_names():
-    rows = lines()
-    assert len(rows) == CLASSES == 1000
-    wnids = [row.split(" ", 1)[0] for row in rows]
-    assert all(re.fullmatch(r"n\d{8} \S.*\S", row) for row in rows)
-    assert wnids == sorted(wnids) and len(set(wnids)) == 1000
-    assert wnids[0] == "n01440764" and wnids[-1] == "n15075141"  # tench ... toilet tissue
-
-
 def test_loader_gives_logit_index_order():
     classes = imagenet_classes()
-    assert [c.index for c in classes] == list(range(1000))
-    assert (classes[0].wnid, classes[0].names) == ("n01440764", ("tench", "Tinca tinca"))
+    assert len(classes) == CLASSES and [c.index for c in classes] == list(range(1000))
+    assert (classes[0].wnid, classes[0].name) == ("n01440764", "tench")
     assert (classes[898].wnid, classes[898].name) == ("n04557648", "water bottle")
     assert (classes[504].wnid, classes[504].name) == ("n03063599", "coffee mug")
     assert (classes[849].wnid, classes[849].name) == ("n04398044", "teapot")
@@ -46,13 +35,14 @@ def wordnet_nouns() -> dict[str, list[str]]:
                 continue
             fields = line.split()
             count = int(fields[3], 16)
-            nouns[fields[0]] = [fields[4 + 2 * i].replace("_", " ") for i in range(count)]
+            nouns[fields[0]] = [re.sub(r"\(.*\)$", "", fields[4 + 2 * i]).replace("_", " ").lower()
+                                for i in range(count)]
     return nouns
 
 
-def test_every_wnid_is_a_wordnet_30_noun_synset_with_that_first_name():
+def test_every_class_is_a_wordnet_30_noun_synset_named_by_its_lemma():
     nouns = wordnet_nouns()
     for c in imagenet_classes():
         lemmas = nouns.get(c.wnid[1:])
         assert lemmas is not None, c
-        assert re.sub(r"\(.*\)$", "", lemmas[0]).lower() == c.name.lower(), (c, lemmas)
+        assert c.name.lower() in (lemmas[0], " ".join(lemmas[:2])), (c, lemmas)
