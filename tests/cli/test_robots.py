@@ -170,7 +170,11 @@ def test_serve_answers_while_caption_writes(tmp_path, ckpt):
         seen.append(_count_clips(server.query_url))
         assert seen == sorted(seen), "the number of clips never goes down"
         assert len(set(seen)) >= 3, f"clips should arrive while the endpoint answers: {seen}"
-        assert seen[-1] == 19
+        # --realtime drops frames when the machine cannot keep up (a busy CI box): then fewer than the
+        # 19 clips of the whole video, but the endpoint must still serve every clip the writer wrote.
+        written = int(err.split("captioned ", 1)[1].split(" clips", 1)[0])
+        assert seen[-1] == written
+        assert written == 19 or "frames dropped to keep real time" in err
         answers = [rows for rows in held + [held_now(server.query_url)] if rows]
         assert answers, "the documented robot loop found something held"
         assert all(agent == "wam" and obj == "glass_cup" and end > 0 for rows in answers for agent, obj, end in rows)
@@ -179,7 +183,7 @@ def test_serve_answers_while_caption_writes(tmp_path, ckpt):
         with pytest.raises(urllib.error.HTTPError) as info:
             urllib.request.urlopen(refused, timeout=10)
         assert info.value.code == 403
-        assert _count_clips(server.query_url) == 19
+        assert _count_clips(server.query_url) == written  # the refused update changed nothing
     finally:
         server.stop()
     assert not (store / SERVE_FILE).exists()
