@@ -581,6 +581,122 @@ for action in (Grasping, Releasing, Holding, Pouring, Moving, Pointing, Intendin
 disjoint(Grasping, Releasing, Holding, Pouring, Moving, Pointing, Intending, NoAction)
 
 
+# --- task model: steps, their grammar, tasks (issue 19; rsk.kb.episodes reads this section) -------
+# Which step may follow which is stated as OWL axioms on the action classes (A ⊑ ∀directlyFollowedBy.(B ⊔ ...)),
+# so HermiT checks a step sequence against it. What the agent's hand does (free before, holding after, and
+# through which role the held object is named) cannot be said in OWL DL, since it ties the roles of two
+# events together; it is given as annotations that the decoder of rsk.kb.episodes reads.
+
+directlyFollowedBy = oprop("directlyFollowedBy", Event, Event, "directly followed by",
+    "Task model: the next step of the activity, with no other step between (a step is an event "
+    "found by smoothing consecutive clips). The successors an action class allows are its axioms "
+    "on this property.")
+hasStep = oprop("hasStep", Action, Action, "has step",
+    "Task model: a step (an action) that is part of a task.")
+handBefore = RS.handBefore
+handAfter = RS.handAfter
+heldVia = RS.heldVia
+for ap, label, comment in (
+    (handBefore, "hand before", "Task model: the state the agent's hand must be in when a step of this "
+     "action class starts: 'free' (holding nothing), 'holding' (holding the step's object) or 'any'."),
+    (handAfter, "hand after", "Task model: the state the agent's hand is in after a step of this action "
+     "class: 'free', 'holding' (the step's object) or 'same' (as before)."),
+    (heldVia, "held via", "Task model: the role property through which a step of this action class "
+     "names the object in the agent's hand (rs:hasPatient for grasp, hold, move and release; rs:hasSource "
+     "for a pour); the same object must be meant from the grasp to the release."),
+):
+    g.add((ap, RDF.type, OWL.AnnotationProperty))
+    annotate(ap, label, comment)
+
+ObjectMoving = cls("ObjectMoving", Moving, "moving an object",
+    "Defined: a move of an object the agent holds (command 'move O'), as opposed to an empty move.")
+equiv(ObjectMoving, and_(Moving, some(hasPatient, PhysicalObject)))
+disjoint(ObjectMoving, EmptyMoving)
+
+HAND = {  # action class: (hand before, hand after, role naming the held object)
+    EmptyMoving: ("free", "free", None), Pointing: ("free", "free", None), Intending: ("free", "free", None),
+    NoAction: ("any", "same", None), Grasping: ("free", "holding", hasPatient),
+    Holding: ("holding", "holding", hasPatient), ObjectMoving: ("holding", "holding", hasPatient),
+    Pouring: ("holding", "holding", hasSource), Releasing: ("holding", "free", hasPatient),
+}
+for action, (before, after, via) in HAND.items():
+    g.add((action, handBefore, Literal(before)))
+    g.add((action, handAfter, Literal(after)))
+    if via is not None:
+        g.add((action, heldVia, via))
+
+# The grammar: what may directly follow each action. Free-hand steps lead to a grasp, a point or another
+# agent's step; in-hand steps alternate until the release. A step never follows itself with the same
+# words (consecutive clips that say the same thing are one step), but an empty move may follow an empty
+# move of another agent.
+FOLLOWS = {
+    EmptyMoving: (EmptyMoving, Grasping, Pointing, Intending, NoAction),
+    Pointing: (EmptyMoving, Grasping, Intending, NoAction),
+    Intending: (EmptyMoving, Grasping, Pointing, NoAction),
+    Grasping: (Holding, ObjectMoving, Pouring, Releasing),
+    Holding: (ObjectMoving, Pouring, Releasing),
+    ObjectMoving: (Holding, Pouring, Releasing),
+    Pouring: (ObjectMoving, Holding, Releasing),
+    Releasing: (EmptyMoving, Grasping, Pointing, Intending, NoAction),
+    NoAction: (EmptyMoving, Grasping, Pointing, Intending, Holding, ObjectMoving, Pouring, Releasing, NoAction),
+}
+for action, successors in FOLLOWS.items():
+    sub(action, only(directlyFollowedBy, successors[0] if len(successors) == 1 else or_(*successors)))
+
+Task = cls("Task", Action, "task",
+    "Task model: an activity of one agent made of consecutive steps towards one goal, such as pouring "
+    "a substance from one container into another; its steps are given by rs:hasStep.")
+PouringTask = cls("PouringTask", Task, "pouring task",
+    "Defined: a task with a pouring step. Typically: reach (empty move), grasp the source, hold, move "
+    "it to the destination, pour, move back, release. Its agent, source, destination and substance "
+    "(rs:hasPatient) are those of its pour.")
+equiv(PouringTask, and_(Task, some(hasStep, Pouring)))
+TransportTask = cls("TransportTask", Task, "transport task",
+    "Defined: a task in which the agent grasps an object; it holds and moves it, then releases it.")
+equiv(TransportTask, and_(Task, some(hasStep, Grasping)))
+sub(PouringTask, TransportTask)
+PointingTask = cls("PointingTask", Task, "pointing task",
+    "Defined: a task with a pointing step: the agent reaches out, points at the target (rs:hasPatient) "
+    "and withdraws, showing what is to be acted on next.")
+equiv(PointingTask, and_(Task, some(hasStep, Pointing)))
+
+Step = cls("Step", [], "step",
+    "A stretch of consecutive clips that say the same thing once flicker is smoothed out: one step of a "
+    "task, with an OWL-Time interval, derived (prov:wasDerivedFrom) from its clips; also the name of the "
+    "named graph that holds what the step asserts.")
+Expectation = cls("Expectation", [], "expectation",
+    "What is expected to happen next after a clip or a step: the next step's command, action class and "
+    "object, with a probability (rs:confidence).")
+disjoint(Step, Expectation)
+expectedNext = oprop("expectedNext", or_(Clip, Step), Expectation, "expected next",
+    "The step expected to follow this clip's or step's current step, from the ontology's task grammar "
+    "and transition statistics learned from training annotations.")
+inStep = oprop("inStep", Event, Step, "in step", "The step whose named graph asserts this event.")
+expectedAction = RS.expectedAction
+g.add((expectedAction, RDF.type, OWL.AnnotationProperty))
+annotate(expectedAction, "expected action", "The action class of the expected next step.")
+expectedObject = oprop("expectedObject", Expectation, PhysicalThing, "expected object",
+    "The entity the expected next step acts on (the held or pointed object; nothing for an empty move).")
+expectedAgent = oprop("expectedAgent", Expectation, Manipulator, "expected agent",
+    "The manipulator expected to perform the next step.")
+stepIndex = dprop("stepIndex", Step, XSD.integer, "step index",
+    "The 0-based position of the step in its run.", functional=True)
+expectedCommand = dprop("expectedCommand", Expectation, XSD.string, "expected command",
+    "The expected next step as a command-language sentence.")
+disjoint(Step, Event)
+disjoint(Step, Clip)
+disjoint(Expectation, Event)
+disjoint(Expectation, Clip)
+# Steps carry the same time, frame, run, text and confidence properties as clips, so one query pattern
+# reads either layer: those properties' domains become unions (a domain is a conjunction in OWL).
+for prop, domain in ((RS.startSeconds, or_(Clip, Step)), (RS.endSeconds, or_(Clip, Step)),
+                     (RS.startFrame, or_(Clip, Step)), (RS.endFrame, or_(Clip, Step)),
+                     (RS.inRun, or_(Clip, Step)), (RS.captionText, or_(Clip, Step)),
+                     (RS.confidence, or_(Clip, Step, Expectation))):
+    g.remove((prop, RDFS.domain, Clip))
+    g.add((prop, RDFS.domain, domain))
+
+
 # --- contexts -------------------------------------------------------------------------------------
 
 PourContext = cls("PourContext", Context, "pour context",
@@ -737,6 +853,25 @@ def build_bridge() -> Graph:
         b.add((restriction, OWL.onProperty, DUL.executesTask))
         b.add((restriction, OWL.someValuesFrom, task))
         b.add((ours, RDFS.subClassOf, restriction))
+    # the task model (issue 19): tasks execute SOMA's tasks, steps are DUL constituents in DUL's order
+    foreign(SOMA.Transporting, OWL.Class, "transporting", "SOMA: the task of moving an object elsewhere.",
+            [SOMA.Manipulating])
+    foreign(DUL.hasConstituent, OWL.ObjectProperty, "has constituent",
+            "DUL: a part of an entity at a finer level of granularity, such as a step of an action.")
+    foreign(DUL.directlyPrecedes, OWL.ObjectProperty, "directly precedes",
+            "DUL: an event happens right before another, with nothing in between.")
+    for ours, task in ((RS.PouringTask, SOMA.Pouring), (RS.TransportTask, SOMA.Transporting)):
+        restriction = BNode()
+        b.add((ours, RDF.type, OWL.Class))
+        b.add((restriction, RDF.type, OWL.Restriction))
+        b.add((restriction, OWL.onProperty, DUL.executesTask))
+        b.add((restriction, OWL.someValuesFrom, task))
+        b.add((ours, RDFS.subClassOf, restriction))
+    for ours, theirs in ((RS.hasStep, DUL.hasConstituent), (RS.directlyFollowedBy, DUL.directlyPrecedes)):
+        b.add((ours, RDF.type, OWL.ObjectProperty))
+        b.add((ours, RDFS.subPropertyOf, theirs))
+    b.add((RS.Step, RDF.type, OWL.Class))
+    b.add((RS.Step, RDFS.subClassOf, DUL.InformationObject))
     b.add((RS.hasParticipant, RDF.type, OWL.ObjectProperty))
     b.add((RS.hasParticipant, RDFS.subPropertyOf, DUL.hasParticipant))
     b.add((RS.hasParticipant, RDFS.domain, RS.Event))

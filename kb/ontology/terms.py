@@ -43,6 +43,7 @@ class RS(DefinedNamespace):
     Empty: URIRef
     EmptyMoving: URIRef
     Event: URIRef
+    Expectation: URIRef
     FluidFood: URIRef
     Food: URIRef
     Glass: URIRef
@@ -76,6 +77,7 @@ class RS(DefinedNamespace):
     Moving: URIRef
     Mug: URIRef
     NoAction: URIRef
+    ObjectMoving: URIRef
     Oil: URIRef
     OilBottle: URIRef
     Pan: URIRef
@@ -89,19 +91,24 @@ class RS(DefinedNamespace):
     PlasticBottle: URIRef
     PlasticCup: URIRef
     Pointing: URIRef
+    PointingTask: URIRef
     Pot: URIRef
     PourContext: URIRef
     Pourable: URIRef
     Pouring: URIRef
+    PouringTask: URIRef
     Releasing: URIRef
     Rice: URIRef
     RiceBag: URIRef
     RobotArm: URIRef
     Run: URIRef
     StaticContext: URIRef
+    Step: URIRef
     Substance: URIRef
+    Task: URIRef
     TemperatureValuePartition: URIRef
     ThinPlastic: URIRef
+    TransportTask: URIRef
     ValuePartition: URIRef
     WAMArm: URIRef
     WAMGraspable: URIRef
@@ -127,14 +134,22 @@ class RS(DefinedNamespace):
     clipIndex: URIRef
     confidence: URIRef
     contains: URIRef
+    directlyFollowedBy: URIRef
     endFrame: URIRef
     endSeconds: URIRef
+    expectedAction: URIRef
+    expectedAgent: URIRef
+    expectedCommand: URIRef
+    expectedNext: URIRef
+    expectedObject: URIRef
     fps: URIRef
     glassCup1: URIRef
     glassCup2: URIRef
     glassMug1: URIRef
     glassWaterKettle1: URIRef
     grasps: URIRef
+    handAfter: URIRef
+    handBefore: URIRef
     hardBottle1: URIRef
     hardWaterKettle1: URIRef
     hasAgent: URIRef
@@ -145,10 +160,13 @@ class RS(DefinedNamespace):
     hasPatient: URIRef
     hasQuality: URIRef
     hasSource: URIRef
+    hasStep: URIRef
     hasTemperature: URIRef
+    heldVia: URIRef
     holds: URIRef
     humanHand1: URIRef
     inRun: URIRef
+    inStep: URIRef
     intends: URIRef
     ironPan1: URIRef
     ironPot1: URIRef
@@ -177,5 +195,6 @@ class RS(DefinedNamespace):
     riceBag1: URIRef
     startFrame: URIRef
     startSeconds: URIRef
+    stepIndex: URIRef
     tokenProbabilities: URIRef
     wam1: URIRef
