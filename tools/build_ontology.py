@@ -867,9 +867,15 @@ def build_bridge() -> Graph:
         b.add((restriction, OWL.onProperty, DUL.executesTask))
         b.add((restriction, OWL.someValuesFrom, task))
         b.add((ours, RDFS.subClassOf, restriction))
-    for ours, theirs in ((RS.hasStep, DUL.hasConstituent), (RS.directlyFollowedBy, DUL.directlyPrecedes)):
+    for prop in (DUL.hasConstituent, DUL.directlyPrecedes):
+        b.add((prop, RDFS.domain, DUL.Entity))
+        b.add((prop, RDFS.range, DUL.Entity))
+    for ours, theirs, domain, range_ in ((RS.hasStep, DUL.hasConstituent, RS.Action, RS.Action),
+                                         (RS.directlyFollowedBy, DUL.directlyPrecedes, RS.Event, RS.Event)):
         b.add((ours, RDF.type, OWL.ObjectProperty))
         b.add((ours, RDFS.subPropertyOf, theirs))
+        b.add((ours, RDFS.domain, domain))
+        b.add((ours, RDFS.range, range_))
     b.add((RS.Step, RDF.type, OWL.Class))
     b.add((RS.Step, RDFS.subClassOf, DUL.InformationObject))
     b.add((RS.hasParticipant, RDF.type, OWL.ObjectProperty))
