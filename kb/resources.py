@@ -1,4 +1,4 @@
-"""The one place that finds bundled data: the ontology, its bridges and the SHACL shapes.
+"""The one place that finds bundled data: the ontology, its bridges, the SHACL shapes, the step statistics.
 
     with ontology_file() as path: ...   # a real path, for HermiT
 """
@@ -27,6 +27,11 @@ def shapes_resources() -> list[Traversable]:
     return sorted(
         (r for r in files("rsk.shapes").iterdir() if r.name.endswith(".ttl")), key=lambda r: r.name
     )
+
+
+def transitions_resource() -> Traversable:
+    """The step transition table learned from training annotations (tools/learn_transitions.py)."""
+    return files("rsk.kb.episodes") / "transitions.json"
 
 
 @contextlib.contextmanager

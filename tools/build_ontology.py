@@ -687,11 +687,11 @@ disjoint(Step, Event)
 disjoint(Step, Clip)
 disjoint(Expectation, Event)
 disjoint(Expectation, Clip)
-# Steps carry the same time, frame, run, text and confidence properties as clips, so one query pattern
+# Steps (and tasks) carry the same time, frame, run, text and confidence properties as clips, so one query pattern
 # reads either layer: those properties' domains become unions (a domain is a conjunction in OWL).
-for prop, domain in ((RS.startSeconds, or_(Clip, Step)), (RS.endSeconds, or_(Clip, Step)),
+for prop, domain in ((RS.startSeconds, or_(Clip, Step, Task)), (RS.endSeconds, or_(Clip, Step, Task)),
                      (RS.startFrame, or_(Clip, Step)), (RS.endFrame, or_(Clip, Step)),
-                     (RS.inRun, or_(Clip, Step)), (RS.captionText, or_(Clip, Step)),
+                     (RS.inRun, or_(Clip, Step, Task)), (RS.captionText, or_(Clip, Step)),
                      (RS.confidence, or_(Clip, Step, Expectation))):
     g.remove((prop, RDFS.domain, Clip))
     g.add((prop, RDFS.domain, domain))

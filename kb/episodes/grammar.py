@@ -1,0 +1,223 @@
+"""The task grammar, read from the ontology: which step may follow which, what the hand does, task types.
+
+    grammar = TaskGrammar.load()          # the bundled ontology and transition table
+    grammar.allows("grasp", "hold")        # True: rs:Grasping ⊑ ∀rs:directlyFollowedBy.(rs:Holding ⊔ ...)
+
+Nothing here is a Python table of the task model. The successors of each action class are its OWL axioms
+`A ⊑ ∀ rs:directlyFollowedBy.(B ⊔ C ...)`; the hand state before and after a step and the role that names
+the held object are the annotations `rs:handBefore`, `rs:handAfter`, `rs:heldVia`; task types are the
+classes defined as `rs:Task ⊓ ∃ rs:hasStep.C` (tools/build_ontology.py, section "task model").
+How often each successor follows, and how long each step lasts, come from a transition table learned from
+training annotations (`transitions.json`, made by tools/learn_transitions.py).
+"""
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from functools import lru_cache
+
+from rdflib import OWL, RDF, RDFS, Graph, URIRef
+from rdflib.collection import Collection
+
+from rsk.errors import OntologyLoadError
+from rsk.kb.ontology.command import ACTIONS
+
+RS = "https://w3id.org/rsk/onto#"
+FREE, HOLDING, ANY, SAME = "free", "holding", "any", "same"
+# The action word of a move with an object: rs:ObjectMoving (a move of nothing is rs:EmptyMoving).
+OBJECT_MOVE = "move"
+
+
+@dataclass(frozen=True)
+class TaskType:
+    """A task class defined as rs:Task ⊓ ∃rs:hasStep.C for each C in `requires` (action words)."""
+
+    iri: str
+    label: str
+    requires: frozenset[str]
+    parents: frozenset[str] = frozenset()
+
+
+@dataclass
+class TaskGrammar:
+    """Action words with their class, successors, hand states; task types; learned statistics."""
+
+    classes: dict[str, str]  # action word -> class IRI (move -> rs:ObjectMoving)
+    successors: dict[str, frozenset[str]]  # action word -> action words that may follow
+    hand_before: dict[str, str]
+    hand_after: dict[str, str]
+    held_via: dict[str, str | None]  # action word -> role local name naming the held object
+    tasks: list[TaskType] = field(default_factory=list)
+    counts: dict[str, dict[str, float]] = field(default_factory=dict)  # phase -> next phase -> count
+    durations: dict[str, float] = field(default_factory=dict)  # phase -> mean length in seconds
+    source: str = ""
+
+    @classmethod
+    def load(cls, ontology: Graph | None = None, transitions: dict | None = None) -> "TaskGrammar":
+        """The grammar of `ontology` (the bundled one by default) with `transitions` (the bundled table)."""
+        if ontology is None:
+            from rsk.kb.ontology.knowledge import load_graph
+
+            ontology = load_graph(None)
+        if transitions is None:
+            from rsk.kb.resources import transitions_resource
+
+            transitions = json.loads(transitions_resource().read_text(encoding="utf-8"))
+        return _grammar(ontology, json.dumps(transitions, sort_keys=True))
+
+    # --- the grammar ---------------------------------------------------------------------------------
+
+    def allows(self, before: str, after: str) -> bool:
+        """Whether an `after` step may directly follow a `before` step (action words)."""
+        return after in self.successors.get(before, frozenset())
+
+    def holds_object(self, action: str) -> bool:
+        """Whether the agent holds the step's object during a step of this action."""
+        return self.hand_before.get(action) == HOLDING or self.hand_after.get(action) == HOLDING
+
+    def phase(self, action: str, poured: bool = False) -> str:
+        """The unit of the learned statistics: the action's class name, `/poured` after a pour."""
+        name = self.classes[action].rsplit("#", 1)[-1]
+        return f"{name}/poured" if poured and self.holds_object(action) and action != "pour" else name
+
+    def next_phases(self, phase: str, same_agent: bool = True) -> dict[str, float]:
+        """P(next phase | phase) from the learned counts, smoothed over what the grammar allows."""
+        action = self._action_of(phase)
+        out: dict[str, float] = {}
+        poured = phase.endswith("/poured") or action == "pour"
+        row = self.counts.get(phase, {})
+        prefix = "" if same_agent else "other:"
+        for nxt in self.successors.get(action, ()):
+            if not same_agent and self.hand_before.get(nxt) == HOLDING:
+                continue  # another agent cannot go on holding what this one holds
+            name = self.phase(nxt, poured and same_agent and self.holds_object(nxt) and action != "release")
+            out[name] = row.get(prefix + name, 0.0) + 0.5
+        total = sum(out.values())
+        return {k: v / total for k, v in out.items()} if total else {}
+
+    def stay(self, phase: str, hop: float) -> float:
+        """Probability that the next clip (hop seconds later) is still in this step."""
+        mean = self.durations.get(phase, 1.5)
+        return min(0.95, max(0.3, 1.0 - hop / max(mean, hop)))
+
+    def _action_of(self, phase: str) -> str:
+        name = phase.split("/", 1)[0]
+        for word, iri in self.classes.items():
+            if iri.rsplit("#", 1)[-1] == name:
+                return word
+        raise KeyError(phase)
+
+    def task_type(self, actions: set[str]) -> TaskType | None:
+        """The most specific task class whose defining steps are all among `actions`."""
+        matching = [t for t in self.tasks if t.requires <= actions]
+        specific = [t for t in matching if not any(t.iri in o.parents for o in matching if o is not t)]
+        return max(specific, key=lambda t: len(t.requires), default=None)
+
+
+@lru_cache(maxsize=8)
+def _grammar(ontology: Graph, transitions_json: str) -> TaskGrammar:
+    transitions = json.loads(transitions_json)
+    follows = URIRef(RS + "directlyFollowedBy")
+    word_of: dict[URIRef, str] = {}
+    for word, (klass, _) in ACTIONS.items():
+        word_of[klass] = "move_object" if word == "move" else word
+    moving_object = URIRef(RS + "ObjectMoving")
+    if (moving_object, RDF.type, OWL.Class) not in ontology:
+        raise OntologyLoadError(
+            "the ontology has no task model (rs:ObjectMoving, rs:directlyFollowedBy axioms); "
+            "use the bundled ontology or one built by tools/build_ontology.py")
+    word_of[moving_object] = OBJECT_MOVE
+    word_of.pop(URIRef(RS + "Moving"), None)  # a move is either ObjectMoving or EmptyMoving
+    word_of = {k: v for k, v in word_of.items() if v != "move_object"}
+    classes = {w: str(k) for k, w in word_of.items()}
+    successors: dict[str, frozenset[str]] = {}
+    before: dict[str, str] = {}
+    after: dict[str, str] = {}
+    via: dict[str, str | None] = {}
+    for klass, word in word_of.items():
+        allowed: set[str] = set()
+        for restriction in ontology.objects(klass, RDFS.subClassOf):
+            if (restriction, OWL.onProperty, follows) not in ontology:
+                continue
+            filler = ontology.value(restriction, OWL.allValuesFrom)
+            members = [filler]
+            union = ontology.value(filler, OWL.unionOf) if filler is not None else None
+            if union is not None:
+                members = list(Collection(ontology, union))
+            allowed |= {word_of[m] for m in members if m in word_of}
+        successors[word] = frozenset(allowed)
+        before[word] = str(ontology.value(klass, URIRef(RS + "handBefore")) or ANY)
+        after[word] = str(ontology.value(klass, URIRef(RS + "handAfter")) or SAME)
+        role = ontology.value(klass, URIRef(RS + "heldVia"))
+        via[word] = str(role).rsplit("#", 1)[-1] if role is not None else None
+    if not any(successors.values()):
+        raise OntologyLoadError("the ontology states no rs:directlyFollowedBy axioms on its action classes")
+    tasks = _task_types(ontology, word_of)
+    return TaskGrammar(classes, successors, before, after, via, tasks,
+                       counts=transitions.get("counts", {}), durations=transitions.get("durations", {}),
+                       source=transitions.get("source", ""))
+
+
+def _task_types(ontology: Graph, word_of: dict[URIRef, str]) -> list[TaskType]:
+    task = URIRef(RS + "Task")
+    has_step = URIRef(RS + "hasStep")
+    out = []
+    for klass in set(ontology.subjects(OWL.equivalentClass, None)):
+        for expr in ontology.objects(klass, OWL.equivalentClass):
+            members_node = ontology.value(expr, OWL.intersectionOf)
+            if members_node is None:
+                continue
+            members = list(Collection(ontology, members_node))
+            if task not in members:
+                continue
+            requires = set()
+            for m in members:
+                if (m, OWL.onProperty, has_step) in ontology:
+                    filler = ontology.value(m, OWL.someValuesFrom)
+                    if filler in word_of:
+                        requires.add(word_of[filler])
+            if requires:
+                parents = frozenset(str(p) for p in ontology.transitive_objects(klass, RDFS.subClassOf) if p != klass)
+                label = str(ontology.value(klass, RDFS.label) or str(klass).rsplit("#", 1)[-1])
+                out.append(TaskType(str(klass), label, frozenset(requires), parents))
+    return sorted(out, key=lambda t: t.iri)
+
+
+def learn_transitions(videos, grammar: TaskGrammar | None = None, source: str = "") -> dict:
+    """The transition table from annotated videos: each a time-ordered list of (start s, end s, sentence).
+
+    Counts how often each phase follows each phase (`other:` when the agent changes) and the mean length
+    of each phase in seconds; what the table holds is what TaskGrammar.load reads.
+    """
+    from rsk.kb.episodes.decoder import Step, observation, with_poured
+
+    base = grammar or TaskGrammar.load(transitions={})
+    counts: dict[str, dict[str, float]] = {}
+    lengths: dict[str, list[float]] = {}
+    for segments in videos:
+        steps = []
+        for i, (a, b, text) in enumerate(segments):
+            key = observation(text, a, b).key
+            if key is None:
+                continue
+            if steps and steps[-1].key == key and abs(steps[-1].end - a) < 0.1:
+                steps[-1].end = b
+                continue
+            steps.append(Step(key, i, i, a, b, 1.0))
+        steps = with_poured(steps)
+        for s, nxt in zip(steps, steps[1:]):
+            if nxt.start - s.end > 1.0:  # a gap in the annotation: not a transition
+                continue
+            here = base.phase(s.key.action, s.poured)
+            there = base.phase(nxt.key.action, nxt.poured)
+            prefix = "" if s.key.agent == nxt.key.agent else "other:"
+            row = counts.setdefault(here, {})
+            row[prefix + there] = row.get(prefix + there, 0) + 1
+        for s in steps:
+            lengths.setdefault(base.phase(s.key.action, s.poured), []).append(s.end - s.start)
+    return {
+        "source": source,
+        "videos": len(videos),
+        "counts": {k: dict(sorted(v.items())) for k, v in sorted(counts.items())},
+        "durations": {k: round(sum(v) / len(v), 3) for k, v in sorted(lengths.items())},
+    }
