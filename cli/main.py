@@ -32,6 +32,8 @@ COMMANDS = [
     ("merge", "merge", "merge"),
     ("info", "info", "info"),
     ("validate", "validate", "validate"),
+    ("episodes", "episodes", "episodes"),
+    ("ask", "ask", "ask"),
     ("synth", "synth", "synth"),
     ("caption", "caption", "caption"),
     ("train", "train", "train"),

@@ -25,6 +25,12 @@ class Inference(str, Enum):
     owlrl = "owlrl"
 
 
+class Layer(str, Enum):
+    all = "all"
+    clips = "clips"
+    steps = "steps"
+
+
 class Engine(str, Enum):
     auto = "auto"
     pyshacl = "pyshacl"
@@ -41,6 +47,8 @@ def validate(
     engine: Engine = typer.Option(Engine.auto, "--engine", help="pyshacl is the reference; auto = fast."),
     ontology: Optional[Path] = typer.Option(None, "--ontology", help="Ontology to mix in (default: the bundled one)."),
     out: Optional[Path] = typer.Option(None, "--out", "-o", help="Write the report to this file instead of stdout."),
+    layer: Layer = typer.Option(Layer.all, "--layer", help="all: the graph as it is; clips: the raw clips only; "
+                                "steps: the smoothed steps (`rsk episodes`) checked as clips, derived first if absent."),
 ) -> None:
     """Validate SOURCE against SHACL shapes: clip metadata, events, commonsense rules over time.
 
@@ -49,6 +57,10 @@ def validate(
     """
     from rsk.kb.rules import shacl
 
+    if layer is not Layer.all:
+        from rsk.kb.episodes.episode import layer_of
+
+        source = layer_of(source, layer.value)
     report = shacl.validate(source, shapes=list(shapes) if shapes else None, inference=inference.value,
                             engine=engine.value, ontology=shacl.load_ontology(ontology) if ontology else None)
     if format is ReportFormat.json:

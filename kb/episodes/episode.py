@@ -99,6 +99,10 @@ def observations(store) -> dict[str, list[Observation]]:
                                                cap.value if cap is not None else None,
                                                float(conf.value) if conf is not None else None,
                                                probs.value if probs is not None else None))
+    if any(r[4] is None for rows in runs.values() for r in rows):
+        told = _event_sentences(store)
+        runs = {run: [r if r[4] is not None else (*r[:4], told.get(r[3]), *r[5:]) for r in rows]
+                for run, rows in runs.items()}
     out = {}
     for run, rows in runs.items():
         rows.sort(key=lambda r: (r[2], r[0]))
@@ -113,9 +117,52 @@ def observations(store) -> dict[str, list[Observation]]:
     return out
 
 
+def _event_sentences(store) -> dict[str, str]:
+    """For clips without caption text: the sentence their event states (type and roles, `with` edges)."""
+    from rsk.kb.ontology.command import ACTIONS
+
+    word_of = {str(klass): word for word, (klass, _) in ACTIONS.items()}
+    roles = " ".join(f"<{RS}{r}>" for r in ("hasAgent", "hasPatient", "hasSource", "hasDestination"))
+    rows = store.query(f"""SELECT ?c ?t ?role ?x ?y WHERE {{
+      ?c a <{RS}Clip> FILTER NOT EXISTS {{ ?c <{RS}captionText> ?cap }}
+      GRAPH ?c {{ ?e <{RS}observedIn> ?c .
+        {{ ?e a ?t }} UNION {{ VALUES ?role {{ {roles} }} ?e ?role ?x OPTIONAL {{ ?x <{RS}contains> ?y }} }} }}
+    }}""").rows
+    events: dict[str, dict] = {}
+    for c, t, role, x, y in rows:
+        ev = events.setdefault(c.value, {"word": None})
+        if t is not None and t.value in word_of:
+            ev["word"] = word_of[t.value]
+        if role is not None:
+            ev[role.value.rsplit("#", 1)[-1]] = x.value.rsplit("/", 1)[-1]
+            if y is not None:
+                ev["with"] = y.value.rsplit("/", 1)[-1]
+    out = {}
+    for clip, ev in events.items():
+        word, agent = ev["word"], ev.get("hasAgent")
+        if word is None:
+            continue
+        if word == "none" or agent is None:
+            out[clip] = "none"
+        elif word == "empty_move":
+            out[clip] = f"{agent} empty_move"
+        elif word == "pour":
+            text = f"{agent} pour {ev.get('hasPatient', 'something')}"
+            text += f" from {ev['hasSource']}" if "hasSource" in ev else ""
+            out[clip] = text + (f" to {ev['hasDestination']}" if "hasDestination" in ev else "")
+        elif "hasPatient" in ev:
+            out[clip] = f"{agent} {word} {ev['hasPatient']}" + (f" with {ev['with']}" if "with" in ev else "")
+    return out
+
+
 def run_fps(store, run: str) -> float | None:
+    """The run's frame rate (rs:fps), else what a clip's end frame and end time imply."""
     rows = store.query(f"SELECT ?f WHERE {{ <{run}> <{RS}fps> ?f }}").rows
-    return float(rows[0][0].value) if rows else None
+    if rows:
+        return float(rows[0][0].value)
+    rows = store.query(f"""SELECT ?ef ?e WHERE {{ ?c <{RS}inRun> <{run}> ; <{RS}endFrame> ?ef ; <{RS}endSeconds> ?e
+      FILTER(?e > 0) }} LIMIT 1""").rows
+    return float(rows[0][0].value) / float(rows[0][1].value) if rows else None
 
 
 # --- building -----------------------------------------------------------------------------------------
@@ -231,17 +278,15 @@ def narrative(episodes: Sequence[Episode]) -> str:
     lines = []
     for ep in episodes:
         lines.append(f"run {ep.run}: {len(ep.observations)} clips, {len(ep.steps)} steps, {len(ep.tasks)} tasks")
-        for t_i, task in enumerate(ep.tasks):
-            what = _task_phrase(task)
-            lines.append(f"  task {t_i}  {task.start:6.1f}–{task.end:5.1f} s  {task.name}: {what}")
-            for m in task.steps:
-                s = ep.steps[m]
-                lines.append(f"    step {m:<3} {s.start:6.1f}–{s.end:5.1f} s  {s.key.sentence}"
-                             f"  ({s.clips} clip{'s' if s.clips != 1 else ''}, confidence {s.confidence:.2f})")
+        starts = {t.steps[0]: (i, t) for i, t in enumerate(ep.tasks)}
         in_task = {m for t in ep.tasks for m in t.steps}
         for m, s in enumerate(ep.steps):
-            if m not in in_task:
-                lines.append(f"    step {m:<3} {s.start:6.1f}–{s.end:5.1f} s  {s.key.sentence}  (in no task)")
+            if m in starts:
+                t_i, task = starts[m]
+                lines.append(f"  task {t_i}  {task.start:6.1f}–{task.end:5.1f} s  {task.name}: {_task_phrase(task)}")
+            indent = "    " if m in in_task else "  "
+            lines.append(f"{indent}step {m:<3} {s.start:6.1f}–{s.end:5.1f} s  {s.key.sentence}"
+                         f"  ({s.clips} clip{'s' if s.clips != 1 else ''}, confidence {s.confidence:.2f})")
         if ep.expected and ep.expected[-1] is not None:
             e = ep.expected[-1]
             lines.append(f"  next: {_key_phrase(e.key)} (p = {e.probability:.2f})")
@@ -477,3 +522,66 @@ def layer(store, which: str) -> ox.Store:
             result.append(ox.Quad(q.subject, p, o, g))
     out.extend(result)
     return out
+
+
+# --- sources --------------------------------------------------------------------------------------------
+
+
+@dataclass
+class EpisodesRun:
+    """What `rsk episodes` computed: the episodes and a store holding the clips and the episode layer."""
+
+    episodes: list[Episode]
+    store: object  # an in-memory EmbeddedStore (a copy of the source plus the steps), or the source itself
+    written: bool = False
+
+
+def with_episodes(source, grammar: TaskGrammar | None = None, smooth: bool = True, write: bool = False,
+                  causal: bool = True) -> EpisodesRun:
+    """Episodes of SOURCE (a saved file, a store folder or an endpoint), with the step layer beside its clips.
+
+    `write=True` writes the steps into SOURCE itself (a store folder or an endpoint, opened read-write),
+    replacing an earlier smoothing; otherwise the source is copied into memory and left untouched.
+    """
+    from pathlib import Path
+
+    from rsk.kb.graph.sources import load_source
+    from rsk.kb.graph.store import EmbeddedStore, is_url, open_store
+
+    grammar = grammar or TaskGrammar.load()
+    if write:
+        spec = str(source)
+        if not is_url(spec) and not Path(spec).is_dir():
+            raise UsageError(f"{source}: --write needs a store folder or an endpoint URL; a saved file is never "
+                             "rewritten (use --emit trig -o FILE)")
+        load_source(spec).close()  # the same checks and messages as a read
+        store = open_store(spec)
+        if has_steps(store):
+            drop_episodes(store)
+        episodes = build_episodes(store, grammar, smooth, causal)
+        write_episodes(store, episodes, grammar)
+        return EpisodesRun(episodes, store, True)
+    src = load_source(source)
+    mem = EmbeddedStore(None)
+    mem.ox.extend(src.quads())
+    if src is not mem:
+        src.close()
+    if has_steps(mem):
+        drop_episodes(mem)
+    episodes = build_episodes(mem, grammar, smooth, causal)
+    write_episodes(mem, episodes, grammar)
+    return EpisodesRun(episodes, mem, False)
+
+
+def layer_of(source, which: str) -> ox.Store:
+    """`layer` of a saved graph or store folder; the steps are derived (in memory) when it has none."""
+    from rsk.kb.graph.sources import load_source
+
+    store = load_source(source)
+    try:
+        if which == "steps" and not has_steps(store):
+            run = with_episodes(store, causal=False)
+            return layer(run.store, which)
+        return layer(store, which)
+    finally:
+        store.close()

@@ -26,6 +26,7 @@ RS = "https://w3id.org/rsk/onto#"
 FREE, HOLDING, ANY, SAME = "free", "holding", "any", "same"
 # The action word of a move with an object: rs:ObjectMoving (a move of nothing is rs:EmptyMoving).
 OBJECT_MOVE = "move"
+UNSEEN = 0.3  # share of a successor's probability spread evenly over every successor the grammar allows
 
 
 @dataclass(frozen=True)
@@ -91,9 +92,13 @@ class TaskGrammar:
             if not same_agent and self.hand_before.get(nxt) == HOLDING:
                 continue  # another agent cannot go on holding what this one holds
             name = self.phase(nxt, poured and same_agent and self.holds_object(nxt) and action != "release")
-            out[name] = row.get(prefix + name, 0.0) + 0.5
+            out[name] = row.get(prefix + name, 0.0)
         total = sum(out.values())
-        return {k: v / total for k, v in out.items()} if total else {}
+        if not out:
+            return {}
+        # training videos follow one script; what the grammar allows and they never showed keeps a share
+        uniform = 1.0 / len(out)
+        return {k: (1 - UNSEEN) * (v / total if total else uniform) + UNSEEN * uniform for k, v in out.items()}
 
     def stay(self, phase: str, hop: float) -> float:
         """Probability that the next clip (hop seconds later) is still in this step."""

@@ -1,0 +1,62 @@
+"""`rsk ask SOURCE "question"`: a question in controlled English over the steps, compiled to SPARQL.
+
+    rsk ask examples/demo_graph.trig "what did the wam pour into the centric_bowl?"
+    rsk ask run.trig "when did the human grasp the glass cup?" --show-sparql --emit csv
+"""
+from __future__ import annotations
+
+import sys
+from enum import Enum
+from pathlib import Path
+from typing import Optional
+
+import typer
+
+from rsk.cli.common import EXIT_CODES_HELP, command, write_output
+
+
+class AskEmit(str, Enum):
+    table = "table"
+    json = "json"
+    csv = "csv"
+
+
+@command
+def ask(
+    source: str = typer.Argument(..., help="A saved graph, a store folder or an endpoint URL."),
+    question: str = typer.Argument(..., help="The question, e.g. \"what did the human pour into the centric_bowl?\""),
+    emit: AskEmit = typer.Option(AskEmit.table, "--emit", help="table, json or csv."),
+    out: Optional[Path] = typer.Option(None, "--out", "-o", help="Write the answer to FILE instead of stdout."),
+    show_sparql: bool = typer.Option(False, "--show-sparql", help="Print the SPARQL the question compiles to (on stderr)."),
+) -> None:
+    """Answer a question about what happened, when, to what, and what comes next.
+
+    Forms: who/what/which ... ; when did A <verb> X ; what did A pour into|from C ; which container did A
+    pour S from|into ; how long / how many times did A <verb> X ; what is A holding at T s ; what happened
+    before|after A <verb> X ; what is in C [now | at T s] ; what will A do next. Verbs: grasp, hold, move,
+    pour, release, point (any tense). Nouns: ontology labels (`glass cup`, `glass_cup`, `cup`).
+    When SOURCE holds no steps they are derived in memory first (as `rsk episodes` does).
+    Exit 0 with answers, 1 when nothing answers the question.
+    """
+    from rsk.kb.episodes.episode import has_steps, with_episodes
+    from rsk.kb.episodes.question import ask as ask_question
+    from rsk.kb.episodes.question import compile_question
+    from rsk.kb.graph.sources import load_source
+
+    compile_question(question)  # an unreadable question fails before the source is read
+    store = load_source(source)
+    if not has_steps(store):
+        store = with_episodes(store, causal=False).store
+    try:
+        answer = ask_question(store, question)
+    finally:
+        store.close()
+    if show_sparql:
+        typer.echo(answer.question.sparql, err=True)
+    text = {AskEmit.table: answer.table, AskEmit.json: lambda: answer.json() + "\n", AskEmit.csv: answer.csv}[emit]()
+    write_output(text, out)
+    if not answer.rows:
+        raise typer.Exit(1)
+
+
+ask.__doc__ = (ask.__doc__ or "").rstrip() + "\n\n" + EXIT_CODES_HELP

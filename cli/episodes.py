@@ -1,0 +1,62 @@
+"""`rsk episodes SOURCE`: the clips smoothed into steps, grouped into tasks, with what comes next.
+
+    rsk episodes examples/demo_graph.trig
+    rsk episodes run.trig --emit trig -o run-episodes.trig      # clips and steps in one file
+"""
+from __future__ import annotations
+
+import json
+from enum import Enum
+from pathlib import Path
+from typing import Optional
+
+import typer
+
+from rsk.cli.common import EXIT_CODES_HELP, command, write_output
+
+
+class EpisodesEmit(str, Enum):
+    """text for people, json, or an RDF format (the source's clips plus the steps, tasks, expectations)."""
+
+    text = "text"
+    json = "json"
+    ttl = "ttl"
+    trig = "trig"
+    nquads = "nquads"
+    nt = "nt"
+    json_ld = "json-ld"
+
+
+@command
+def episodes(
+    source: str = typer.Argument(..., help="A saved graph (.trig, .nq, .ttl), a store folder or an endpoint URL."),
+    emit: EpisodesEmit = typer.Option(EpisodesEmit.text, "--emit", help="text, json, or ttl/trig/nquads/nt/json-ld: "
+                                      "the source's clips with the steps, tasks and expectations beside them."),
+    out: Optional[Path] = typer.Option(None, "--out", "-o", help="Write to FILE (atomically) instead of stdout."),
+    write: bool = typer.Option(False, "--write", help="Also write the steps into SOURCE (a store folder or endpoint), "
+                               "replacing an earlier smoothing; the clips stay."),
+    raw: bool = typer.Option(False, "--raw", help="No smoothing: a step is a run of clips with the same caption."),
+) -> None:
+    """Smooth the clips of SOURCE into steps under the ontology's task grammar, group them into tasks.
+
+    Steps are decoded by Viterbi over step states: what each clip said with its word probabilities,
+    which step may follow which (the ontology's rs:directlyFollowedBy axioms), the held object kept from
+    grasp to release, and transition statistics learned from training annotations. Each step has an
+    OWL-Time interval and prov:wasDerivedFrom its clips; each clip and step an rs:expectedNext.
+    """
+    from rsk.kb.episodes.episode import episodes_json, narrative, with_episodes
+    from rsk.kb.graph.sources import serialize
+
+    result = with_episodes(source, smooth=not raw, write=write)
+    try:
+        if emit is EpisodesEmit.text:
+            write_output(narrative(result.episodes), out)
+        elif emit is EpisodesEmit.json:
+            write_output(json.dumps(episodes_json(result.episodes), indent=1) + "\n", out)
+        else:
+            write_output(serialize(result.store, emit.value), out)
+    finally:
+        result.store.close()
+
+
+episodes.__doc__ = (episodes.__doc__ or "").rstrip() + "\n\n" + EXIT_CODES_HELP
