@@ -290,7 +290,7 @@ def compile_question(text: str) -> Question:
                   "BIND (REPLACE(STR(?substance), \"^.*[/#]\", \"\") AS ?substanceName) }")
         return Question(text, "contents", sparql, ["substance", "from (s)", "to (s)", "step"])
     # what happened before/after A verb X
-    if r := m(rf"what happened (before|after) {ent} {verb}(?: {ent})?"):
+    if r := m(rf"what happened (before|after) {ent} {verb}(?: at| to)?(?: {ent})?"):
         which, agent, action, obj = r.group(1), r.group(2), VERBS[r.group(3)], r.group(4)
         ev = _event(action, agent, obj, vocab)
         link = "?ev rs:directlyFollowedBy ?other" if which == "after" else "?other rs:directlyFollowedBy ?ev"
@@ -302,7 +302,7 @@ def compile_question(text: str) -> Question:
     # how many times / how long / when
     for prefix, form in (("how many times", "how many"), ("how often", "how many"), ("how long", "how long"),
                          ("when", "when")):
-        if r := m(rf"{prefix} did {ent} {verb}(?: {ent})?"):
+        if r := m(rf"{prefix} did {ent} {verb}(?: at| to)?(?: {ent})?"):
             agent, action, obj = r.group(1), VERBS[r.group(2)], r.group(3)
             where = _event(action, agent, obj, vocab) + " ?ev rs:hasAgent ?who ."
             scalar = {"how many": "count", "how long": "duration"}.get(form)
