@@ -53,6 +53,7 @@ class RS(DefinedNamespace):
     EmptyMoving: URIRef
     EndEffector: URIRef
     Event: URIRef
+    Expectation: URIRef
     FluidFood: URIRef
     Food: URIRef
     FrankaArm: URIRef
@@ -97,6 +98,7 @@ class RS(DefinedNamespace):
     Moving: URIRef
     Mug: URIRef
     NoAction: URIRef
+    ObjectMoving: URIRef
     Oil: URIRef
     OilBottle: URIRef
     Packet: URIRef
@@ -116,11 +118,13 @@ class RS(DefinedNamespace):
     PlasticCup: URIRef
     Plate: URIRef
     Pointing: URIRef
+    PointingTask: URIRef
     PopBottle: URIRef
     Pot: URIRef
     PourContext: URIRef
     Pourable: URIRef
     Pouring: URIRef
+    PouringTask: URIRef
     PouringVessel: URIRef
     Releasing: URIRef
     Rice: URIRef
@@ -132,10 +136,13 @@ class RS(DefinedNamespace):
     Spatula: URIRef
     Spoon: URIRef
     StaticContext: URIRef
+    Step: URIRef
     Substance: URIRef
+    Task: URIRef
     Teapot: URIRef
     TemperatureValuePartition: URIRef
     ThinPlastic: URIRef
+    TransportTask: URIRef
     URArm: URIRef
     ValuePartition: URIRef
     WAMArm: URIRef
@@ -172,14 +179,22 @@ class RS(DefinedNamespace):
     commandWord: URIRef
     confidence: URIRef
     contains: URIRef
+    directlyFollowedBy: URIRef
     endFrame: URIRef
     endSeconds: URIRef
+    expectedAction: URIRef
+    expectedAgent: URIRef
+    expectedCommand: URIRef
+    expectedNext: URIRef
+    expectedObject: URIRef
     fps: URIRef
     glassCup1: URIRef
     glassCup2: URIRef
     glassMug1: URIRef
     glassWaterKettle1: URIRef
     grasps: URIRef
+    handAfter: URIRef
+    handBefore: URIRef
     hardBottle1: URIRef
     hardWaterKettle1: URIRef
     hasAgent: URIRef
@@ -191,10 +206,13 @@ class RS(DefinedNamespace):
     hasPatient: URIRef
     hasQuality: URIRef
     hasSource: URIRef
+    hasStep: URIRef
     hasTemperature: URIRef
+    heldVia: URIRef
     holds: URIRef
     humanHand1: URIRef
     inRun: URIRef
+    inStep: URIRef
     intends: URIRef
     ironPan1: URIRef
     ironPot1: URIRef
@@ -224,5 +242,6 @@ class RS(DefinedNamespace):
     riceBag1: URIRef
     startFrame: URIRef
     startSeconds: URIRef
+    stepIndex: URIRef
     tokenProbabilities: URIRef
     wam1: URIRef
