@@ -1,22 +1,27 @@
-"""`rsk evaluate`: score checkpoints on a dataset's evaluation splits (BLEU, METEOR, ROUGE-L, CIDEr, pointing game).
+"""`rsk evaluate`: score checkpoints on a dataset's evaluation splits (BLEU, METEOR, ROUGE-L, CIDEr, pointing game),
+or on real clips with hand labels (`--real`: manipulator kind and arm, action, object through the ontology,
+sentence, calibration), beside a constant caption.
 
     rsk evaluate data/ --checkpoint build/model/best.pt
     rsk evaluate data/ --all-variants build/models --markdown docs/results.md
+    rsk evaluate --real labels.jsonl --checkpoint old.pt --checkpoint new.pt --markdown docs/real-video.md
 """
 from __future__ import annotations
 
 import sys
+from contextlib import nullcontext
 from pathlib import Path
 from typing import List, Optional
 
 import typer
 
 from rsk.cli.common import EXIT_CODES_HELP, command, write_output
+from rsk.errors import UsageError
 
 
 @command
 def evaluate(
-    data: Path = typer.Argument(..., help="Dataset root in the RS-RGBD layout; its evaluation videos are scored."),
+    data: Optional[Path] = typer.Argument(None, help="Dataset root in the RS-RGBD layout; its evaluation videos are scored (not with --real)."),
     checkpoint: Optional[List[Path]] = typer.Option(None, "--checkpoint", "-c", help="A checkpoint (repeatable); default: the shipped one."),
     all_variants: Optional[Path] = typer.Option(None, "--all-variants", help="Score DIR/<variant>/best.pt of every variant `rsk train --all-variants` wrote."),
     split: Optional[List[str]] = typer.Option(None, "--split", help="Only these splits (stream, unknown, complex); repeatable."),
@@ -26,10 +31,27 @@ def evaluate(
     markdown: Optional[Path] = typer.Option(None, "--markdown", help="Write the results page (table, setup, command) to FILE."),
     predictions: Optional[Path] = typer.Option(None, "--predictions", help="Write every clip's reference and prediction as JSON lines."),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress bars."),
+    real: Optional[Path] = typer.Option(None, "--real", help="Score real clips instead: a labels file (JSON lines: clip path relative to it, segments with from_s, to_s, command)."),
+    tail: bool = typer.Option(True, "--tail/--no-tail", help="With --real: also caption each video's last frames, as `rsk caption --tail` does."),
+    baseline: str = typer.Option("robot move centric_mug", "--baseline", help="With --real: the constant caption scored beside the models ('' for none)."),
+    bins: int = typer.Option(10, "--bins", help="With --real: equal-width confidence bins of the expected calibration error."),
+    contact_sheet: Optional[Path] = typer.Option(None, "--contact-sheet", help="With --real: write a PNG of a few frames per video with label and captions (keep it out of the repository when the clips' licences forbid copies)."),
 ) -> None:
     """Score captions against the ground truth per split, and the attention pointing game against the boxes.
 
+    With --real LABELS.jsonl: caption every clip of the labelled videos as `rsk caption --tail` does and
+    judge each against the segment holding its last frame: manipulator kind (balanced accuracy) and named
+    arm, action, acted-on object (exact, hierarchical P/R/F1, coarse group through the ontology), whole
+    sentence, BLEU-4 / METEOR, ECE and AUROC of the confidence; one row per --checkpoint and one for the
+    constant --baseline. --markdown writes the page (docs/real-video.md), keeping its failure-modes block.
     """
+    if real is not None:
+        if data is not None or split or features is not None:
+            raise UsageError("--real scores a labels file: leave out DATA, --split and --features")
+        return _evaluate_real(real, list(checkpoint or []), all_variants, beam, meteor, markdown, predictions,
+                              contact_sheet, baseline, tail, bins, quiet)
+    if data is None:
+        raise UsageError("give a dataset folder DATA, or --real LABELS.jsonl")
     from rsk.captioner.evaluate import evaluate_dataset, markdown_table, results_page, predictions_jsonl
 
     reports = evaluate_dataset(data, checkpoints=list(checkpoint or []), variants_dir=all_variants,
@@ -40,6 +62,34 @@ def evaluate(
         write_output(results_page(reports, data, beam, command=" ".join(["rsk", *sys.argv[1:]])), markdown)
     if predictions is not None:
         write_output(predictions_jsonl(reports), predictions)
+
+
+
+def _evaluate_real(labels: Path, checkpoints: List[Path], variants: Optional[Path], beam: int, meteor: bool,
+                   markdown: Optional[Path], predictions: Optional[Path], sheet: Optional[Path], baseline: str,
+                   tail: bool, bins: int, quiet: bool) -> None:
+    from functools import partial
+
+    from rsk.captioner.evaluate import MeteorJar, score_captions
+    from rsk.captioner.videos import caption_checkpoints, checkpoint_paths, contact_sheet
+    from rsk.kb.evaluation.judge import read_labels, score_runs
+    from rsk.kb.evaluation.page import predictions_jsonl, real_video_page, score_table, sheet_picks
+
+    videos = read_labels(labels)
+    runs = caption_checkpoints([v.path for v in videos], checkpoint_paths(checkpoints, variants), tail=tail,
+                               beam_size=beam, progress=not quiet)
+    with MeteorJar() if meteor else nullcontext() as jar:
+        report = score_runs(videos, runs, baseline=baseline.strip() or None, bins=bins, labels=str(labels), tail=tail,
+                            text_scores=partial(score_captions, meteor=jar or False))
+    typer.echo(score_table(report), nl=False)
+    if sheet is not None:
+        write_output(contact_sheet(sheet_picks(report)), sheet)
+    if markdown is not None:
+        previous = markdown.read_text(encoding="utf-8") if markdown.is_file() else None
+        write_output(real_video_page(report, " ".join(["rsk", *sys.argv[1:]]), previous,
+                                     str(sheet) if sheet else None), markdown)
+    if predictions is not None:
+        write_output(predictions_jsonl(report), predictions)
 
 
 evaluate.__doc__ = (evaluate.__doc__ or "").rstrip() + "\n\n" + EXIT_CODES_HELP

@@ -1,0 +1,159 @@
+"""Caption whole video files with one or more checkpoints, the way `rsk caption` does, and keep the clips.
+
+    [run] = caption_checkpoints([Path("examples/pour.mp4")], [default_checkpoint()], tail=True)
+    run.clips[0].text, run.clips[0].confidence, run.clips[0].end_seconds
+
+Every clip comes from `captioned_clips`, the one call into the streaming pipeline (the same source
+opening, backbone and `caption_stream` as `rsk caption`), so an evaluation measures what users get;
+when the pipeline changes, that function is the one place to follow it. Also: the checkpoints a
+command names (`checkpoint_paths`) and a contact sheet of frames with their captions.
+"""
+from __future__ import annotations
+
+import sys
+import time
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from rsk.captioner.backbone import Backbone, load_backbone
+from rsk.captioner.model import CaptionModel, default_checkpoint, load_checkpoint
+from rsk.captioner.pipeline import CaptionedClip, caption_stream
+from rsk.captioner.stream import open_source
+from rsk.errors import CheckpointError, UsageError
+
+
+@dataclass(frozen=True)
+class VideoClip:
+    """One captioned clip of a video file: its frames and times, the caption text and confidence."""
+
+    video: str
+    index: int
+    start_frame: int
+    end_frame: int
+    start_seconds: float
+    end_seconds: float
+    text: str
+    confidence: float
+    probs: tuple[float, ...]
+
+
+@dataclass
+class VideoRun:
+    """One checkpoint's clips over a list of videos."""
+
+    name: str  # the checkpoint's variant and file, e.g. `seq2seq-concat-att (rsk-seq2seq-concat-att.pt)`
+    checkpoint: str
+    sha256_12: str | None
+    clip_len: int
+    clips: list[VideoClip] = field(default_factory=list)
+    frames: int = 0
+    seconds: float = 0.0
+
+
+def checkpoint_paths(checkpoints: Sequence[Path] = (), variants_dir: Path | None = None) -> list[Path]:
+    """The checkpoints named (in order), then DIR/<variant>/best.pt of each variant; the shipped one if none."""
+    from rsk.captioner.config import VARIANTS
+
+    paths = [Path(p) for p in checkpoints]
+    if variants_dir is not None:
+        found = [Path(variants_dir) / v / "best.pt" for v in VARIANTS if (Path(variants_dir) / v / "best.pt").is_file()]
+        if not found:
+            raise CheckpointError(f"{variants_dir}: no <variant>/best.pt inside (train them with `rsk train --all-variants`)")
+        paths += found
+    return paths or [default_checkpoint()]
+
+
+def captioned_clips(source: str | Path, model: CaptionModel, backbone: Backbone, tail: bool = True,
+                    beam_size: int = 1) -> Iterator[CaptionedClip]:
+    """The clips `rsk caption SOURCE [--tail]` stores, one by one (window: the checkpoint's)."""
+    return caption_stream(open_source(str(source)), model, backbone=backbone, tail=tail, beam_size=beam_size)
+
+
+def caption_videos(videos: Sequence[Path], model: CaptionModel, backbone: Backbone, name: str = "",
+                   tail: bool = True, beam_size: int = 1, progress: bool = False) -> VideoRun:
+    """Caption every clip of every video with one loaded model."""
+    from tqdm import tqdm
+
+    path = Path(model.path) if model.path is not None else default_checkpoint()
+    run = VideoRun(name or f"{model.model_config.variant} ({path.name})", str(path), model.sha256_12, model.clip_len)
+    bar = tqdm(total=len(videos), desc=f"captioning ({path.name})", unit="video", file=sys.stderr,
+               disable=not progress, leave=False)
+    started = time.perf_counter()
+    for video in videos:
+        last = -1
+        for clip in captioned_clips(video, model, backbone, tail=tail, beam_size=beam_size):
+            cap = clip.caption
+            run.clips.append(VideoClip(str(video), clip.index, cap.start_frame, cap.end_frame, clip.start_seconds,
+                                       clip.end_seconds, cap.text, cap.confidence, tuple(float(p) for p in cap.probs)))
+            last = max(last, cap.end_frame)
+        run.frames += last + 1
+        bar.update(1)
+    run.seconds = time.perf_counter() - started
+    bar.close()
+    return run
+
+
+def caption_checkpoints(videos: Sequence[Path], checkpoints: Sequence[Path], tail: bool = True, beam_size: int = 1,
+                        runtime: str = "onnx", progress: bool = False) -> list[VideoRun]:
+    """One VideoRun per checkpoint, in order. Every checkpoint loads before any video is decoded, so a
+    bad file fails at once; models on the same backbone share it. Runs are named `variant (file)`,
+    or `variant (path)` where two files have one name."""
+    if beam_size < 1:
+        raise UsageError(f"--beam {beam_size}: must be at least 1")
+    models = [load_checkpoint(p) for p in checkpoints]
+    names = [Path(p).name for p in checkpoints]
+    backbones: dict[str, Backbone] = {}
+    runs = []
+    for path, model in zip(checkpoints, models):
+        backbone_name = model.backbone.get("name") or "efficientnet-lite0"
+        if backbone_name not in backbones:
+            backbones[backbone_name] = load_backbone(backbone_name, runtime=runtime)
+        shown = Path(path).name if names.count(Path(path).name) == 1 else str(path)
+        runs.append(caption_videos(videos, model, backbones[backbone_name], f"{model.model_config.variant} ({shown})",
+                                   tail=tail, beam_size=beam_size, progress=progress))
+    return runs
+
+
+def contact_sheet(rows: Sequence[tuple[Path, Sequence[tuple[int, Sequence[str]]]]], width: int = 240) -> bytes:
+    """A PNG: one row per video, one tile per (frame index, caption lines), the lines under the frame."""
+    import cv2
+
+    line_h, pad = 11, 2
+    most_lines = max((len(lines) for _, picks in rows for _, lines in picks), default=1)
+    tiles_per_row = max((len(picks) for _, picks in rows), default=1)
+    out_rows = []
+    for video, picks in rows:
+        wanted = {index: lines for index, lines in picks}
+        images: dict[int, np.ndarray] = {}
+        with open_source(str(video)) as src:
+            for frame in src:
+                if frame.index in wanted:
+                    images[frame.index] = frame.image
+                if len(images) == len(wanted) or frame.index > max(wanted, default=-1):
+                    break
+        tiles = []
+        for index, lines in picks:
+            rgb = images.get(index)
+            height = int(round(width * 9 / 16)) if rgb is None else int(round(width * rgb.shape[0] / rgb.shape[1]))
+            height = min(height, width)
+            frame_img = np.full((height, width, 3), 128, np.uint8) if rgb is None else cv2.resize(
+                cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR), (width, height), interpolation=cv2.INTER_AREA)
+            text = np.full((pad + line_h * most_lines, width, 3), 255, np.uint8)
+            for k, line in enumerate(lines):
+                cv2.putText(text, line[:60], (2, pad + line_h * (k + 1) - 3), cv2.FONT_HERSHEY_SIMPLEX, 0.3,
+                            (0, 0, 0), 1, cv2.LINE_AA)
+            tile = np.vstack([frame_img, text])
+            tiles.append(np.pad(tile, ((1, 1), (1, 1), (0, 0)), constant_values=255))
+        tallest = max(t.shape[0] for t in tiles) if tiles else 1
+        tiles = [np.pad(t, ((0, tallest - t.shape[0]), (0, 0), (0, 0)), constant_values=255) for t in tiles]
+        while len(tiles) < tiles_per_row:
+            tiles.append(np.full((tallest, width + 2, 3), 255, np.uint8))
+        out_rows.append(np.hstack(tiles))
+    image = np.vstack(out_rows) if out_rows else np.full((1, 1, 3), 255, np.uint8)
+    ok, data = cv2.imencode(".png", image, [cv2.IMWRITE_PNG_COMPRESSION, 9])
+    if not ok:
+        raise RuntimeError("OpenCV could not encode the contact sheet as PNG")
+    return data.tobytes()

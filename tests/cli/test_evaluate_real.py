@@ -1,0 +1,122 @@
+"""`rsk evaluate --real`: real-clip scoring end to end, on clips the tests make and on ../shared/realvideo."""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+from typer.testing import CliRunner
+
+from rsk.cli.main import app
+from tests.captioner._media import sentence_checkpoint, write_video
+from tests.conftest import SHARED
+
+REALVIDEO = SHARED / "realvideo"
+runner = CliRunner()
+
+
+def run(*argv):
+    return runner.invoke(app, ["evaluate", *map(str, argv)])
+
+
+@pytest.fixture(scope="module")
+def labelled(tmp_path_factory) -> dict[str, Path]:
+    """Two small videos, a hand-written labels file and two tiny checkpoints that always say one thing."""
+    root = tmp_path_factory.mktemp("real")
+    (root / "clips").mkdir()
+    write_video(root / "clips" / "robot.mp4", n=80)
+    write_video(root / "clips" / "hand.mp4", n=45)
+    labels = root / "labels.jsonl"
+    labels.write_text(
+        json.dumps({"clip": "clips/robot.mp4", "manipulator": "a Franka", "segments": [
+            {"from_s": 0.0, "to_s": 1.2, "command": "franka empty_move"},
+            {"from_s": 1.2, "to_s": 2.5, "command": "franka grasp glass_cup"}]}) + "\n"
+        + json.dumps({"clip": "clips/hand.mp4", "segments": [
+            {"from_s": 0.0, "to_s": 2.0, "command": "human grasp glass_cup"}]}) + "\n")
+    return {
+        "labels": labels,
+        "grasp": sentence_checkpoint(root / "grasp.pt", "wam grasp glass_cup"),
+        "pour": sentence_checkpoint(root / "pour.pt", "human pour cold_water from glass_cup to centric_bowl"),
+    }
+
+
+def rows(predictions: Path) -> dict[str, list[dict]]:
+    out: dict[str, list[dict]] = {}
+    for line in predictions.read_text().splitlines():
+        record = json.loads(line)
+        out.setdefault(record["model"], []).append(record)
+    return out
+
+
+def test_two_checkpoints_and_the_constant_caption_side_by_side(labelled, tmp_path):
+    page, preds, sheet = tmp_path / "docs" / "real-video.md", tmp_path / "p.jsonl", tmp_path / "build" / "sheet.png"
+    result = run("--real", labelled["labels"], "--checkpoint", labelled["grasp"], "--checkpoint", labelled["pour"],
+                 "--no-meteor", "-q", "--markdown", page, "--predictions", preds, "--contact-sheet", sheet)
+    assert result.exit_code == 0, result.output
+    # clips end at frames 29, 44, 59, 74 and (tail) 79 of robot.mp4, the last past its labels; 29 and 44 of hand.mp4
+    grasp, pour = "seq2seq-concat-att (grasp.pt)", "seq2seq-concat-att (pour.pt)"
+    table = result.output
+    #       model | clips | kind | human / robot | arm | action | object exact | hP/hR/hF | coarse | sentence
+    assert f"| {grasp} | 6 | 0.50 | 0.00 / 1.00 | 0.00 | 0.83 | 1.00 | 1.00 / 1.00 / 1.00 | 1.00 | 0.50 |" in table
+    assert f"| {pour} | 6 | 0.50 | 1.00 / 0.00 | 0.00 | 0.00 | 1.00 |" in table
+    assert "| constant `robot move centric_mug` | 6 | 0.50 | 0.00 / 1.00 | 0.00 | 0.00 | 0.00 |" in table
+    constant_row = next(line for line in table.splitlines() if line.startswith("| constant"))
+    assert constant_row.endswith("| – | – |")  # no confidence: no ECE, no AUROC
+    by_model = rows(preds)
+    assert {r["prediction"] for r in by_model[grasp]} == {"wam grasp glass_cup"}
+    assert [(r["video"], r["end_frame"]) for r in by_model[grasp]] == [
+        ("clips/robot.mp4", 29), ("clips/robot.mp4", 44), ("clips/robot.mp4", 59), ("clips/robot.mp4", 74),
+        ("clips/hand.mp4", 29), ("clips/hand.mp4", 44)]
+    text = page.read_text()
+    assert "**6 clips** (2 of a human, 4 of a robot;\n1 dropped)" in text and "## Failure modes" in text
+    assert sheet.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert "This run wrote it to" in text and "![" not in text
+
+    # regenerating keeps the hand-written failure modes; --no-tail drops the tail clips
+    from rsk.kb.evaluation.page import kept_block
+
+    page.write_text(text.replace(kept_block(text), "Hand-written: the gripper hides the cup."))
+    again = run("--real", labelled["labels"], "--checkpoint", labelled["grasp"], "--no-meteor", "-q",
+                "--no-tail", "--markdown", page, "--baseline", "")
+    assert again.exit_code == 0, again.output
+    assert f"| {grasp} | 5 |" in again.output and "constant" not in again.output
+    assert "Hand-written: the gripper hides the cup." in page.read_text()
+
+
+def test_bad_usage_and_bad_labels(labelled, tmp_path):
+    result = run("--real", labelled["labels"], tmp_path)
+    assert result.exit_code == 2 and "leave out DATA" in result.output
+    result = run()
+    assert result.exit_code == 2 and "give a dataset folder DATA, or --real LABELS.jsonl" in result.output
+    result = run("--real", tmp_path / "none.jsonl")
+    assert result.exit_code == 3 and "no such labels file" in result.output and result.output.count("\n") == 1
+    bad = tmp_path / "bad.jsonl"
+    bad.write_text('{"clip": "gone.mp4", "segments": [{"from_s": 0, "to_s": 1, "command": "human empty_move"}]}\n')
+    result = run("--real", bad)
+    assert result.exit_code == 3 and "bad.jsonl:1: clip gone.mp4 not found" in result.output
+    page = tmp_path / "page.md"
+    page.write_text("earlier page")
+    result = run("--real", labelled["labels"], "--checkpoint", tmp_path / "missing.pt", "--markdown", page)
+    assert result.exit_code == 3 and "checkpoint not found" in result.output
+    assert page.read_text() == "earlier page"  # nothing written over
+    result = run("--real", labelled["labels"], "--checkpoint", labelled["grasp"], "--baseline", "robot", "-q")
+    assert result.exit_code == 2 and "--baseline 'robot'" in result.output
+
+
+@pytest.mark.slow
+def test_the_real_clips(tmp_path):
+    """The eleven real clips with the shipped checkpoint: the constant caption's figures are the issue's."""
+    labels = REALVIDEO / "labels.jsonl"
+    if not labels.is_file():
+        pytest.skip(f"{labels} not present (../shared/realvideo is only beside rsk's own checkout)")
+    page, preds = tmp_path / "real-video.md", tmp_path / "p.jsonl"
+    result = run("--real", labels, "--no-meteor", "-q", "--markdown", page, "--predictions", preds)
+    assert result.exit_code == 0, result.output
+    constant = next(line for line in result.output.splitlines() if line.startswith("| constant"))
+    cells = [c.strip() for c in constant.strip("|").split("|")]
+    # clips, kind, human / robot, arm, action, exact, hP/hR/hF, coarse, sentence
+    assert cells[1] == "177" and cells[2] == "0.50" and cells[5] == "0.29" and cells[8] == "0.28" and cells[9] == "0.10"
+    records = rows(preds)
+    assert len(records) == 2 and all(len(v) == 177 for v in records.values())
+    text = page.read_text()
+    assert "![" not in text and "realvideo/clips" not in text
