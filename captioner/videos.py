@@ -48,6 +48,7 @@ class VideoRun:
     checkpoint: str
     sha256_12: str | None
     clip_len: int
+    vocabulary: tuple[str, ...] = ()  # the words the model can say
     clips: list[VideoClip] = field(default_factory=list)
     frames: int = 0
     seconds: float = 0.0
@@ -78,7 +79,8 @@ def caption_videos(videos: Sequence[Path], model: CaptionModel, backbone: Backbo
     from tqdm import tqdm
 
     path = Path(model.path) if model.path is not None else default_checkpoint()
-    run = VideoRun(name or f"{model.model_config.variant} ({path.name})", str(path), model.sha256_12, model.clip_len)
+    run = VideoRun(name or f"{model.model_config.variant} ({path.name})", str(path), model.sha256_12, model.clip_len,
+                   tuple(model.vocab.words))
     bar = tqdm(total=len(videos), desc=f"captioning ({path.name})", unit="video", file=sys.stderr,
                disable=not progress, leave=False)
     started = time.perf_counter()
@@ -117,15 +119,29 @@ def caption_checkpoints(videos: Sequence[Path], checkpoints: Sequence[Path], tai
     return runs
 
 
-def contact_sheet(rows: Sequence[tuple[Path, Sequence[tuple[int, Sequence[str]]]]], width: int = 240) -> bytes:
-    """A PNG: one row per video, one tile per (frame index, caption lines), the lines under the frame."""
+def _wrap(cv2, line: str, width: int, scale: float) -> list[str]:
+    """Words of `line` in as few pieces as fit `width` pixels at font `scale`."""
+    out: list[str] = []
+    for word in line.split():
+        joined = f"{out[-1]} {word}" if out else word
+        if out and cv2.getTextSize(joined, cv2.FONT_HERSHEY_SIMPLEX, scale, 1)[0][0] <= width - 4:
+            out[-1] = joined
+        else:
+            out.append(word)
+    return out or [""]
+
+
+def contact_sheet(rows: Sequence[tuple[Path, Sequence[tuple[int, Sequence[str]]]]], width: int = 320) -> bytes:
+    """A PNG: one row per video, one tile per (frame index, caption lines), the lines (wrapped) under the frame."""
     import cv2
 
-    line_h, pad = 11, 2
-    most_lines = max((len(lines) for _, picks in rows for _, lines in picks), default=1)
-    tiles_per_row = max((len(picks) for _, picks in rows), default=1)
+    line_h, pad, scale = 12, 2, 0.34
+    wrapped = [[(index, [piece for line in lines for piece in _wrap(cv2, line, width, scale)]) for index, lines in picks]
+               for _, picks in rows]
+    most_lines = max((len(lines) for picks in wrapped for _, lines in picks), default=1)
+    tiles_per_row = max((len(picks) for picks in wrapped), default=1)
     out_rows = []
-    for video, picks in rows:
+    for (video, _), picks in zip(rows, wrapped):
         wanted = {index: lines for index, lines in picks}
         images: dict[int, np.ndarray] = {}
         with open_source(str(video)) as src:
@@ -143,7 +159,7 @@ def contact_sheet(rows: Sequence[tuple[Path, Sequence[tuple[int, Sequence[str]]]
                 cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR), (width, height), interpolation=cv2.INTER_AREA)
             text = np.full((pad + line_h * most_lines, width, 3), 255, np.uint8)
             for k, line in enumerate(lines):
-                cv2.putText(text, line[:60], (2, pad + line_h * (k + 1) - 3), cv2.FONT_HERSHEY_SIMPLEX, 0.3,
+                cv2.putText(text, line, (2, pad + line_h * (k + 1) - 3), cv2.FONT_HERSHEY_SIMPLEX, scale,
                             (0, 0, 0), 1, cv2.LINE_AA)
             tile = np.vstack([frame_img, text])
             tiles.append(np.pad(tile, ((1, 1), (1, 1), (0, 0)), constant_values=255))

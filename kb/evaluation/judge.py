@@ -376,6 +376,14 @@ class Row:
     meteor: float = NAN
     bins: int = ECE_BINS
     constant: bool = False
+    vocabulary: frozenset[str] | None = None  # the model's words, when the run says them
+
+    @property
+    def arm_clips_in_vocabulary(self) -> int | None:
+        """Named-arm clips whose arm word the model can say at all (None: vocabulary unknown)."""
+        if self.vocabulary is None:
+            return None
+        return sum(1 for j in self.judgements if j.arm is not None and j.label.split()[0] in self.vocabulary)
 
     @property
     def clips(self) -> int:
@@ -470,6 +478,7 @@ class RealReport:
     rows: list[Row] = field(default_factory=list)
     baseline: str = BASELINE
     tail: bool = True
+    shared_object_classes: frozenset = frozenset()  # classes every labelled object lies under
 
     @property
     def models(self) -> list[Row]:
@@ -513,11 +522,16 @@ def score_runs(videos: Sequence[LabelledVideo], runs: Iterable[ModelRun], taxono
             judged.append(judge(seg.command, clip.text, taxonomy, float(clip.confidence), video.clip,
                                 clip.start_frame, clip.end_frame, clip.end_seconds))
             keys.append((video.clip, clip.start_frame, clip.end_frame, clip.end_seconds, seg.command))
-        row = Row(run.name, run.checkpoint, judged, dropped, bins=bins)
+        words = getattr(run, "vocabulary", None)
+        row = Row(run.name, run.checkpoint, judged, dropped, bins=bins,
+                  vocabulary=frozenset(words) if words is not None else None)
         _text_scores(row, text_scores)
         report.rows.append(row)
         if tuple(keys) not in (k for k, _, _ in clip_sets):
             clip_sets.append((tuple(keys), run.name, dropped))
+    label_sets = [j.object_sets[0] for row in report.rows for j in row.judgements if j.object_sets is not None]
+    if label_sets:
+        report.shared_object_classes = frozenset.intersection(*label_sets)
     if baseline is not None:
         sentence = " ".join(baseline.lower().split())
         for keys, name, dropped in clip_sets:

@@ -27,6 +27,21 @@ def fmt(value: float | None, digits: int = 2) -> str:
     return "–" if value is None or (isinstance(value, float) and math.isnan(value)) else f"{value:.{digits}f}"
 
 
+def _shown(path: str | None) -> str:
+    """A path relative to the working folder when it lies inside it (pages do not name a home folder)."""
+    if not path:
+        return "–"
+    try:
+        return str(Path(path).resolve().relative_to(Path.cwd().resolve()))
+    except ValueError:
+        return path
+
+
+def _local(term) -> str:
+    text = str(term)
+    return text.rsplit("#", 1)[-1] if "#" in text else text
+
+
 def _mark(value: bool | None) -> str:
     return "–" if value is None else ("✓" if value else "✗")
 
@@ -179,6 +194,9 @@ def real_video_page(report: RealReport, command: str = "", previous: str | None 
         "  the same class. *hP / hR / hF*: hierarchical precision, recall and F1 over each class and its named",
         "  superclasses (Kiritchenko et al. 2005), summed over the clips. *Coarse*: the same group of bottle, cup",
         "  or mug, kettle, pot or lid, bowl, each group a set of ontology classes reached through the taxonomy.",
+        *(["  Every labelled object here lies under " + ", ".join(f"`{_local(c)}`" for c in sorted(report.shared_object_classes, key=str))
+            + ", so any prediction of such a class earns that much hierarchical credit."]
+          if report.shared_object_classes else []),
         "- *Sentence*: the manipulator right as a kind and every later word equal to the label's: `robot move",
         "  centric_mug` is right for `ur_arm move centric_mug`.",
         "- *BLEU-4 / METEOR*: coco-caption corpus scores, the label command as the one reference.",
@@ -192,8 +210,10 @@ def real_video_page(report: RealReport, command: str = "", previous: str | None 
         "",
     ]
     for r in models:
-        lines.append(f"- {r.name}: checkpoint `{r.checkpoint}`, mean confidence {fmt(r.mean_confidence)}, "
-                     f"named-arm clips {r.arm_clips}, object clips {r.object_clips}.")
+        said = r.arm_clips_in_vocabulary
+        arms = f"named-arm clips {r.arm_clips}" + (f" (the model's vocabulary has the arm word of {said})" if said is not None else "")
+        lines.append(f"- {r.name}: checkpoint `{_shown(r.checkpoint)}`, mean confidence {fmt(r.mean_confidence)}, "
+                     f"{arms}, object clips {r.object_clips}.")
     if models:
         lines.append("")
     lines += ["## Calibration", "", "Clips per confidence bin, with their mean confidence and the share whose sentence is right.", ""]

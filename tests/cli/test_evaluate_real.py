@@ -25,7 +25,7 @@ def labelled(tmp_path_factory) -> dict[str, Path]:
     root = tmp_path_factory.mktemp("real")
     (root / "clips").mkdir()
     write_video(root / "clips" / "robot.mp4", n=80)
-    write_video(root / "clips" / "hand.mp4", n=45)
+    write_video(root / "clips" / "hand.mp4", n=40)
     labels = root / "labels.jsonl"
     labels.write_text(
         json.dumps({"clip": "clips/robot.mp4", "manipulator": "a Franka", "segments": [
@@ -53,8 +53,9 @@ def test_two_checkpoints_and_the_constant_caption_side_by_side(labelled, tmp_pat
     result = run("--real", labelled["labels"], "--checkpoint", labelled["grasp"], "--checkpoint", labelled["pour"],
                  "--no-meteor", "-q", "--markdown", page, "--predictions", preds, "--contact-sheet", sheet)
     assert result.exit_code == 0, result.output
-    # clips end at frames 29, 44, 59, 74 and (tail) 79 of robot.mp4, the last past its labels; 29 and 44 of hand.mp4
-    grasp, pour = "seq2seq-concat-att (grasp.pt)", "seq2seq-concat-att (pour.pt)"
+    # clips end at frames 29, 44, 59, 74 and (tail) 79 of robot.mp4, the last past its labels;
+    # 29 and (tail) 39 of hand.mp4
+    grasp, pour = "seq2seq-concat (grasp.pt)", "seq2seq-concat (pour.pt)"  # tiny models without attention
     table = result.output
     #       model | clips | kind | human / robot | arm | action | object exact | hP/hR/hF | coarse | sentence
     assert f"| {grasp} | 6 | 0.50 | 0.00 / 1.00 | 0.00 | 0.83 | 1.00 | 1.00 / 1.00 / 1.00 | 1.00 | 0.50 |" in table
@@ -66,7 +67,7 @@ def test_two_checkpoints_and_the_constant_caption_side_by_side(labelled, tmp_pat
     assert {r["prediction"] for r in by_model[grasp]} == {"wam grasp glass_cup"}
     assert [(r["video"], r["end_frame"]) for r in by_model[grasp]] == [
         ("clips/robot.mp4", 29), ("clips/robot.mp4", 44), ("clips/robot.mp4", 59), ("clips/robot.mp4", 74),
-        ("clips/hand.mp4", 29), ("clips/hand.mp4", 44)]
+        ("clips/hand.mp4", 29), ("clips/hand.mp4", 39)]
     text = page.read_text()
     assert "**6 clips** (2 of a human, 4 of a robot;\n1 dropped)" in text and "## Failure modes" in text
     assert sheet.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
@@ -79,7 +80,7 @@ def test_two_checkpoints_and_the_constant_caption_side_by_side(labelled, tmp_pat
     again = run("--real", labelled["labels"], "--checkpoint", labelled["grasp"], "--no-meteor", "-q",
                 "--no-tail", "--markdown", page, "--baseline", "")
     assert again.exit_code == 0, again.output
-    assert f"| {grasp} | 5 |" in again.output and "constant" not in again.output
+    assert f"| {grasp} | 5 |" in again.output and "constant" not in again.output  # no tail clips
     assert "Hand-written: the gripper hides the cup." in page.read_text()
 
 
