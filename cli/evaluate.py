@@ -8,6 +8,7 @@ sentence, calibration), beside a constant caption.
 """
 from __future__ import annotations
 
+import inspect
 import sys
 from contextlib import nullcontext
 from pathlib import Path
@@ -39,11 +40,14 @@ def evaluate(
 ) -> None:
     """Score captions against the ground truth per split, and the attention pointing game against the boxes.
 
-    With --real LABELS.jsonl: caption every clip of the labelled videos as `rsk caption --tail` does and
-    judge each against the segment holding its last frame: manipulator kind (balanced accuracy) and named
-    arm, action, acted-on object (exact, hierarchical P/R/F1, coarse group through the ontology), whole
-    sentence, BLEU-4 / METEOR, ECE and AUROC of the confidence; one row per --checkpoint and one for the
-    constant --baseline. --markdown writes the page (docs/real-video.md), keeping its failure-modes block.
+    With --real LABELS.jsonl: caption every clip of the labelled videos as
+    `rsk caption --tail` does and judge it against the segment holding its
+    last frame: manipulator kind (balanced accuracy) and named arm, action,
+    acted-on object (exact, hierarchical P/R/F1, coarse group through the
+    ontology), whole sentence, BLEU-4 / METEOR, and the ECE and AUROC of the
+    confidence. One row per --checkpoint, one for the constant --baseline.
+    --markdown writes the page (docs/real-video.md), keeping its block of
+    hand-written failure modes.
     """
     if real is not None:
         if data is not None or split or features is not None:
@@ -92,4 +96,4 @@ def _evaluate_real(labels: Path, checkpoints: List[Path], variants: Optional[Pat
         write_output(predictions_jsonl(report), predictions)
 
 
-evaluate.__doc__ = (evaluate.__doc__ or "").rstrip() + "\n\n" + EXIT_CODES_HELP
+evaluate.__doc__ = inspect.cleandoc(evaluate.__doc__ or "") + "\n\n" + EXIT_CODES_HELP

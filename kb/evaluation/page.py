@@ -194,8 +194,9 @@ def real_video_page(report: RealReport, command: str = "", previous: str | None 
         "  the same class. *hP / hR / hF*: hierarchical precision, recall and F1 over each class and its named",
         "  superclasses (Kiritchenko et al. 2005), summed over the clips. *Coarse*: the same group of bottle, cup",
         "  or mug, kettle, pot or lid, bowl, each group a set of ontology classes reached through the taxonomy.",
-        *(["  Every labelled object here lies under " + ", ".join(f"`{_local(c)}`" for c in sorted(report.shared_object_classes, key=str))
-            + ", so any prediction of such a class earns that much hierarchical credit."]
+        *(["  Every labelled object here lies under " + ", ".join(
+            f"`{_local(c)}`" for c in sorted(report.shared_object_classes, key=str)) + ",",
+           "  so any prediction of a class under them earns that much hierarchical credit."]
           if report.shared_object_classes else []),
         "- *Sentence*: the manipulator right as a kind and every later word equal to the label's: `robot move",
         "  centric_mug` is right for `ur_arm move centric_mug`.",
