@@ -68,7 +68,6 @@ def evaluate(
         write_output(predictions_jsonl(reports), predictions)
 
 
-
 def _evaluate_real(labels: Path, checkpoints: List[Path], variants: Optional[Path], beam: int, meteor: bool,
                    markdown: Optional[Path], predictions: Optional[Path], sheet: Optional[Path], baseline: str,
                    tail: bool, bins: int, quiet: bool) -> None:
@@ -76,13 +75,14 @@ def _evaluate_real(labels: Path, checkpoints: List[Path], variants: Optional[Pat
 
     from rsk.captioner.evaluate import MeteorJar, score_captions
     from rsk.captioner.videos import caption_checkpoints, checkpoint_paths, contact_sheet
-    from rsk.kb.evaluation.judge import read_labels, score_runs
+    from rsk.kb.evaluation.judge import check_settings, read_labels, score_runs
     from rsk.kb.evaluation.page import predictions_jsonl, real_video_page, score_table, sheet_picks
 
+    check_settings(baseline.strip() or None, bins)
     videos = read_labels(labels)
-    runs = caption_checkpoints([v.path for v in videos], checkpoint_paths(checkpoints, variants), tail=tail,
-                               beam_size=beam, progress=not quiet)
-    with MeteorJar() if meteor else nullcontext() as jar:
+    with MeteorJar() if meteor else nullcontext() as jar:  # first: no Java fails before the captioning
+        runs = caption_checkpoints([v.path for v in videos], checkpoint_paths(checkpoints, variants), tail=tail,
+                                   beam_size=beam, progress=not quiet)
         report = score_runs(videos, runs, baseline=baseline.strip() or None, bins=bins, labels=str(labels), tail=tail,
                             text_scores=partial(score_captions, meteor=jar or False))
     typer.echo(score_table(report), nl=False)

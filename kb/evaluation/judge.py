@@ -485,6 +485,18 @@ class RealReport:
         return [r for r in self.rows if not r.constant]
 
 
+def check_settings(baseline: str | None, bins: int, linker: Linker | None = None) -> None:
+    """UsageError for a constant caption the grammar rejects or fewer than one confidence bin
+    (called before any captioning, so a typo costs nothing)."""
+    if bins < 1:
+        raise UsageError(f"--bins {bins}: must be at least 1")
+    if baseline is not None:
+        try:
+            parse(baseline, linker)
+        except ParseError as exc:
+            raise UsageError(f"--baseline {baseline!r}: {exc}") from None
+
+
 TextScores = Callable[[Mapping[str, Sequence[str]], Mapping[str, str]], Mapping[str, float]]
 
 
@@ -498,14 +510,8 @@ def score_runs(videos: Sequence[LabelledVideo], runs: Iterable[ModelRun], taxono
     gives corpus BLEU-4 and METEOR from references and hypotheses keyed alike (the CLI passes the
     coco-caption scorers); without it they are NaN.
     """
-    if bins < 1:
-        raise UsageError(f"--bins {bins}: must be at least 1")
     taxonomy = taxonomy or Taxonomy.default()
-    if baseline is not None:
-        try:
-            parse(baseline, taxonomy.linker)
-        except ParseError as exc:
-            raise UsageError(f"--baseline {baseline!r}: {exc}") from None
+    check_settings(baseline, bins, taxonomy.linker)
     by_path = {str(v.path): v for v in videos}
     report = RealReport(labels, list(videos), baseline=baseline or "", tail=tail)
     clip_sets: list[tuple[tuple, str, int]] = []  # (clips, first run with them, its dropped count)
