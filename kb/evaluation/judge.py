@@ -53,6 +53,7 @@ from rsk.kb.evaluation.metrics import (
 )
 from rsk.kb.ontology.command import ACTIONS, KEYWORDS, parse
 from rsk.kb.ontology.linking import Linker
+from rsk.kb.ontology.terms import RS
 from rsk.kb.resources import ONTOLOGY_NS
 
 HUMAN, ROBOT = "human", "robot"
@@ -284,8 +285,6 @@ def read_fields(sentence: str, linker: Linker | None = None) -> Fields:
         else:
             obj = rest[0] if rest and rest[0] not in KEYWORDS else None
         return Fields(manipulator, action, obj, words, parsed=False)
-    from rsk.kb.ontology.terms import RS
-
     agent = cmd.roles.get(RS.hasAgent)
     action = cmd.action.term
     target = cmd.roles.get(RS.hasSource if action == RS.Pouring else RS.hasPatient)
@@ -391,7 +390,9 @@ class Row:
 
     @property
     def kind(self) -> float:
-        return balanced_accuracy([j.kind_label for j in self.judgements], [j.kind_predicted for j in self.judgements])
+        """Balanced over human and robot, on the clips whose label has a manipulator (not `none`)."""
+        scored = [j for j in self.judgements if j.kind_label is not None]
+        return balanced_accuracy([j.kind_label for j in scored], [j.kind_predicted for j in scored])
 
     def kind_recall(self, kind: str) -> float:
         return accuracy([j.kind for j in self.judgements if j.kind_label == kind])

@@ -203,3 +203,14 @@ def test_the_page_keeps_its_hand_written_failure_modes(tmp_path, taxonomy):
     assert "The arm hides the bottle.\n\nSecond paragraph.\n" + FAILURE_END in again
     assert "![" not in again and ".png" not in again.split("## Contact sheet")[0]
     assert "| a.mp4 | 5–14 | 1.40 | franka grasp plastic_bottle | wam grasp plastic_bottle | 0.80 |" in again
+
+
+def test_a_none_label_needs_the_same_sentence_and_has_no_kind(taxonomy, tmp_path):
+    j = judge("none", "none", taxonomy)
+    assert j.sentence and j.kind_label is None and j.action and j.object_exact is None
+    assert not judge("none", "wam grasp glass_cup", taxonomy).sentence
+    path = write_labels(tmp_path, {"clip": "a.mp4", "segments": [{"from_s": 0, "to_s": 1, "command": "none"},
+                                                                {"from_s": 1, "to_s": 2, "command": "human empty_move"}]})
+    clips = [Clip(str(tmp_path / "a.mp4"), 0, 9, 0.5, "none", 0.9), Clip(str(tmp_path / "a.mp4"), 5, 14, 1.5, "human empty_move", 0.9)]
+    [row] = score_runs(read_labels(path), [Run("m", "m.pt", clips)], taxonomy, baseline=None).rows
+    assert row.kind == 1.0 and row.sentence == 1.0  # the `none` clip is left out of the kind
