@@ -65,7 +65,7 @@ ECE_BINS = 10
 COARSE: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("bottle", ("Bottle",)),
     ("cup or mug", ("Cup", "Mug")),
-    ("kettle", ("WaterKettle", "Kettle", "Teapot")),
+    ("kettle", ("WaterKettle", "Kettle", "Teapot", "WateringCan")),  # the labels' word for all three
     ("pot or lid", ("Pot", "Lid", "PotLid")),
     ("bowl", ("Bowl",)),
 )
@@ -480,6 +480,7 @@ class RealReport:
     baseline: str = BASELINE
     tail: bool = True
     shared_object_classes: frozenset = frozenset()  # classes every labelled object lies under
+    coarse_groups: tuple = ()  # the taxonomy's (name, classes) groups the coarse column used
 
     @property
     def models(self) -> list[Row]:
@@ -514,7 +515,7 @@ def score_runs(videos: Sequence[LabelledVideo], runs: Iterable[ModelRun], taxono
     taxonomy = taxonomy or Taxonomy.default()
     check_settings(baseline, bins, taxonomy.linker)
     by_path = {str(v.path): v for v in videos}
-    report = RealReport(labels, list(videos), baseline=baseline or "", tail=tail)
+    report = RealReport(labels, list(videos), baseline=baseline or "", tail=tail, coarse_groups=taxonomy.coarse_groups)
     clip_sets: list[tuple[tuple, str, int]] = []  # (clips, first run with them, its dropped count)
     for run in runs:
         judged, dropped, keys = [], 0, []
@@ -536,8 +537,8 @@ def score_runs(videos: Sequence[LabelledVideo], runs: Iterable[ModelRun], taxono
         report.rows.append(row)
         if tuple(keys) not in (k for k, _, _ in clip_sets):
             clip_sets.append((tuple(keys), run.name, dropped))
-    label_sets = [j.object_sets[0] for row in report.rows for j in row.judgements if j.object_sets is not None]
-    if label_sets:
+    label_sets = {j.object_sets[0] for row in report.rows for j in row.judgements if j.object_sets is not None}
+    if len(label_sets) > 1:
         report.shared_object_classes = frozenset.intersection(*label_sets)
     if baseline is not None:
         sentence = " ".join(baseline.lower().split())

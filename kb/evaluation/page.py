@@ -193,7 +193,9 @@ def real_video_page(report: RealReport, command: str = "", previous: str | None 
         "  the clips whose label names one (empty moves have none and are left out of the object columns). *Exact*:",
         "  the same class. *hP / hR / hF*: hierarchical precision, recall and F1 over each class and its named",
         "  superclasses (Kiritchenko et al. 2005), summed over the clips. *Coarse*: the same group of bottle, cup",
-        "  or mug, kettle, pot or lid, bowl, each group a set of ontology classes reached through the taxonomy.",
+        "  or mug, kettle, pot or lid, bowl, each group a set of ontology classes reached through the taxonomy"
+        + (" (" + "; ".join(f"{name}: " + " or ".join(f"`{_local(c)}`" for c in sorted(classes, key=str))
+                            for name, classes in report.coarse_groups) + ")." if report.coarse_groups else "."),
         *(["  Every labelled object here lies under " + ", ".join(
             f"`{_local(c)}`" for c in sorted(report.shared_object_classes, key=str)) + ",",
            "  so any prediction of a class under them earns that much hierarchical credit."]
