@@ -458,7 +458,7 @@ class Row:
         return sum(conf) / len(conf) if conf else NAN
 
     def summary(self) -> dict[str, float | int | str | None]:
-        """Every figure of the row, for JSON output and tests."""
+        """Every figure of the row as one dict (for scripts and tests)."""
         hp, hr, hf = self.object_hierarchical
         return {"name": self.name, "checkpoint": self.checkpoint, "clips": self.clips, "dropped": self.dropped,
                 "kind_balanced": self.kind, "human_clips": self.count(HUMAN), "robot_clips": self.count(ROBOT),
