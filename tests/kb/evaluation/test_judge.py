@@ -83,9 +83,10 @@ def test_labels_file_errors(tmp_path):
 def test_kinds_arms_and_coarse_groups_come_from_the_taxonomy(taxonomy):
     assert taxonomy.kind("human") == HUMAN
     assert taxonomy.kind("wam") == ROBOT and taxonomy.kind("robot_arm") == ROBOT
-    assert taxonomy.kind("franka") == ROBOT  # a manipulator word the ontology lacks is a robot
+    assert taxonomy.kind("franka") == ROBOT and taxonomy.kind("xarm7") == ROBOT  # the ontology's arms
+    assert taxonomy.kind("lab_arm_mk2") == ROBOT  # a manipulator word the ontology lacks is a robot
     assert taxonomy.kind("glass_cup") is None and taxonomy.kind(None) is None
-    assert taxonomy.names_arm("wam") and taxonomy.names_arm("franka")
+    assert taxonomy.names_arm("wam") and taxonomy.names_arm("franka") and taxonomy.names_arm("lab_arm_mk2")
     assert not taxonomy.names_arm("robot_arm") and not taxonomy.names_arm("human")
     assert taxonomy.coarse("glass_mug") == taxonomy.coarse("paper_cup") == "cup or mug"
     assert taxonomy.coarse("plastic_bottle") == taxonomy.coarse("oil_bottle") == "bottle"
@@ -94,7 +95,8 @@ def test_kinds_arms_and_coarse_groups_come_from_the_taxonomy(taxonomy):
     assert taxonomy.coarse("iron_pan") is None and taxonomy.coarse("teacup_of_doom") is None
     assert taxonomy.classes("glass_cup") >= {RS.GlassCup, RS.Cup, RS.Container}
     assert RS.Mug not in taxonomy.classes("glass_cup")
-    assert taxonomy.classes("franka") == frozenset({"franka"}) and taxonomy.classes(None) == frozenset()
+    assert taxonomy.classes("franka") >= {RS.FrankaArm, RS.RobotArm}
+    assert taxonomy.classes("lab_arm_mk2") == frozenset({"lab_arm_mk2"}) and taxonomy.classes(None) == frozenset()
 
 
 def test_a_generic_robot_is_right_as_a_kind_and_in_the_sentence_but_not_as_an_arm(taxonomy):
