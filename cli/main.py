@@ -36,6 +36,8 @@ COMMANDS = [
     ("merge", "merge", "merge"),
     ("info", "info", "info"),
     ("validate", "validate", "validate"),
+    ("episodes", "episodes", "episodes"),
+    ("ask", "ask", "ask"),
     ("synth", "synth", "synth"),
     ("caption", "caption", "caption"),
     ("train", "train", "train"),

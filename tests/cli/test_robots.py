@@ -2,7 +2,6 @@
 from __future__ import annotations
 
 import json
-import re
 import socket
 import subprocess
 import sys
@@ -169,16 +168,13 @@ def test_serve_answers_while_caption_writes(tmp_path, ckpt):
         out, err = writer.communicate(timeout=60)
         assert writer.returncode == 0, err
         seen.append(_count_clips(server.query_url))
-        # --realtime drops frames when the captioner falls behind (a busy machine): the clips stored
-        # are the clips the writer says it captioned, 19 when nothing was dropped.
-        summary = re.search(r"captioned (\d+) clips", err)
-        assert summary, err
-        drops = re.search(r"(\d+) frames dropped", err)
-        clips, dropped = int(summary.group(1)), int(drops.group(1)) if drops else 0
-        assert clips >= 1 and (clips == 19 or dropped > 0), err
         assert seen == sorted(seen), "the number of clips never goes down"
-        assert len(set(seen)) >= min(3, clips + 1), f"clips should arrive while the endpoint answers: {seen}"
-        assert seen[-1] == clips
+        # --realtime drops frames when the machine cannot keep up (a busy CI box): then fewer than the
+        # 19 clips of the whole video, but the endpoint must still serve every clip the writer wrote.
+        written = int(err.split("captioned ", 1)[1].split(" clips", 1)[0])
+        assert seen[-1] == written
+        assert written == 19 or "frames dropped to keep real time" in err
+        assert len(set(seen)) >= min(3, written + 1), f"clips should arrive while the endpoint answers: {seen}"
         answers = [rows for rows in held + [held_now(server.query_url)] if rows]
         assert answers, "the documented robot loop found something held"
         assert all(agent == "wam" and obj == "glass_cup" and end > 0 for rows in answers for agent, obj, end in rows)
@@ -187,7 +183,7 @@ def test_serve_answers_while_caption_writes(tmp_path, ckpt):
         with pytest.raises(urllib.error.HTTPError) as info:
             urllib.request.urlopen(refused, timeout=10)
         assert info.value.code == 403
-        assert _count_clips(server.query_url) == clips
+        assert _count_clips(server.query_url) == written  # the refused update changed nothing
     finally:
         server.stop()
     assert not (store / SERVE_FILE).exists()
