@@ -12,7 +12,7 @@ from typing import Optional
 
 import typer
 
-from rsk.cli.common import EXIT_CODES_HELP, command, write_output
+from rsk.cli.common import EXIT_CODES_HELP, check_writable, command, write_output
 
 
 class AskEmit(str, Enum):
@@ -44,6 +44,7 @@ def ask(
     from rsk.kb.graph.sources import load_source
 
     compile_question(question)  # an unreadable question fails before the source is read
+    check_writable(out)
     store = load_source(source)
     if not has_steps(store):
         store = with_episodes(store, causal=False).store

@@ -12,7 +12,7 @@ from typing import Optional
 
 import typer
 
-from rsk.cli.common import EXIT_CODES_HELP, command, write_output
+from rsk.cli.common import EXIT_CODES_HELP, check_writable, command, write_output
 
 
 class EpisodesEmit(str, Enum):
@@ -47,6 +47,7 @@ def episodes(
     from rsk.kb.episodes.episode import episodes_json, narrative, with_episodes
     from rsk.kb.graph.sources import serialize
 
+    check_writable(out)
     result = with_episodes(source, smooth=not raw, write=write)
     try:
         if emit is EpisodesEmit.text:

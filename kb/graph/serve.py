@@ -280,7 +280,9 @@ class _Listener(http.server.ThreadingHTTPServer):
         host = address[0]
         self.address_family = socket.AF_INET6 if ":" in host.strip("[]") else socket.AF_INET
         super().__init__((host.strip("[]"), address[1]), handler)
-        self.slots = threading.BoundedSemaphore(8)
+        self.limits = Limits()
+        self.slots = threading.BoundedSemaphore(self.limits.max_clients)
+        self.counters = Counters()
 
 
 class _Handler(http.server.BaseHTTPRequestHandler):
@@ -681,6 +683,10 @@ def _start_locked(store, bind, port, timeout, loopback, allow_service, limits, l
         cleanup.append(private.server_close)
         if pending_segments(store):  # a killed writer's clip log: load it before the server owns the store
             EmbeddedStore(store).close()
+        else:
+            from rsk.kb.graph.clip_log_recovery import note_set_aside
+
+            note_set_aside(store)  # records a killed writer's log could not load: said on every open
         host = _private_host()
         inner_port = _free_port(host)
         log = tempfile.TemporaryFile()

@@ -5,6 +5,7 @@ its memory under a stated cap (docs/security.md) and its store intact.
 """
 from __future__ import annotations
 
+import contextlib
 import http.server
 import json
 import os
@@ -21,7 +22,7 @@ from pathlib import Path
 import pytest
 
 from rsk.errors import StoreError, UsageError
-from rsk.kb.graph.serve import LOCK_FILE, SERVE_FILE, Limits, served_remote, start
+from rsk.kb.graph.serve import LOCK_FILE, SERVE_FILE, Limits, served_remote, serve_store, start
 from rsk.kb.graph.sources import merge
 from tests._proc import RSK, run_rsk
 from tests.conftest import ROOT
@@ -94,11 +95,35 @@ def trap():
     t.close()
 
 
+class Served:
+    """`rsk serve` in a child process, as a user runs it (its default limits)."""
+
+    def __init__(self, store: Path):
+        self.store = store
+        self.proc, self.query_url = _serve(store)
+        self.write_url = json.loads((store / SERVE_FILE).read_text())["write_url"]
+
+    def stop(self) -> None:
+        self.proc.send_signal(signal.SIGTERM)
+        self.proc.wait(timeout=60)
+
+
 @pytest.fixture
 def served(tmp_path):
-    server = start(make_store(tmp_path / "s"), port=0, limits=Limits(timeout=10, max_result_bytes=2 << 20))
+    server = Served(make_store(tmp_path / "s"))
     yield server
     server.stop()
+
+
+def test_limits_in_process(tmp_path):
+    """The library's own endpoint, with tighter limits: the same refusals, a cut answer."""
+    with serve_store(make_store(tmp_path / "s"), port=0, limits=Limits(timeout=10, max_result_bytes=1 << 20)) as server:
+        status, _ = post(server.query_url, "SELECT * WHERE " + "{ " * 100 + "?s ?p ?o" + " }" * 100)
+        assert status == 400
+        with pytest.raises(Exception):
+            post(server.query_url, "SELECT * WHERE { ?a ?b ?c . ?d ?e ?f }")
+        assert server.counters.truncated == 1 and server.counters.refused == 1
+        assert served_remote(server.store).url == server.write_url
 
 
 # --- case 1: the deep query -------------------------------------------------------------------------
@@ -109,7 +134,7 @@ def test_deep_query_is_refused_and_the_server_lives_on(served):
     assert status == 400 and b"over the limit of 64" in body
     status, body = post(served.query_url, deep, content_type="application/sparql-query")
     assert status == 400
-    assert served.process.poll() is None, "the Oxigraph server is still up"
+    assert served.proc.poll() is None, "rsk serve is still up"
     assert count(served.query_url) == DEMO_QUADS
     # a writer goes on writing through the server
     merge(served.store, [HUMAN])
@@ -212,12 +237,10 @@ def _serve(store: Path, *extra: str) -> tuple[subprocess.Popen, str]:
     url = f"http://127.0.0.1:{port}/query"
     deadline = time.monotonic() + 60
     while time.monotonic() < deadline:
-        try:
-            if json.loads((store / SERVE_FILE).read_text())["pid"] == proc.pid:  # not a stale note
-                return proc, url
-        except (OSError, ValueError, KeyError):
-            pass
         assert proc.poll() is None, proc.stderr.read()
+        with contextlib.suppress(OSError), socket.create_connection(("127.0.0.1", port), 0.5):
+            if (store / SERVE_FILE).exists():  # the note is written once the endpoint is up
+                return proc, url
         time.sleep(0.1)
     raise AssertionError("rsk serve did not start")
 
