@@ -54,6 +54,12 @@ def clips_in(path: Path, fmt: str) -> int:
     return len(set(ds.subjects(URIRef(RS + "clipIndex"), None)))
 
 
+def partial_of(out: Path) -> Path:
+    """Where a run streams `out` before renaming it (the newest such file)."""
+    found = sorted(out.parent.glob(f".{out.name}*partial"), key=lambda p: p.stat().st_mtime)
+    return found[-1] if found else out.with_name(f".{out.name}.partial")
+
+
 def streamed_clips(partial: Path) -> int:
     try:
         return partial.read_text().count("clipIndex")
@@ -85,10 +91,10 @@ def test_sigterm_during_caption_to_trig_keeps_the_clips(media, tmp_path):
 def test_sigterm_during_caption_to_nquads_renames_the_partial(media, tmp_path):
     out = tmp_path / "run.nq"
     proc = caption(media, out)
-    partial = out.with_name(f".{out.name}.{proc.pid}.partial")
     deadline = time.monotonic() + 300
-    while proc.poll() is None and streamed_clips(partial) < 2 and time.monotonic() < deadline:
+    while proc.poll() is None and streamed_clips(partial_of(out)) < 2 and time.monotonic() < deadline:
         time.sleep(0.2)
+    partial = partial_of(out)
     proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 143, err
@@ -100,14 +106,13 @@ def test_sigterm_during_caption_to_nquads_renames_the_partial(media, tmp_path):
 def test_a_killed_runs_partial_is_never_overwritten_by_the_next_run(media, tmp_path):
     out = tmp_path / "run.nq"
     proc = caption(media, out)
-    mine = out.with_name(f".{out.name}.{proc.pid}.partial")
-    stale = out.with_name(f".{out.name}.partial")  # what a killed run of an older rsk left
     deadline = time.monotonic() + 300
-    while proc.poll() is None and streamed_clips(mine) < 2 and time.monotonic() < deadline:
+    while proc.poll() is None and streamed_clips(partial_of(out)) < 2 and time.monotonic() < deadline:
         time.sleep(0.2)
     proc.send_signal(signal.SIGKILL)
     proc.wait(timeout=60)
-    mine.replace(stale)
+    stale = out.with_name(f".{out.name}.partial")  # the name an older rsk used for every run
+    partial_of(out).replace(stale)
     kept = stale.read_bytes()
     assert kept
     run = run_rsk("caption", media["one_frame"], "--checkpoint", media["ckpt"], "--out", out, "--tail",
@@ -205,12 +210,17 @@ def test_no_wrote_when_nothing_was_written(media, tmp_path):
     assert "wrote" not in err and "interrupted" in err
 
 
+@pytest.mark.slow
 def test_train_refuses_bad_overrides_before_any_work(tmp_path):
+    data = tmp_path / "data"
+    made = run_rsk("synth", data, "--videos", "1", "--size", "96x72", cpu=120, memory=8 << 30)
+    assert made.code == 0, made.err
     for flag, value, words in (("--epochs", "-1", "at least 1"), ("--lr", "nan", "finite"),
                                ("--lr", "0", "above 0"), ("--batch-size", "0", "at least 1"),
                                ("--hidden", "0", "at least 1")):
-        run = run_rsk("train", tmp_path / "no-data", "--out", tmp_path / "model", flag, value, cpu=60, memory=8 << 30)
-        assert run.code == 2 and run.one_line and words in run.err, (flag, run.err)
+        run = run_rsk("train", data, "--out", tmp_path / "model", "--preset", "tiny", flag, value, "--quiet",
+                      cpu=300, memory=8 << 30)
+        assert run.code == 2 and run.one_line and words in run.err, (flag, run.code, run.out[-300:], run.err[-300:])
         assert "best.pt" not in run.out
     assert not (tmp_path / "model").exists()
 
@@ -237,9 +247,9 @@ def test_merging_a_run_twice_adds_nothing(tmp_path):
     twice = tmp_path / "twice.trig"
     report, data = merge(twice, [DEMO, DEMO])
     twice.write_bytes(data)
-    assert report.skipped == ["urn:rsk:run:demo-wam/run"]
     a, b = load_source(once), load_source(twice)
     assert len(a.ox) == len(b.ox)  # G_e's blank nodes were not copied a second time
+    assert report.skipped == ["urn:rsk:run:demo-wam/run"]
     store = tmp_path / "store"
     merge(store, [DEMO])
     n = len(EmbeddedStore(store, read_only=True).ox)

@@ -146,10 +146,10 @@ def test_a_remote_json_ld_context_is_never_fetched(tmp_path):
     try:
         doc = tmp_path / "remote.jsonld"
         doc.write_text(json.dumps({"@context": trap.url + "/context.jsonld", "@id": "urn:a", "name": "x"}))
-        for argv in (["sparql", doc, "ASK { ?s ?p ?o }"], ["stats", "--ontology", doc], ["info", doc]):
+        for argv in (["stats", "--ontology", doc], ["sparql", doc, "ASK { ?s ?p ?o }"], ["info", doc]):
             run = run_rsk(*argv)
+            assert trap.hits == [], argv
             assert run.code == 3 and run.one_line and "never fetches" in run.err, run.err
-        assert trap.hits == []
     finally:
         trap.close()
 
@@ -161,6 +161,8 @@ def test_a_local_json_ld_context_needs_allow_imports(tmp_path):
     for ref in (context.as_uri(), "ctx/context.jsonld"):
         doc = tmp_path / "doc.jsonld"
         doc.write_text(json.dumps({"@context": ref, "@id": "urn:a", "name": "x"}))
+        run = run_rsk("stats", "--ontology", doc)  # rdflib would read the local file it names
+        assert run.code == 3 and run.one_line and "--allow-imports" in run.err, run.err
         run = run_rsk("sparql", doc, "SELECT ?n WHERE { ?s <urn:v#name> ?n }", "--format", "csv")
         assert run.code == 3 and run.one_line and "--allow-imports" in run.err
         run = run_rsk("--allow-imports", tmp_path / "ctx", "sparql", doc, "SELECT ?n WHERE { ?s <urn:v#name> ?n }",

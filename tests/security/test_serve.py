@@ -277,12 +277,13 @@ def test_a_forged_note_without_a_server_is_ignored(tmp_path, trap):
     note = store / SERVE_FILE
     note.write_text(json.dumps({"pid": 1, "write_url": trap.url, "query_url": trap.url + "/query", "token": "x"}))
     os.chmod(note, 0o600)
-    assert served_remote(store) is None
     run = run_rsk("merge", store, HUMAN)
+    assert trap.hits == [], "nothing went to the URL the note named"
     assert run.code == 0, run.err
     run = run_rsk("sparql", store, COUNT, "--format", "csv")
     assert run.code == 0 and int(run.out.split()[-1]) > DEMO_QUADS
-    assert trap.hits == [], "nothing went to the URL the note named"
+    assert trap.hits == []
+    assert served_remote(store) is None
 
 
 def test_a_forged_note_beside_a_live_server_gets_nothing(tmp_path, trap):
@@ -296,11 +297,11 @@ def test_a_forged_note_beside_a_live_server_gets_nothing(tmp_path, trap):
                        {**real, "token": "guessed"}):  # the real URL, a token the server does not hold
             note.write_text(json.dumps(forged))
             os.chmod(note, 0o600)
+            run = run_rsk("merge", store, HUMAN)
+            assert trap.hits == [], "nothing went to the URL the note named"
+            assert run.code == 3 and run.one_line and "does not check out" in run.err
             with pytest.raises(StoreError, match="does not check out"):
                 served_remote(store)
-            run = run_rsk("merge", store, HUMAN)
-            assert run.code == 3 and run.one_line and "does not check out" in run.err
-        assert trap.hits == []
         assert count(url) == DEMO_QUADS
     finally:
         proc.send_signal(signal.SIGTERM)
