@@ -194,7 +194,7 @@ def test_serve_port_in_use_is_one_line(tmp_path):
         busy.bind(("127.0.0.1", 0))
         busy.listen()
         port = busy.getsockname()[1]
-        result = runner.invoke(app, ["serve", str(tmp_path / "s"), "--port", str(port), "--duration", "0"])
+        result = runner.invoke(app, ["serve", str(tmp_path / "s"), "--port", str(port), "--duration", "0", "--init"])
     assert result.exit_code == 3
     assert f"127.0.0.1:{port} is already in use: pick another with --port" in result.output
 
