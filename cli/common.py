@@ -48,7 +48,8 @@ def command(fn: F) -> F:
             except RskError as exc:
                 if State.debug:
                     traceback.print_exc(file=sys.stderr)
-                typer.echo(f"rsk: error: {exc}", err=True)
+                typer.echo("rsk: error: " + " / ".join(line.strip() for line in str(exc).splitlines() if line.strip()),
+                           err=True)  # one line, whatever a parser put in the message
                 raise typer.Exit(exc.exit_code) from None
             except typer.Exit as exc:
                 raise typer.Exit(exit_code(got, exc.exit_code)) from None

@@ -87,6 +87,7 @@ def load_file(path: Path, into: EmbeddedStore | None = None) -> EmbeddedStore:
         if exc.lineno:
             where = f":{exc.lineno}" + (f":{exc.offset}" if exc.offset else "")
         msg = str(exc.args[0] if exc.args else exc).split(":", 1)[-1].strip()
+        msg = msg.replace("\r", "\\r").replace("\n", "\\n")  # a quoted control character stays on the line
         raise GraphLoadError(f"{path}{where}: not valid {fmt.name}: {msg} (fix the file)") from None
     except (OSError, ValueError) as exc:
         raise GraphLoadError(f"{path}: cannot read ({exc})") from None
