@@ -3,8 +3,8 @@
     .venv/bin/python benchmarks/bench_caption.py              # 640 x 480, 30 fps, prints a markdown table
 
 Ours: decode -> resize to 224 -> EfficientNet-Lite0 in onnxruntime, each frame once, batches of 15 ->
-seq2seq -> DynamicGraph.add_clip into an embedded on-disk store, exactly what `rsk caption --store`
-runs (`rsk.cli.caption.run_caption`). The authors' way: the same decoding, sampler, model and graph
+seq2seq -> DynamicGraph.add_observation into an embedded on-disk store, exactly what `rsk caption
+--store` runs (`rsk.kb.graph.recorder.record_run` over `rsk.captioner.pipeline.caption_source`). The authors' way: the same decoding, sampler, model and graph
 writes, but the CNN re-run in eager PyTorch over all 30 frames of every clip (their pipeline; with
 torchvision absent the CNN is EfficientNet-Lite0, not their ResNet-50, which needs about 10x the
 FLOPs: 4.1 vs 0.4 GFLOPs a frame).
@@ -84,9 +84,10 @@ def checkpoints_for_bench(work: Path) -> dict[str, tuple[Path, str]]:
 
 
 def ours(video: Path, checkpoint: Path, store: Path, realtime: bool = False):
-    from rsk.cli.caption import run_caption
+    from rsk.captioner.pipeline import caption_source
+    from rsk.kb.graph.recorder import record_run
 
-    return run_caption(str(video), checkpoint, store=str(store), realtime=realtime, progress=False)
+    return record_run(lambda: caption_source(str(video), checkpoint, realtime=realtime), store=str(store))
 
 
 def authors_way(video: Path, checkpoint: Path, store: Path, L: int = 30) -> tuple[float, int, int]:
@@ -116,7 +117,7 @@ def authors_way(video: Path, checkpoint: Path, store: Path, L: int = 30) -> tupl
             feats = cnn([f.image for f in clip.frames])  # (L, C, H, W): all L frames, every clip
             caption = model.caption(torch.from_numpy(feats), clip.start, clip.end)
             dg.add_clip(caption.text, clip.start, clip.end, source.fps, confidence=caption.confidence,
-                        token_probs=caption.probs)
+                        token_probs=caption.probs, start=clip.frames[0].t, end=clip.frames[-1].t)
             n_clips += 1
     finally:
         dg.close()
@@ -188,7 +189,7 @@ def main(argv: list[str] | None = None) -> None:
     print("| pipeline | model | frames | CNN frames | seconds | frames/s | vs authors' way |")
     print("| --- | --- | ---: | ---: | ---: | ---: | ---: |")
     for name, run in runs.items():
-        cnn = run.frames if load_checkpoint(models[name][0]).train_config.frame_stride == 1 else "1 in 3"
+        cnn = run.frames if load_checkpoint(models[name][0]).frame_stride == 1 else "1 in 3"
         print(f"| ours: decode, resize, onnxruntime CNN once per frame (batches of 15), model, embedded store | "
               f"{models[name][1]} | {run.frames} | {cnn} | {run.seconds:.1f} | {run.fps:.1f} | {run.fps / a_fps:.1f}x |")
     print(f"| authors' way: same decode and model, eager CNN (EfficientNet-Lite0) over all 30 frames of every clip, embedded store | "

@@ -25,8 +25,8 @@ from pathlib import Path
 import pyoxigraph as ox
 
 from rsk.kb.graph.dynamic_graph import DynamicGraph
-from rsk.kb.graph.sources import load_source, serialize, sparql, time_index
-from rsk.kb.graph.store import EmbeddedStore
+from rsk.kb.graph.sources import serialize, sparql
+from rsk.kb.graph.store import open_store
 
 RS = "https://w3id.org/rsk/onto#"
 FPS, WINDOW, STRIDE = 30.0, 30, 15
@@ -74,7 +74,7 @@ def bench_oxigraph(hours: list[float], reps: int, optimize: bool = False) -> lis
     tmp = Path(tempfile.mkdtemp(prefix="rsk-bench-"))
     rows = []
     try:
-        store = EmbeddedStore(tmp / "store")  # the default: the clip log, loaded in the background
+        store = open_store(tmp / "store")  # the default: the clip log, loaded in the background
         dg = DynamicGraph(store, base="urn:rsk:run:bench/")
         done = 0
         for h in sorted(hours):
@@ -84,11 +84,11 @@ def bench_oxigraph(hours: list[float], reps: int, optimize: bool = False) -> lis
             store.sync()  # every clip in RocksDB, queryable by any reader: part of the ingest time
             ingest = (clips - done) / (time.perf_counter() - t)
             if optimize:
-                store.ox.optimize()
+                store.optimize()
             done = clips
-            store._rsk_time_index = None  # rebuild the index as a fresh reader would
+            store._index = None  # rebuild the index as a fresh reader would
             t = time.perf_counter()
-            time_index(store)
+            store.index
             index_ms = (time.perf_counter() - t) * 1000
             starts = windows(clips, reps, rng)
             win_ms, n_win = timed(lambda i: len(sparql(store, WINDOWED, between=(starts[i], starts[i] + 10)).rows), reps)
@@ -104,8 +104,8 @@ def bench_oxigraph(hours: list[float], reps: int, optimize: bool = False) -> lis
         # cold readers of the finished store, as `rsk sparql STORE --between` is
         for label in ("first cold reader (scan, writes the index file)", "next cold reader (index file)"):
             t = time.perf_counter()
-            reader = load_source(tmp / "store")
-            index = time_index(reader)
+            reader = open_store(tmp / "store", read_only=True)
+            index = reader.index
             cold_ms = (time.perf_counter() - t) * 1000
             starts = windows(done, reps, rng)
             win_ms, _ = timed(lambda i: len(sparql(reader, WINDOWED, between=(starts[i], starts[i] + 10)).rows), reps)
@@ -132,7 +132,7 @@ def bench_rdflib(sizes: list[int], reps: int) -> list[dict]:
         ds = Dataset()
         ds.parse(data=data.decode(), format="nquads")
         load_s = time.perf_counter() - t
-        index = time_index(dg.store)
+        index = dg.store.index
         starts = windows(clips, reps, rng)
 
         def windowed(i):
@@ -159,9 +159,9 @@ def bench_ingest(clips: int) -> list[tuple[str, float]]:
     try:
         for name, log in (("log", True), ("txn", False)):
             bodies: list[str] = []  # the log run's bodies are the ones fed to the floors below
-            store = EmbeddedStore(tmp / name, clip_log=log)
+            store = open_store(tmp / name, durability="clip-log" if log else "transaction")
             real = store.append_clip
-            store.append_clip = lambda body: (bodies.append(body), real(body))  # type: ignore[method-assign]
+            store.append_clip = lambda body, span: (bodies.append(body), real(body, span))  # type: ignore[method-assign]
             dg = DynamicGraph(store, base=f"urn:rsk:run:{name}/")
             n = clips if log else clips // 4
             t = time.perf_counter()
@@ -204,7 +204,7 @@ def main() -> None:
     args = ap.parse_args()
     labels = {
         "log": "`DynamicGraph.add_clip`, on-disk store, clip log (the default)",
-        "txn": "`DynamicGraph.add_clip`, on-disk store, one transaction per clip (`clip_log=False`)",
+        "txn": "`DynamicGraph.add_clip`, on-disk store, one transaction per clip (`durability="transaction"`)",
         "raw-txn": "pyoxigraph `Store.load` of the same TriG bodies, one transaction each (floor of `txn`)",
         "raw-bulk": "pyoxigraph `Store.bulk_load` of the same bodies, 4,000 a call, 2 threads (floor of `log`)",
     }

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from rsk.captioner.pipeline import CaptionedClip
+from rsk.clip import ClipObservation
 from rsk.errors import UsageError, VideoError
 
 FOURCC = {".mp4": "mp4v", ".m4v": "mp4v", ".mov": "mp4v", ".avi": "MJPG", ".mkv": "MJPG"}
@@ -74,16 +74,16 @@ class AttentionVideo:
             raise VideoError(f"{self.path}: OpenCV cannot write {self.fourcc} video here; try an .avi path")
         return writer
 
-    def write(self, clip: CaptionedClip) -> None:
+    def write(self, clip: ClipObservation) -> None:
         """Write the clip's frames that no earlier clip wrote, each with its own attention map."""
         if not clip.frames or clip.frames[0].image is None:
             raise ValueError("the attention video needs the frames: caption_stream(..., keep_images=True)")
-        caption = clip.caption
-        label = caption.text or "(no caption)"
+        label = clip.text or "(no caption)"
+        maps = clip.maps
         for pos in range(clip.new_from, len(clip.frames)):
             frame = clip.frames[pos]
-            att = caption.attention[pos] if caption.attention is not None and pos < len(caption.attention) else None
-            note = f"clip {clip.index}  frame {frame.index}  t={frame.t:.2f}s  p={caption.confidence:.2f}"
+            att = maps[pos] if maps is not None and pos < len(maps) else None
+            note = f"clip {clip.index}  frame {frame.index}  t={frame.t:.2f}s  p={clip.confidence:.2f}"
             bgr = overlay(frame.image, att, label, note)
             if self._writer is None:
                 self._writer = self._open(bgr.shape[1], bgr.shape[0])

@@ -70,6 +70,31 @@ class TrainConfig:
     extra: dict[str, Any] = field(default_factory=dict)  # options without a field of their own (EXTRA_OPTIONS), kept in the checkpoint
 
 
+@dataclass
+class InferenceConfig:
+    """How a trained model is run over a stream. A checkpoint gives the defaults (`window` is the
+    clip length it was trained on, `backbone` the features it was trained on); flags of
+    `rsk caption` override fields. Not saved with the training config: it is chosen per run."""
+
+    window: int = 30  # L, frames per clip; a clip when the window first fills, then every floor(L/2) frames
+    tail: bool = False  # also caption the frames after the last full clip (and streams shorter than L)
+    backbone: str = "efficientnet-lite0"  # feature extractor, as rsk.captioner.backbone names it
+    runtime: str = "onnx"  # where the backbone runs: "onnx" (onnxruntime) or "torch"
+    backbone_weights: str | None = None  # weights file of a resnet50 backbone (torchvision format)
+    beam_size: int = 1  # 1 = greedy decoding
+    batch: int = 0  # frames per backbone batch; 0 = floor(L/2)
+
+    def check(self) -> "InferenceConfig":
+        """UsageError for settings that cannot work; self otherwise."""
+        if self.window < 1:
+            raise UsageError(f"--window {self.window}: must be at least 1 frame")
+        if self.beam_size < 1:
+            raise UsageError(f"beam size {self.beam_size}: must be at least 1")
+        if self.batch < 0:
+            raise UsageError(f"batch {self.batch}: must be 0 (floor(L/2)) or more frames")
+        return self
+
+
 # TrainConfig.extra: what each option does is in docs/training.md (Presets)
 EXTRA_OPTIONS = ("attention_supervision", "feature_dropout", "label_smoothing", "pca_projection", "pca_whiten",
                  "recolour_share", "slow_motion", "val_videos", "weight_decay")

@@ -24,7 +24,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from rsk.captioner.config import ModelConfig, TrainConfig
+from rsk.captioner.config import InferenceConfig, ModelConfig, TrainConfig
 from rsk.captioner.vocab import BOS_ID, EOS_ID, PAD_ID, Vocabulary
 from rsk.errors import CheckpointError
 
@@ -222,11 +222,29 @@ class CaptionModel:
     info: dict[str, Any] = field(default_factory=dict)  # epoch, validation loss, history, ...
     path: Path | None = None
 
+    sha256_12: str | None = None  # first 12 hex digits of the file's SHA-256, names the model in RDF
+
     @property
     def clip_len(self) -> int:
+        """L, the clip length the model was trained on (the default window at inference)."""
         return self.train_config.clip_len
 
-    sha256_12: str | None = None  # first 12 hex digits of the file's SHA-256, names the model in RDF
+    @property
+    def frame_stride(self) -> int:
+        """The model reads every k-th frame of a clip (as it was trained)."""
+        return max(1, int(self.train_config.frame_stride or 1))
+
+    def inference(self, **overrides: Any) -> InferenceConfig:
+        """The settings to run this model with: its training clip length and backbone, unless
+        overridden (None leaves a field at the model's default)."""
+        settings = InferenceConfig(window=self.clip_len, backbone=self.backbone.get("name") or "efficientnet-lite0")
+        given = {k: v for k, v in overrides.items() if v is not None}
+        return dataclasses.replace(settings, **given).check()
+
+    @property
+    def iri(self) -> str | None:
+        """`urn:rsk:model:<first 12 hex of the file's sha256>`, the model's name in the graph."""
+        return f"urn:rsk:model:{self.sha256_12}" if self.sha256_12 else None
 
     @torch.inference_mode()
     def caption_batch(self, features: np.ndarray | torch.Tensor, frame_ranges: list[tuple[int, int]],

@@ -11,7 +11,9 @@ from typing import List, Optional
 
 import typer
 
-from rsk.cli.common import EXIT_CODES_HELP, command, write_output
+from rsk.cli.common import EXIT_CODES_HELP, command, emit_choices, write_output
+
+EvaluateEmit = emit_choices("EvaluateEmit", "md", "json")
 
 
 @command
@@ -26,16 +28,24 @@ def evaluate(
     markdown: Optional[Path] = typer.Option(None, "--markdown", help="Write the results page (table, setup, command) to FILE."),
     predictions: Optional[Path] = typer.Option(None, "--predictions", help="Write every clip's reference and prediction as JSON lines."),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress bars."),
+    emit: EvaluateEmit = typer.Option(EvaluateEmit.md, "--emit", help="md (the markdown table) or json (every split's scores)."),
+    out: Optional[Path] = typer.Option(None, "-o", "--out", help="Write the table (or JSON) to FILE instead of stdout."),
 ) -> None:
-    """Score captions against the ground truth per split, and the attention pointing game against the boxes.
-
-    """
+    """Score captions against the ground truth per split, and the attention pointing game against the boxes."""
     from rsk.captioner.evaluate import evaluate_dataset, markdown_table, results_page, predictions_jsonl
 
     reports = evaluate_dataset(data, checkpoints=list(checkpoint or []), variants_dir=all_variants,
                                splits=list(split or []), beam_size=beam, meteor=meteor, features_dir=features,
                                progress=not quiet)
-    typer.echo(markdown_table(reports), nl=False)
+    if emit.value == "json":
+        import dataclasses
+        import json
+
+        rows = [{"variant": r.variant, "checkpoint": r.checkpoint,
+                 "splits": {name: dataclasses.asdict(sc) for name, sc in r.splits.items()}} for r in reports]
+        write_output(json.dumps(rows, indent=2) + "\n", out)
+    else:
+        write_output(markdown_table(reports), out)
     if markdown is not None:
         write_output(results_page(reports, data, beam, command=" ".join(["rsk", *sys.argv[1:]])), markdown)
     if predictions is not None:

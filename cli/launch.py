@@ -32,7 +32,7 @@ def fast_path(argv: list[str]) -> int | None:
     fmt, show_inferred, timeout = "text", False, None
     args = iter(argv[1:])
     for arg in args:
-        if arg in ("--ontology", "--format", "-f", "--timeout"):
+        if arg in ("--ontology", "--emit", "--timeout"):  # the old --format/-f goes to typer, which warns
             value = next(args, None)
             if value is None or value.startswith("-"):
                 return None

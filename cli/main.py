@@ -10,6 +10,7 @@ import typer
 
 from rsk import __version__
 from rsk.cli.common import EXIT_CODES_HELP, State
+from rsk.errors import EXIT_LOAD
 
 app = typer.Typer(
     no_args_is_help=True,
@@ -58,14 +59,31 @@ def main(
     State.debug = debug
 
 
-for _module, _function, _name in COMMANDS:
-    try:
-        _mod = importlib.import_module(f"rsk.cli.{_module}")
-    except ModuleNotFoundError as _exc:
-        if _exc.name != f"rsk.cli.{_module}":
-            raise
-        continue
-    _fn = getattr(_mod, _function)
-    # Every --help states the exit codes; commands that explain their own keep theirs.
-    _epilog = None if "Exit codes" in (_fn.__doc__ or "") else EXIT_CODES_HELP
-    app.command(_name, epilog=_epilog)(_fn)
+def _unavailable(name: str, error: BaseException):
+    """A stand-in for a command whose module failed to import: listed in `rsk --help`, and run it
+    says why (exit 3), instead of the command silently missing."""
+    reason = f"{type(error).__name__}: {error}".splitlines()[0]
+
+    def unavailable(args: list[str] = typer.Argument(None, hidden=True)) -> None:
+        typer.echo(f"rsk: error: `rsk {name}` cannot load ({reason}); reinstall rsk (make install)", err=True)
+        raise typer.Exit(EXIT_LOAD)
+
+    unavailable.__doc__ = f"(cannot load: {reason})"
+    return unavailable
+
+
+def assemble(target: typer.Typer, commands: list[tuple[str, str, str]]) -> None:
+    """Register each (module in rsk.cli, function, command name) on `target`."""
+    for module, function, name in commands:
+        try:
+            fn = getattr(importlib.import_module(f"rsk.cli.{module}"), function)
+        except Exception as exc:  # a broken or missing module: the command says so when run
+            target.command(name, context_settings={"allow_extra_args": True, "ignore_unknown_options": True})(
+                _unavailable(name, exc))
+            continue
+        # Every --help states the exit codes; commands that explain their own keep theirs.
+        epilog = None if "Exit codes" in (fn.__doc__ or "") else EXIT_CODES_HELP
+        target.command(name, epilog=epilog)(fn)
+
+
+assemble(app, COMMANDS)

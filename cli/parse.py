@@ -5,21 +5,14 @@
 from __future__ import annotations
 
 import json
-from enum import Enum
 from pathlib import Path
 from typing import Optional
 
 import typer
 
-from rsk.cli.common import EXIT_CODES_HELP, command, write_output
+from rsk.cli.common import EXIT_CODES_HELP, command, emit_choices, renamed, write_output
 
-
-class ParseEmit(str, Enum):
-    text = "text"
-    ttl = "ttl"
-    nt = "nt"
-    json_ld = "json-ld"
-    json = "json"
+ParseEmit = emit_choices("ParseEmit", "text", "ttl", "nt", "json-ld", "json")
 
 
 @command
@@ -29,7 +22,8 @@ def parse(
     with_knowledge: bool = typer.Option(False, "--with-knowledge", help="Add the ontology graph G_e of every entity (paper eq. 3)."),
     ontology: Optional[Path] = typer.Option(None, "--ontology", help="Ontology file to link words against; the bundled one if absent."),
     base: str = typer.Option("urn:rsk:parse/", "--base", help="Base IRI of the event and entity individuals."),
-    output: Optional[Path] = typer.Option(None, "-o", "--output", help="Write to FILE instead of stdout."),
+    out: Optional[Path] = typer.Option(None, "-o", "--out", help="Write to FILE instead of stdout."),
+    old_output: Optional[Path] = typer.Option(None, "--output", hidden=True),
 ) -> None:
     """Parse a caption into an event with roles and the paper's binary edges; link each word to the ontology.
 
@@ -50,7 +44,7 @@ def parse(
         data = command_text(cmd, triples)
     else:
         data = triples.serialize(format="turtle" if emit is ParseEmit.ttl else emit.value)
-    write_output(data, output)
+    write_output(data, renamed(out, old_output, "--out", "--output"))
     if cmd.unknown:
         words = ", ".join(f"{l.token!r} (closest score {l.score:.2f})" for l in cmd.unknown)
         raise UnknownEntityError(f"unknown entity {words}: no ontology term matches; check the word or pass --ontology")

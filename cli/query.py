@@ -5,22 +5,14 @@
 from __future__ import annotations
 
 import json
-from enum import Enum
 from pathlib import Path
 from typing import Optional
 
 import typer
 
-from rsk.cli.common import EXIT_CODES_HELP, command, write_output
+from rsk.cli.common import EXIT_CODES_HELP, command, emit_choices, renamed, write_output
 
-
-class QueryEmit(str, Enum):
-    text = "text"
-    ttl = "ttl"
-    json = "json"
-    dot = "dot"
-    svg = "svg"
-    png = "png"
+QueryEmit = emit_choices("QueryEmit", "text", "ttl", "json", "dot", "svg", "png")
 
 
 @command
@@ -31,7 +23,8 @@ def query(
     inferred: bool = typer.Option(False, "--inferred", help="Add the superclasses HermiT infers (needs Java), marked as inferred."),
     individuals: bool = typer.Option(False, "--individuals", help="Also show the entity's individuals."),
     emit: QueryEmit = typer.Option(QueryEmit.text, "--emit", help="text, ttl, json, dot, svg or png (svg/png need Graphviz)."),
-    output: Optional[Path] = typer.Option(None, "-o", "--output", help="Write to FILE instead of stdout."),
+    out: Optional[Path] = typer.Option(None, "-o", "--out", help="Write to FILE instead of stdout."),
+    old_output: Optional[Path] = typer.Option(None, "--output", hidden=True),
 ) -> None:
     """Show the commonsense graph G_e of an entity: superclasses, subclasses, definitions, restrictions, disjoint classes."""
     from rsk.kb.ontology import knowledge as onto
@@ -48,7 +41,7 @@ def query(
     else:
         dot = onto.entity_dot(graph)
         data = dot if emit is QueryEmit.dot else onto.render_dot(dot, emit.value)
-    write_output(data, output)
+    write_output(data, renamed(out, old_output, "--out", "--output"))
 
 
 query.__doc__ = (query.__doc__ or "").rstrip() + "\n\n" + EXIT_CODES_HELP

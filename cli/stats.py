@@ -1,37 +1,36 @@
 """`rsk stats`: counts of an ontology and the OWL 2 profile it falls in.
 
-    rsk stats --ontology ../shared/reference/authors_object_onto.owl --format json
+    rsk stats --ontology ../shared/reference/authors_object_onto.owl --emit json
 """
 from __future__ import annotations
 
 import json
-from enum import Enum
 from pathlib import Path
 from typing import Optional
 
 import typer
 
-from rsk.cli.common import EXIT_CODES_HELP, command
+from rsk.cli.common import EXIT_CODES_HELP, command, emit_choices, renamed, write_output
 
-
-class StatsFormat(str, Enum):
-    text = "text"
-    json = "json"
+StatsEmit = emit_choices("StatsEmit", "text", "json")
 
 
 @command
 def stats(
     ontology: Optional[Path] = typer.Option(
         None, "--ontology", help="OWL file to count; default: the bundled robot_semantics ontology."),
-    format: StatsFormat = typer.Option(StatsFormat.text, "--format", "-f", help="Output format."),
+    emit: Optional[StatsEmit] = typer.Option(None, "--emit", help="text (default) or json."),
+    out: Optional[Path] = typer.Option(None, "-o", "--out", help="Write to FILE instead of stdout."),
+    old_format: Optional[StatsEmit] = typer.Option(None, "--format", "-f", hidden=True),
 ) -> None:
     """Classes, properties, individuals, restrictions by kind, axioms, and the OWL 2 profile."""
     from rsk.kb.ontology.knowledge import load_graph
     from rsk.kb.ontology.stats import ontology_stats
 
+    emit = renamed(emit, old_format, "--emit", "--format/-f", default=StatsEmit.text)
     s = ontology_stats(load_graph(ontology))
-    if format is StatsFormat.json:
-        typer.echo(json.dumps(s.to_dict(), indent=2))
+    if emit.value == "json":
+        write_output(json.dumps(s.to_dict(), indent=2) + "\n", out)
         return
     kinds = ", ".join(f"{k} {v}" for k, v in s.restrictions.items()) or "none"
     axioms = ", ".join(f"{k} {v}" for k, v in s.axioms.items()) or "none"
@@ -49,7 +48,7 @@ def stats(
         f"OWL 2 profile: {s.profile}" + (f" (within {', '.join(s.within)})" if len(s.within) > 1 else ""),
     ]
     lines += [f"  not {p}: {'; '.join(why)}" for p, why in s.profiles.items() if why and p != s.profile]
-    typer.echo("\n".join(lines))
+    write_output("\n".join(lines) + "\n", out)
 
 
 stats.__doc__ = (stats.__doc__ or "") + "\n\n" + EXIT_CODES_HELP

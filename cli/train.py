@@ -9,7 +9,9 @@ from typing import List, Optional
 
 import typer
 
-from rsk.cli.common import EXIT_CODES_HELP, command
+from rsk.cli.common import EXIT_CODES_HELP, command, emit_choices, write_output
+
+TrainEmit = emit_choices("TrainEmit", "text", "json")
 
 
 @command
@@ -28,16 +30,23 @@ def train(
     features: Optional[Path] = typer.Option(None, "--features", help="Folder of cached backbone features (default: under ~/.cache/rsk)."),
     resume: bool = typer.Option(False, "--resume", help="Continue from OUT/last.pt."),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress bars."),
+    emit: TrainEmit = typer.Option(TrainEmit.text, "--emit", help="The summary on stdout: text, or json (per variant: checkpoints, epochs, losses)."),
 ) -> None:
-    """Train the seq2seq captioner: features once per frame, model selection on held-out training videos.
-
-    """
+    """Train the seq2seq captioner: features once per frame, model selection on held-out training videos."""
     from rsk.captioner.train import train_dataset
 
     overrides = {"epochs": epochs, "lr": lr, "batch_size": batch_size, "hidden": hidden, "seed": seed, "threads": threads}
     results = train_dataset(data, out, preset, variants=list(variant or []), all_variants=all_variants,
                             overrides={k: v for k, v in overrides.items() if v is not None},
                             features_dir=features, resume=resume, progress=not quiet)
+    if emit.value == "json":
+        import json
+
+        summary = {name: {"best": str(r.best), "last": str(r.last), "best_epoch": r.best_epoch, "epochs_run": r.epochs_run,
+                          "best_val_loss": r.best_val_loss, "train_clips": r.train_clips, "val_clips": r.val_clips,
+                          "seconds": r.seconds} for name, r in results.items()}
+        write_output(json.dumps(summary, indent=2) + "\n", None)
+        return
     for name, r in results.items():
         typer.echo(f"{name}: {r.best} (epoch {r.best_epoch} of {r.epochs_run}, validation loss {r.best_val_loss:.4f}, "
                    f"{r.train_clips} training / {r.val_clips} validation clips, {r.seconds:.0f} s)")

@@ -1,6 +1,6 @@
 """`rsk validate`: check a saved dynamic graph (or an ontology) against rsk's SHACL shapes.
 
-    rsk validate run.trig --format text
+    rsk validate run.trig --emit text
 """
 from __future__ import annotations
 
@@ -10,13 +10,9 @@ from typing import List, Optional
 
 import typer
 
-from rsk.cli.common import EXIT_CODES_HELP, command, write_output
+from rsk.cli.common import EXIT_CODES_HELP, command, emit_choices, renamed, write_output
 
-
-class ReportFormat(str, Enum):
-    text = "text"
-    ttl = "ttl"
-    json = "json"
+ReportEmit = emit_choices("ReportEmit", "text", "ttl", "json")
 
 
 class Inference(str, Enum):
@@ -34,13 +30,14 @@ class Engine(str, Enum):
 
 @command
 def validate(
-    source: Path = typer.Argument(..., help="A saved graph (.ttl .trig .nq .nt .jsonld .owl) or a store folder."),
+    source: str = typer.Argument(..., help="A saved graph (.ttl .trig .nq .nt .jsonld .owl), a store folder or an endpoint URL."),
     shapes: Optional[List[Path]] = typer.Option(None, "--shapes", help="Shapes file or folder (repeatable); default: the bundled shapes."),
-    format: ReportFormat = typer.Option(ReportFormat.text, "--format", help="Report format."),
+    emit: Optional[ReportEmit] = typer.Option(None, "--emit", help="Report format: text (default), ttl (a SHACL validation report) or json."),
     inference: Inference = typer.Option(Inference.none, "--inference", help="Entailment applied before validating."),
     engine: Engine = typer.Option(Engine.auto, "--engine", help="pyshacl is the reference; auto = fast."),
     ontology: Optional[Path] = typer.Option(None, "--ontology", help="Ontology to mix in (default: the bundled one)."),
     out: Optional[Path] = typer.Option(None, "--out", "-o", help="Write the report to this file instead of stdout."),
+    old_format: Optional[ReportEmit] = typer.Option(None, "--format", hidden=True),
 ) -> None:
     """Validate SOURCE against SHACL shapes: clip metadata, events, commonsense rules over time.
 
@@ -49,11 +46,12 @@ def validate(
     """
     from rsk.kb.rules import shacl
 
+    emit = renamed(emit, old_format, "--emit", "--format", default=ReportEmit.text)
     report = shacl.validate(source, shapes=list(shapes) if shapes else None, inference=inference.value,
                             engine=engine.value, ontology=shacl.load_ontology(ontology) if ontology else None)
-    if format is ReportFormat.json:
+    if emit.value == "json":
         write_output(report.to_json() + "\n", out)
-    elif format is ReportFormat.ttl:
+    elif emit.value == "ttl":
         write_output(report.graph().serialize(format="turtle"), out)
     else:
         write_output(report.text(), out)

@@ -10,9 +10,18 @@ from importlib.resources.abc import Traversable
 from pathlib import Path
 from typing import Iterator
 
-ONTOLOGY_IRI = "https://w3id.org/rsk/onto"
-ONTOLOGY_NS = ONTOLOGY_IRI + "#"
+ONTOLOGY_IRI = "https://w3id.org/rsk/onto"  # the ontology document, which resolves offline to the bundled file
 ONTOLOGY_NAME = "robot_semantics.owl"
+
+
+def __getattr__(name: str):
+    """`ONTOLOGY_NS`, the `rs:` namespace, from the checked DefinedNamespace in kb/ontology/terms.py
+    (looked up on first use, so that a cached `rsk reason` never imports rdflib)."""
+    if name == "ONTOLOGY_NS":
+        from rsk.kb.ontology.terms import RS
+
+        return str(RS._NS)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def ontology_resource() -> Traversable:

@@ -24,29 +24,27 @@ import secrets
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
-from typing import Any, Callable
+from typing import TYPE_CHECKING, Any, Callable
 
 from rdflib import BNode, Dataset, Graph, URIRef
-from rdflib import Literal as RLiteral
 
 from rsk.errors import ParseError, RskError, UsageError
 from rsk.kb.graph.allen import Interval, holds_during
-from rsk.kb.graph.store import (
-    Store,
-    nt_double,
-    nt_string,
-    nt_term,
-    open_store,
-    trig_body,
-)
-from rsk.kb.graph.timeindex import RS, TimeIndex
+from rsk.kb.graph.store import Durability, Store, open_store, trig_body
+from rsk.kb.graph.timeindex import ClipSpan, TimeIndex
+from rsk.kb.rdf import PROV_NS as PROV
+from rsk.kb.rdf import RDF_NS, RDFS_NS
+from rsk.kb.rdf import RS_NS as RS
+from rsk.kb.rdf import TIME_NS as TIME
+from rsk.kb.rdf import XSD_NS as XSD
+from rsk.kb.rdf import nt_double, nt_string, nt_term, term_value
 
-RDF_TYPE = "http://www.w3.org/1999/02/22-rdf-syntax-ns#type"
-RDFS_LABEL = "http://www.w3.org/2000/01/rdf-schema#label"
-RDFS_COMMENT = "http://www.w3.org/2000/01/rdf-schema#comment"
-XSD = "http://www.w3.org/2001/XMLSchema#"
-TIME = "http://www.w3.org/2006/time#"
-PROV = "http://www.w3.org/ns/prov#"
+if TYPE_CHECKING:
+    from rsk.clip import ClipObservation
+
+RDF_TYPE = RDF_NS + "type"
+RDFS_LABEL = RDFS_NS + "label"
+RDFS_COMMENT = RDFS_NS + "comment"
 ROLES = ("hasAgent", "hasPatient", "hasSource", "hasDestination", "hasInstrument")
 _PLACEHOLDER = "urn:rsk:placeholder:event"
 _CLOCK_COMMENT = nt_string("the run's stream clock: seconds since the first frame of its video or camera")
@@ -184,11 +182,14 @@ class EventRecord:
 class DynamicGraph:
     """A run writing captioned clips into a store, and the time-aware questions asked of it.
 
-    store: a Store, a directory (embedded, created if new), an http(s) endpoint, or None (memory).
+    store: a Store, or what `open_store` opens: a directory (embedded, created if new), an
+    http(s) endpoint, or None (memory). durability: for a store opened here (see
+    `rsk.kb.graph.store.Durability`; None: the backend's default).
     base: the run's base IRI (default a fresh `urn:rsk:run:<utc>-<hex>/`); reusing a base goes on
     numbering after the clips already stored for it. ontology: an rdflib Graph to link tokens and
     draw G_e from (the bundled ontology by default). on_clip: callables run after each clip is
-    stored, with its ClipWrite (e.g. a streaming SHACL check).
+    stored, with its ClipWrite (e.g. a streaming SHACL check); on_write: callables given every
+    TriG text written to the store, in order (e.g. an N-Quads echo).
     """
 
     def __init__(
@@ -202,8 +203,9 @@ class DynamicGraph:
         fps: float | None = None,
         started: datetime | None = None,
         knowledge: bool = True,
+        durability: Durability | str | None = None,
     ):
-        self.store = open_store(store)
+        self.store = open_store(store, durability=durability)
         self.base = _check_base(base) if base else new_base()
         self.run = URIRef(self.base + "run")
         self.ontology = ontology
@@ -213,6 +215,8 @@ class DynamicGraph:
         self.started = started or datetime.now(timezone.utc)
         self.knowledge = knowledge
         self.on_clip: list[Callable[[ClipWrite], Any]] = []
+        self.on_write: list[Callable[[str], Any]] = []  # every TriG text written, in order
+        self._finished = False
         self._captions: dict[str, _Caption] = {}
         self._terms_written: set = set()
         self._components_written: set = set()
@@ -232,10 +236,10 @@ class DynamicGraph:
             f"SELECT (MAX(?k) AS ?m) WHERE {{ ?c <{RS}inRun> <{self.run}> ; <{RS}clipIndex> ?k }}"
         ).rows
         if rows and rows[0][0] is not None:
-            self._next = int(rows[0][0].value) + 1
+            self._next = int(term_value(rows[0][0])) + 1
             self._run_written = True
             fps = self.store.query(f"SELECT ?f WHERE {{ <{self.run}> <{RS}fps> ?f }}").rows
-            self._run_fps = float(fps[0][0].value) if fps else None
+            self._run_fps = float(term_value(fps[0][0])) if fps else None
 
     @property
     def clips_written(self) -> int:
@@ -353,12 +357,30 @@ class DynamicGraph:
         wallclock_end: datetime | None = None,
         attention_file: str | None = None,
         strict: bool = False,
+        *,
+        start: float | None = None,
+        end: float | None = None,
     ) -> URIRef:
         """Write one clip (named graph + metadata) in one write of the store; returns the clip IRI.
 
+        start, end: the stream times (seconds) of the clip's first and last frame on the source's
+        own clock (bag header stamps, camera time); when absent, start_frame / fps and
+        end_frame / fps, right only for a source whose frames come at a constant rate.
         A caption that does not parse is kept as metadata with an rdfs:comment saying why (the
         stream goes on); with `strict=True` its ParseError is raised and nothing is written.
         """
+        return self._add(caption, start_frame, end_frame, fps, confidence, token_probs, wallclock_start,
+                         wallclock_end, attention_file, strict, start, end).iri
+
+    def add_observation(self, clip: "ClipObservation", strict: bool = False) -> ClipWrite:
+        """Write one clip record of the captioner (`rsk.clip.ClipObservation`): its frame range,
+        its frames' own times, wall clock, confidence, word probabilities and attention
+        reference. Returns what was written."""
+        return self._add(clip.text, clip.start_frame, clip.end_frame, clip.fps, clip.confidence, list(clip.probs),
+                         clip.wallclock_start, clip.wallclock_end, clip.attention, strict, clip.start, clip.end)
+
+    def _add(self, caption, start_frame, end_frame, fps, confidence, token_probs, wallclock_start, wallclock_end,
+             attention_file, strict, start, end) -> ClipWrite:
         if fps <= 0:
             raise UsageError(f"fps {fps}: must be positive")
         if end_frame < start_frame or start_frame < 0:
@@ -371,7 +393,10 @@ class DynamicGraph:
         k = self._next
         c_iri = f"{self.base}clip/{k}"
         c = f"<{c_iri}>"
-        start, end = start_frame / fps, end_frame / fps
+        start = start_frame / fps if start is None else float(start)
+        end = end_frame / fps if end is None else float(end)
+        if end < start:
+            raise UsageError(f"clip times {start:g}..{end:g} s: the end is before the start")
         s_lit, e_lit = nt_double(start), nt_double(end)
         meta = [self._template() % {
             "k": k, "sf": int(start_frame), "ef": int(end_frame), "s": s_lit, "e": e_lit, "cap": nt_string(caption)
@@ -406,33 +431,41 @@ class DynamicGraph:
         if graph_text:
             body += f"GRAPH {c} {{\n{graph_text} .\n}}\n"
         ontology = trig_body([], {f"{self.base}ontology": knowledge}) if knowledge else ""
-        append = getattr(self.store, "append_clip", None)
-        if append is None:  # one request or transaction for all of it
-            self.store.write(body + ontology)  # raises StoreError; nothing below runs, k is reused
-        else:  # G_e (blank nodes, a few times a run) in one transaction, then the clip appended
-            if ontology:
-                self.store.write(ontology)
-            append(body)
+        if ontology:  # G_e (blank nodes, a few times a run) in a transaction of its own, before the clip
+            self.store.write(ontology, clips=())
+            self._terms_written.update(entry.terms)
+            self._components_written.update(self._pending_components)
+            self._emit(ontology)
+        # raises StoreError; nothing below runs and k is reused
+        self.store.append_clip(body, ClipSpan(c_iri, start, end))
         self._next = k + 1
         self._run_written = True
         self._terms_written.update(entry.terms)
-        self._components_written.update(self._pending_components)
-        index = getattr(self.store, "_rsk_time_index", None)
-        if index is not None:
-            index.add(c_iri, start, end)
-        iri = URIRef(c_iri)
-        if self.on_clip:
-            write = ClipWrite(iri, k, start, end, caption, entry.command, entry.error, graph_text, body_meta)
-            for hook in self.on_clip:
-                hook(write)
-        return iri
+        self._emit(body)
+        write = ClipWrite(URIRef(c_iri), k, start, end, caption, entry.command, entry.error, graph_text, body_meta)
+        for hook in self.on_clip:
+            hook(write)
+        return write
+
+    def _emit(self, text: str) -> None:
+        for hook in self.on_write:
+            hook(text)
+
+    def finish(self) -> None:
+        """Record the run's end (prov:endedAtTime) when it wrote clips; the store stays open."""
+        if self._run_written and self.store.writable and not self._finished:
+            now = datetime.now(timezone.utc).isoformat()
+            text = f'<{self.run}> <{PROV}endedAtTime> "{now}"^^<{XSD}dateTime> .\n'
+            self.store.write(text, clips=())
+            self._finished = True
+            self._emit(text)
 
     def close(self) -> None:
-        """Record the run's end (prov:endedAtTime) when it wrote clips, and close the store."""
-        if self._run_written and self.store.writable:
-            now = datetime.now(timezone.utc).isoformat()
-            self.store.write(f'<{self.run}> <{PROV}endedAtTime> "{now}"^^<{XSD}dateTime> .\n')
-        self.store.close()
+        """`finish` the run and close the store."""
+        try:
+            self.finish()
+        finally:
+            self.store.close()
 
     def __enter__(self):
         return self
@@ -444,11 +477,9 @@ class DynamicGraph:
 
     @property
     def index(self) -> TimeIndex:
-        """The time index of every clip in the store: built once per store object (shared with
-        `rsk.kb.sources.sparql`), then kept up to date by every clip written here."""
-        from rsk.kb.graph.sources import time_index
-
-        return time_index(self.store)
+        """The time index of every clip in the store (the store's own, kept up to date by every
+        clip written here)."""
+        return self.store.index
 
     def graph_between(self, a: float, b: float, ontology: bool = False) -> Dataset:
         """The clip graphs whose interval meets [a, b], with their metadata (and G_e if asked)."""
@@ -463,15 +494,15 @@ class DynamicGraph:
               UNION {{ ?c (<{TIME}hasBeginning>|<{TIME}hasEnd>)/<{TIME}inTimePosition> ?s . ?s ?p ?o }}
             }}""").rows
             for s, p, o, g in rows:
-                ctx = ds.graph(URIRef(g.value)) if g is not None else ds.default_graph
-                ctx.add((_rdflib(s), _rdflib(p), _rdflib(o)))
+                ctx = ds.graph(g) if g is not None else ds.default_graph
+                ctx.add((s, p, o))
         if ontology:
             # each run's G_e lives in <base>ontology, next to its <base>run
             for (run,) in self.store.query(f"SELECT ?r WHERE {{ ?r a <{RS}Run> }}").rows:
-                g = run.value[: -len("run")] + "ontology"
+                g = str(run)[: -len("run")] + "ontology"
                 ctx = ds.graph(URIRef(g))
                 for s, p, o in self.store.query(f"SELECT ?s ?p ?o WHERE {{ GRAPH <{g}> {{ ?s ?p ?o }} }}").rows:
-                    ctx.add((_rdflib(s), _rdflib(p), _rdflib(o)))
+                    ctx.add((s, p, o))
         return ds
 
     def facts(self, a: float, b: float, predicate: str | None = None) -> list[Fact]:
@@ -487,7 +518,7 @@ class DynamicGraph:
         ).rows
         seen: dict[tuple, list] = {}
         for s, p, o, g in rows:
-            seen.setdefault((s.value, p.value, o.value), []).append(spans[g.value])
+            seen.setdefault((str(s), str(p), str(o)), []).append(spans[str(g)])
         out = []
         for (s, p, o), clip_spans in seen.items():
             clip_spans.sort(key=lambda x: (x.start, x.end))
@@ -529,32 +560,18 @@ class DynamicGraph:
         }}""").rows
         records: dict[str, EventRecord] = {}
         for e, c, k, run, s, end, t, role, x, cap, conf in rows:
-            rec = records.get(e.value)
+            rec = records.get(str(e))
             if rec is None:
-                rec = records[e.value] = EventRecord(
-                    e.value, c.value, int(k.value), run.value, float(s.value), float(end.value), [],
-                    caption=cap.value if cap is not None else None,
-                    confidence=float(conf.value) if conf is not None else None,
+                rec = records[str(e)] = EventRecord(
+                    str(e), str(c), int(term_value(k)), str(run), float(str(s)), float(str(end)), [],
+                    caption=str(cap) if cap is not None else None,
+                    confidence=float(str(conf)) if conf is not None else None,
                 )
-            if t is not None and t.value not in rec.types:
-                rec.types.append(t.value)
+            if t is not None and str(t) not in rec.types:
+                rec.types.append(str(t))
             if role is not None:
-                rec.roles[role.value[len(RS):]] = x.value
+                rec.roles[str(role)[len(RS):]] = str(x)
         return sorted(records.values(), key=lambda r: (r.start, r.run, r.index))
-
-
-def _rdflib(term):
-    import pyoxigraph as ox
-
-    if isinstance(term, ox.NamedNode):
-        return URIRef(term.value)
-    if isinstance(term, ox.BlankNode):
-        return BNode(term.value)
-    if term.language:
-        return RLiteral(term.value, lang=term.language)
-    if term.datatype.value == XSD + "string":
-        return RLiteral(term.value)
-    return RLiteral(term.value, datatype=URIRef(term.datatype.value))
 
 
 def _bnode_components(triples) -> list[frozenset]:

@@ -16,7 +16,6 @@ import errno
 import http.client
 import http.server
 import json
-import os
 import shutil
 import socket
 import subprocess
@@ -29,9 +28,11 @@ from pathlib import Path
 from typing import Iterator
 
 from rsk.errors import StoreError, UsageError
-from rsk.kb.graph.store import EmbeddedStore, pending_segments
+from rsk.kb.graph.backends.embedded import SERVE_FILE, served_write_url
+from rsk.kb.graph.cliplog import pending_segments
+from rsk.kb.graph.store import open_store
 
-SERVE_FILE = "rsk-serve.json"
+__all__ = ["SERVE_FILE", "Server", "oxigraph_binary", "serve_store", "served_write_url", "start"]
 QUERY_PATHS = ("/query", "/sparql")
 
 
@@ -50,17 +51,6 @@ def _free_port() -> int:
     with socket.socket() as sock:
         sock.bind(("127.0.0.1", 0))
         return sock.getsockname()[1]
-
-
-def served_write_url(store: Path) -> str | None:
-    """The private write endpoint of a live `rsk serve` on this store, if there is one."""
-    info_file = Path(store) / SERVE_FILE
-    try:
-        info = json.loads(info_file.read_text())
-        os.kill(int(info["pid"]), 0)
-    except (OSError, ValueError, KeyError):
-        return None
-    return info["write_url"]
 
 
 class _ReadOnlyProxy(http.server.ThreadingHTTPServer):
@@ -190,7 +180,7 @@ def start(store: Path, bind: str = "127.0.0.1", port: int = 7878, timeout: float
     store.mkdir(parents=True, exist_ok=True)
     if pending_segments(store):  # a killed writer's clip log: load it before the server owns the store
         try:
-            EmbeddedStore(store).close()
+            open_store(store).close()
         except StoreError:
             proxy.server_close()
             raise

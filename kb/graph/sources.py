@@ -1,10 +1,10 @@
 """Reading, querying, merging and summarising any SOURCE: a saved graph, a store, an endpoint.
 
-    store = load_source("run.trig"); result = sparql(store, "SELECT ...", between=(3, 5))
+    store = open_store("run.trig", read_only=True); result = sparql(store, "SELECT ...", between=(3, 5))
 
-A SOURCE is a saved file in any RDF format (ttl, trig, nq, nt, json-ld, rdf/owl), an embedded
-store directory (opened read-only, so a running writer is not disturbed) or an http(s) SPARQL
-endpoint. Saved files are parsed into an in-memory Oxigraph store.
+A SOURCE is whatever `rsk.kb.graph.store.open_store` opens: a saved file in any RDF format (ttl,
+trig, nq, nt, json-ld, rdf/owl), a store directory (opened read-only, so a running writer is not
+disturbed) or an http(s) SPARQL endpoint. Everything here speaks only the Store protocol.
 """
 from __future__ import annotations
 
@@ -12,104 +12,13 @@ import json
 import re
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Iterable
 
-import pyoxigraph as ox
+from rsk.errors import QueryError, UsageError
+from rsk.kb.graph.store import EMIT_FORMATS, FILE_FORMATS, KEEPS_GRAPHS, QueryResult, Store, is_url, open_store
+from rsk.kb.graph.timeindex import bind_graphs, strip_opaque
+from rsk.kb.rdf import PREFIXES, RS_NS, curie, term_value
 
-from rsk.errors import GraphLoadError, QueryError, StoreError, UsageError
-from rsk.kb.graph.store import (
-    EmbeddedStore,
-    QueryResult,
-    RemoteStore,
-    served_endpoint,
-    Store,
-    is_url,
-    open_store,
-    trig_body,
-)
-from rsk.kb.graph.timeindex import RS, TimeIndex, bind_graphs, store_stamp, strip_opaque
-
-FORMATS = {
-    "ttl": ox.RdfFormat.TURTLE,
-    "turtle": ox.RdfFormat.TURTLE,
-    "trig": ox.RdfFormat.TRIG,
-    "nq": ox.RdfFormat.N_QUADS,
-    "nquads": ox.RdfFormat.N_QUADS,
-    "nt": ox.RdfFormat.N_TRIPLES,
-    "jsonld": ox.RdfFormat.JSON_LD,
-    "json-ld": ox.RdfFormat.JSON_LD,
-    "json": ox.RdfFormat.JSON_LD,
-    "rdf": ox.RdfFormat.RDF_XML,
-    "owl": ox.RdfFormat.RDF_XML,
-    "xml": ox.RdfFormat.RDF_XML,
-}
-# The formats rsk writes; trig and nquads keep the clip graphs, the others flatten them.
-EMIT_FORMATS = ("ttl", "trig", "nquads", "nt", "json-ld")
-KEEPS_GRAPHS = {"trig", "nquads", "nq"}
-
-PREFIXES = {
-    "rs": RS,
-    "rdf": "http://www.w3.org/1999/02/22-rdf-syntax-ns#",
-    "rdfs": "http://www.w3.org/2000/01/rdf-schema#",
-    "owl": "http://www.w3.org/2002/07/owl#",
-    "xsd": "http://www.w3.org/2001/XMLSchema#",
-    "time": "http://www.w3.org/2006/time#",
-    "prov": "http://www.w3.org/ns/prov#",
-    "skos": "http://www.w3.org/2004/02/skos/core#",
-}
-
-
-def format_of(path: str | Path) -> ox.RdfFormat:
-    suffix = Path(path).suffix.lstrip(".").lower()
-    if suffix not in FORMATS:
-        raise UsageError(
-            f"{path}: unknown RDF file extension {('.' + suffix) if suffix else '(none)'} "
-            "(use .ttl .trig .nq .nt .jsonld .rdf/.owl)"
-        )
-    return FORMATS[suffix]
-
-
-def load_file(path: Path, into: EmbeddedStore | None = None) -> EmbeddedStore:
-    """Parse one saved graph into an (in-memory) store; syntax errors name the line."""
-    fmt = format_of(path)
-    store = into or EmbeddedStore(None)
-    if not path.exists():
-        raise GraphLoadError(f"{path}: no such file")
-    try:
-        store.load_file(path, fmt)
-    except SyntaxError as exc:
-        where = ""
-        if exc.lineno:
-            where = f":{exc.lineno}" + (f":{exc.offset}" if exc.offset else "")
-        msg = str(exc.args[0] if exc.args else exc).split(":", 1)[-1].strip()
-        raise GraphLoadError(f"{path}{where}: not valid {fmt.name}: {msg} (fix the file)") from None
-    except (OSError, ValueError) as exc:
-        raise GraphLoadError(f"{path}: cannot read ({exc})") from None
-    return store
-
-
-def load_source(spec: str | Path | Store) -> Store:
-    """A store to read: file -> in memory; directory -> embedded read-only; URL -> endpoint."""
-    if isinstance(spec, Store):
-        return spec
-    if is_url(spec):
-        return RemoteStore(str(spec), read_only=True)
-    path = Path(spec)
-    served = served_endpoint(path)
-    if served is not None:
-        return RemoteStore(served, read_only=True)
-    if path.is_dir():
-        if not (path / "CURRENT").exists():
-            raise GraphLoadError(
-                f"{path}: a directory but not an rsk/Oxigraph store (no RocksDB CURRENT file)"
-            )
-        try:
-            return EmbeddedStore(path, read_only=True)
-        except StoreError as exc:
-            raise GraphLoadError(str(exc)) from None
-    if not path.exists():
-        raise GraphLoadError(f"{path}: no such file or store directory")
-    return load_file(path)
+RS = RS_NS
 
 
 # --- serialisation -------------------------------------------------------------------------------
@@ -118,23 +27,30 @@ def load_source(spec: str | Path | Store) -> Store:
 def serialize(store: Store, fmt: str) -> bytes:
     """The whole store in `fmt`: trig/nquads keep named graphs; ttl, nt and json-ld merge them
     into one graph (each event keeps its clip through rs:observedIn, each clip its times)."""
+    import pyoxigraph as ox
+
+    from rsk.kb.graph.backends.memory import ox_format
+
     fmt = {"nq": "nquads", "jsonld": "json-ld", "turtle": "ttl"}.get(fmt, fmt)
     if fmt not in EMIT_FORMATS:
         raise UsageError(f"unknown RDF format {fmt!r} (use {', '.join(EMIT_FORMATS)})")
-    rdf_format = FORMATS[fmt]
-    quads = store.quads()
+    data = store.dump()
+    if fmt == "nquads":
+        return data
+    quads = ox.parse(data, ox.RdfFormat.N_QUADS)
     if fmt in KEEPS_GRAPHS:
-        data: Iterable = quads
+        items: list = list(quads)
     else:
         seen: set = set()
-        data = []
+        items = []
         for q in quads:
             t = q.triple
             if t not in seen:
                 seen.add(t)
-                data.append(t)
+                items.append(t)
+    rdf_format = ox_format("turtle" if fmt == "ttl" else fmt)
     prefixes = PREFIXES if rdf_format in (ox.RdfFormat.TURTLE, ox.RdfFormat.TRIG) else None
-    return ox.serialize(data, format=rdf_format, prefixes=prefixes)
+    return ox.serialize(items, format=rdf_format, prefixes=prefixes)
 
 
 # --- sparql --------------------------------------------------------------------------------------
@@ -150,32 +66,6 @@ _SERVICE = re.compile(r"(?<![?$:\w])SERVICE\b", re.I)  # not ?service, not ex:se
 def is_update(query: str) -> bool:
     """Whether the text is a SPARQL update (looked at past PREFIX/BASE, strings and comments)."""
     return bool(_UPDATE.match(strip_opaque(query)))
-
-
-INDEX_CACHE = "rsk-time-index.bin"
-
-
-def time_index(store: Store) -> TimeIndex:
-    """The store's time index, cached on the store object. For a store directory it is also
-    cached in a file inside it (RocksDB ignores files it did not write), valid while the store's
-    data files are unchanged: a cold reader of a finished run skips the scan over every clip."""
-    index = getattr(store, "_rsk_time_index", None)
-    if index is not None:
-        return index
-    cache = stamp = None
-    if isinstance(store, EmbeddedStore) and store.path is not None:
-        cache, stamp = store.path / INDEX_CACHE, store_stamp(store.path)
-        if stamp is not None:
-            index = TimeIndex.load(cache, stamp)
-    if index is None:
-        index = TimeIndex.from_store(store)
-        if cache is not None and stamp is not None and stamp == store_stamp(store.path):
-            try:
-                index.save(cache, stamp)
-            except OSError:  # a read-only directory: just no cache
-                pass
-    store._rsk_time_index = index  # type: ignore[attr-defined]
-    return index
 
 
 def sparql(
@@ -203,15 +93,15 @@ def sparql(
             raise QueryError("this is a SPARQL update; rsk sparql is read-only unless --allow-update")
         if at is not None or between is not None:
             raise UsageError("--at/--between apply to queries, not updates")
-        if isinstance(store, EmbeddedStore) and store.path is None:
+        if not store.persistent:
             raise UsageError(
                 "an update on a saved file would be lost; load it into a store first "
-                "(rsk merge STORE_DIR FILE) and update that"
+                "(rsk merge FILE -o STORE_DIR) and update that"
             )
         store.update(query, timeout=timeout)
         return None
     if at is not None or between is not None:
-        index = time_index(store)
+        index = store.index
         graphs = index.at(at) if at is not None else index.between(*between)  # type: ignore[misc]
         query = bind_graphs(query, graphs)
     return store.query(query, timeout=timeout)
@@ -236,15 +126,17 @@ def merge(out: str | Path, sources: list[str | Path], fmt: str | None = None) ->
     if not sources:
         raise UsageError("merge needs at least one SOURCE")
     out_s = str(out)
-    to_file = not is_url(out_s) and Path(out_s).suffix.lstrip(".").lower() in FORMATS
-    target = EmbeddedStore(None) if to_file else open_store(out_s)
+    to_file = not is_url(out_s) and Path(out_s).suffix.lstrip(".").lower() in FILE_FORMATS
+    if fmt is not None and not to_file:
+        raise UsageError(f"{out_s}: a store, not a file; --emit only says how to write a target file")
+    target = open_store(None) if to_file else open_store(out_s, durability="transaction")
     try:
         for src in sources:
             if str(src) == out_s:
                 raise UsageError(f"{src}: OUT is also a SOURCE; merge into a new target")
-            source = load_source(src)
+            source = open_store(src, read_only=True)
             try:
-                _copy(source, target)
+                target.load(source.dump(), "nquads")
             finally:
                 if source is not target:
                     source.close()
@@ -259,27 +151,6 @@ def merge(out: str | Path, sources: list[str | Path], fmt: str | None = None) ->
 def _emit_name(path: Path) -> str:
     suffix = path.suffix.lstrip(".").lower()
     return {"nq": "nquads", "jsonld": "json-ld", "json": "json-ld", "turtle": "ttl"}.get(suffix, suffix)
-
-
-def _copy(source: Store, target: Store, batch: int = 20000) -> None:
-    if isinstance(target, EmbeddedStore):
-        target.ox.extend(source.quads()) if target.path is None else target.ox.bulk_extend(source.quads())
-        return
-    default: list[str] = []
-    graphs: dict[str, list[str]] = {}
-    n = 0
-    for q in source.quads():
-        line = f"{q.subject} {q.predicate} {q.object}"
-        if isinstance(q.graph_name, ox.DefaultGraph):
-            default.append(line)
-        else:
-            graphs.setdefault(q.graph_name.value, []).append(line)
-        n += 1
-        if n >= batch:
-            target.write(trig_body(default, graphs))
-            default, graphs, n = [], {}, 0
-    if n:
-        target.write(trig_body(default, graphs))
 
 
 # --- info ----------------------------------------------------------------------------------------
@@ -341,7 +212,7 @@ def _one(store: Store, query: str) -> list:
 
 def describe(store: Store, source: str | None = None) -> StoreInfo:
     """Runs, clips, time span, entities and triple counts of a store (a few aggregate queries)."""
-    g = lambda rows: int(rows[0][0].value) if rows and rows[0][0] is not None else 0  # noqa: E731
+    g = lambda rows: int(term_value(rows[0][0])) if rows and rows[0][0] is not None else 0  # noqa: E731
     quads = g(_one(store, "SELECT (COUNT(*) AS ?n) WHERE { { ?s ?p ?o } UNION { GRAPH ?g { ?s ?p ?o } } }"))
     default = g(_one(store, "SELECT (COUNT(*) AS ?n) WHERE { ?s ?p ?o }"))
     named = g(_one(store, "SELECT (COUNT(DISTINCT ?g) AS ?n) WHERE { GRAPH ?g { ?s ?p ?o } }"))
@@ -351,22 +222,22 @@ def describe(store: Store, source: str | None = None) -> StoreInfo:
         VALUES ?role {{ <{RS}hasAgent> <{RS}hasPatient> <{RS}hasSource> <{RS}hasDestination> <{RS}hasInstrument> }} }}"""))
     type_rows = _one(store, f"""SELECT ?t (COUNT(DISTINCT ?e) AS ?n) WHERE {{
         {{ GRAPH ?g {{ ?e <{RS}observedIn> ?g ; a ?t }} }} UNION {{ ?e <{RS}observedIn> ?c ; a ?t }} }} GROUP BY ?t""")
-    event_types = {_local(r[0].value): int(r[1].value) for r in type_rows}
+    event_types = {curie(r[0], {"rs": RS}) or str(r[0]): int(term_value(r[1])) for r in type_rows}
     events = g(_one(store, f"""SELECT (COUNT(DISTINCT ?e) AS ?n) WHERE {{
         {{ GRAPH ?g {{ ?e <{RS}observedIn> ?g }} }} UNION {{ ?e <{RS}observedIn> ?c }} }}"""))
     run_rows = _one(store, f"""SELECT ?run (COUNT(?c) AS ?n) (MIN(?s) AS ?a) (MAX(?e) AS ?b) (SAMPLE(?m) AS ?model) WHERE {{
         ?c <{RS}inRun> ?run ; <{RS}startSeconds> ?s ; <{RS}endSeconds> ?e .
         OPTIONAL {{ ?c <http://www.w3.org/ns/prov#wasAttributedTo> ?m }}
     }} GROUP BY ?run ORDER BY ?run""")
-    runs = [RunInfo(run.value, int(n.value), _f(a), _f(b), m.value if m is not None else None)
+    runs = [RunInfo(str(run), int(term_value(n)), _f(a), _f(b), str(m) if m is not None else None)
             for run, n, a, b, m in run_rows]
     empty = _one(store, f"SELECT ?run WHERE {{ ?run a <{RS}Run> FILTER NOT EXISTS {{ ?c <{RS}inRun> ?run }} }}")
-    runs += [RunInfo(run.value, 0, None, None) for (run,) in empty]
-    index = time_index(store)
+    runs += [RunInfo(str(run), 0, None, None) for (run,) in empty]
+    index = store.index
     ontology_triples = other = 0
     for (og,) in _one(store, f"SELECT DISTINCT ?g WHERE {{ GRAPH ?g {{ ?s ?p ?o }} FILTER NOT EXISTS {{ ?g a <{RS}Clip> }} }}"):
         other += 1
-        ontology_triples += g(_one(store, f"SELECT (COUNT(*) AS ?n) WHERE {{ GRAPH <{og.value}> {{ ?s ?p ?o }} }}"))
+        ontology_triples += g(_one(store, f"SELECT (COUNT(*) AS ?n) WHERE {{ GRAPH <{og}> {{ ?s ?p ?o }} }}"))
     span = index.span
     return StoreInfo(
         source=source or store.location,
@@ -387,10 +258,4 @@ def describe(store: Store, source: str | None = None) -> StoreInfo:
 
 
 def _f(term) -> float | None:
-    return None if term is None else float(term.value)
-
-
-def _local(iri: str) -> str:
-    if iri.startswith(RS):
-        return "rs:" + iri[len(RS):]
-    return iri
+    return None if term is None else float(str(term))

@@ -1,13 +1,14 @@
 """The time index: clip intervals sorted by start, so a window finds its clip graphs by bisection.
 
-    index = TimeIndex.from_store(store); query = bind_graphs(query, index.between(3, 5))
+    index = store.index; query = bind_graphs(query, index.between(3, 5))
 
 FILTER on time is a full scan in every SPARQL engine. Instead `rsk sparql --between A B` asks the
 index for the clips in range and injects them as `VALUES ?g { ... }` at the head of the query's
 WHERE clause: the query names the clip graphs through `GRAPH ?g { ... }` (or `?event
 rs:observedIn ?g` in a flattened file), and its cost grows with the window, not with the stream.
-The index is built with one scan per process; `save`/`load` keep it in a file beside the data of
-a store directory, valid while `store_stamp` (the store's data files) is unchanged.
+Each store owns its index (`Store.index`), built with one scan per store object; `save`/`load`
+keep it in a file beside the data of a store directory, valid while `store_stamp` (the store's
+data files) is unchanged.
 """
 from __future__ import annotations
 
@@ -18,18 +19,12 @@ from array import array
 from dataclasses import dataclass
 from pathlib import Path
 
-import pyoxigraph as ox
-
 from rsk.errors import UsageError
-
-RS = "https://w3id.org/rsk/onto#"
+from rsk.kb.rdf import RS_NS
 
 INDEX_QUERY = f"""SELECT ?clip ?start ?end WHERE {{
-  ?clip a <{RS}Clip> ; <{RS}startSeconds> ?start ; <{RS}endSeconds> ?end .
+  ?clip a <{RS_NS}Clip> ; <{RS_NS}startSeconds> ?start ; <{RS_NS}endSeconds> ?end .
 }}"""
-
-_TYPE = ox.NamedNode("http://www.w3.org/1999/02/22-rdf-syntax-ns#type")
-_CLIP, _START, _END = (ox.NamedNode(RS + n) for n in ("Clip", "startSeconds", "endSeconds"))
 _MAGIC = b"RSK-TIME-INDEX 1\n"
 
 
@@ -70,23 +65,12 @@ class TimeIndex:
         self.clips = [s.clip for s in spans]
         self.longest = max((s.end - s.start for s in spans), default=0.0)
 
+    QUERY = INDEX_QUERY  # ?clip ?start ?end of every clip
+
     @classmethod
-    def from_store(cls, store) -> "TimeIndex":
-        """Built with one query over the clips' rs:startSeconds / rs:endSeconds (in an embedded
-        store, two index scans, which skip SPARQL's join and row objects)."""
-        ox_store = getattr(store, "ox", None)
-        if ox_store is not None:
-            default = ox.DefaultGraph()
-            is_clip = {q.subject for q in ox_store.quads_for_pattern(None, _TYPE, _CLIP, default)}
-            ends = {q.subject: q.object.value for q in ox_store.quads_for_pattern(None, _END, None, default)}
-            spans = []
-            for q in ox_store.quads_for_pattern(None, _START, None, default):
-                c = q.subject
-                if c in is_clip and c in ends:
-                    spans.append(ClipSpan(c.value, float(q.object.value), float(ends[c])))
-            return cls(spans)
-        rows = store.query(INDEX_QUERY).rows
-        return cls([ClipSpan(c.value, float(s.value), float(e.value)) for c, s, e in rows])
+    def from_rows(cls, rows) -> "TimeIndex":
+        """From (clip, start, end) rows, e.g. the answer to `TimeIndex.QUERY`."""
+        return cls([ClipSpan(str(c), float(str(s)), float(str(e))) for c, s, e in rows])
 
     def __len__(self) -> int:
         return len(self.clips)

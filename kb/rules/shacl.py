@@ -21,7 +21,7 @@ from typing import Iterable, Mapping, Sequence
 from rdflib import OWL, RDF, RDFS, BNode, Dataset, Graph, Literal, Namespace, URIRef
 from rdflib.term import Node
 
-from rsk.errors import GraphLoadError, OntologyLoadError, ShapesError, UsageError
+from rsk.errors import OntologyLoadError, ShapesError, UsageError
 from rsk.kb import resources
 from rsk.kb.rules.temporal_rules import Event, OntologyIndex, RuleState, local, recognised_rules
 
@@ -234,18 +234,17 @@ def load_ontology(path: str | Path) -> Graph:
 
 
 def load_source(source: str | Path):
-    """A saved graph (.ttl .trig .nq .nt .jsonld .owl) or a store folder, as a pyoxigraph Store.
+    """A saved graph (.ttl .trig .nq .nt .jsonld .owl), a store folder or an endpoint, as a
+    pyoxigraph Store of its own for the engines (opened through rsk.kb.graph.store.open_store:
+    files are parsed by Oxigraph, seconds for a one-hour stream where rdflib takes a minute;
+    GraphLoadError names the file and line)."""
+    from rsk.kb.graph.store import open_store
 
-    Files are parsed by Oxigraph through rsk.kb.graph.sources (seconds for a one-hour stream, where
-    rdflib takes a minute); GraphLoadError names the file and line.
-    """
-    from rsk.kb.graph.sources import load_source as sources_load
-
-    store = sources_load(source)
-    if not hasattr(store, "ox"):
-        raise GraphLoadError(f"{source}: validate reads a saved graph or a store folder; "
-                             "save the endpoint's graph first (rsk merge)")
-    return store.ox
+    store = open_store(source, read_only=True)
+    try:
+        return _as_store(store)
+    finally:
+        store.close()
 
 
 def flatten(data: Graph | Dataset) -> Graph:
@@ -275,13 +274,18 @@ def is_ontology(data) -> bool:
 
 
 def _as_store(data):
-    """Data as a pyoxigraph Store (rdflib graphs are serialized across; stores are used as is)."""
+    """Data as a pyoxigraph Store (rdflib graphs are serialized across; an rsk Store's quads are
+    copied across through its `dump`; pyoxigraph stores are used as they are)."""
     import pyoxigraph as ox
+
+    from rsk.kb.graph.store import Store
 
     if isinstance(data, ox.Store):
         return data
-    if hasattr(data, "ox") and isinstance(data.ox, ox.Store):  # an rsk.kb.store.EmbeddedStore
-        return data.ox
+    if isinstance(data, Store):
+        store = ox.Store()
+        store.bulk_load(data.dump(), ox.RdfFormat.N_QUADS)
+        return store
     if isinstance(data, Graph):
         store = ox.Store()
         if data.context_aware:
@@ -290,7 +294,7 @@ def _as_store(data):
             store.bulk_load(data.serialize(format="nt", encoding="utf-8"), ox.RdfFormat.N_TRIPLES)
         return store
     raise UsageError(f"cannot validate a {type(data).__name__}: give an rdflib Graph or Dataset, "
-                     "or a pyoxigraph Store")
+                     "an rsk Store or a pyoxigraph Store")
 
 
 _BUNDLED_NT: bytes | None = None
@@ -348,7 +352,8 @@ def validate(
 ) -> ValidationReport:
     """Validate a dynamic graph (or an ontology) against SHACL shapes.
 
-    data: a saved graph's path (parsed by Oxigraph), an rdflib Graph or Dataset, or a pyoxigraph
+    data: a saved graph, a store folder or an endpoint (opened by open_store), an rsk Store, an
+        rdflib Graph or Dataset, or a pyoxigraph
         Store; named graphs are flattened into one graph, so the rules see across clips.
     shapes: a shapes Graph, shapes files/folders, or None for the bundled shapes (the dynamic-graph
         shapes, or the ontology shapes when `data` is an ontology, see `is_ontology`).
@@ -363,7 +368,9 @@ def validate(
         raise UsageError(f"unknown engine {engine!r} (use one of {', '.join(ENGINES)})")
     if inference not in INFERENCE:
         raise UsageError(f"unknown inference {inference!r} (use one of {', '.join(INFERENCE)})")
-    owned = isinstance(data, Graph) or isinstance(data, (str, Path)) and Path(data).is_file()
+    from rsk.kb.graph.store import Store
+
+    owned = isinstance(data, (Graph, str, Path, Store))  # copied into a pyoxigraph store of its own
     data = load_source(data) if isinstance(data, (str, Path)) else _as_store(data)
     ontology_source = is_ontology(data)
     if shapes is None or isinstance(shapes, (list, tuple)):

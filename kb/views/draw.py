@@ -26,9 +26,9 @@ from rdflib.collection import Collection
 from rdflib.namespace import OWL, RDF, RDFS, SKOS
 
 from rsk.errors import GraphLoadError, RenderError, UsageError
-from rsk.kb.resources import ONTOLOGY_NS
+from rsk.kb.rdf import RS_NS, local_name
 
-_NS = ONTOLOGY_NS
+_NS = RS_NS
 
 # The paper's binary edges (agent -> object) and the pour edges (substance -> container).
 COMMAND_EDGES = ("grasps", "holds", "pours", "moves", "releases", "pointsAt", "intends")
@@ -131,7 +131,7 @@ class Scene:
         key = (prefix, iri)
         nid = self.ids.get(key)
         if nid is None:
-            base = prefix + _safe(_local(iri))
+            base = prefix + _safe(local_name(iri))
             nid, n = base, 1
             while nid in self.taken:
                 n += 1
@@ -202,6 +202,7 @@ class Quads:
 
     @classmethod
     def from_store(cls, store) -> "Quads":
+        """Every quad of an rsk Store, read from its N-Quads `dump` (parsed by Oxigraph)."""
         import pyoxigraph as ox
 
         out = cls(store=store)
@@ -222,7 +223,7 @@ class Quads:
     @staticmethod
     def _read_quads(store, graphs, named, literal, literals, ox) -> None:
         bucket, last_graph = None, object()
-        for q in store.quads():
+        for q in ox.parse(store.dump(), ox.RdfFormat.N_QUADS):
             g = q.graph_name
             if g != last_graph:
                 last_graph = g
@@ -285,26 +286,16 @@ class Quads:
         return g
 
 
-def load_source(source: "str | Path | Dataset | Graph | Quads") -> Quads:
-    """A saved graph, store directory or endpoint (read by rsk.kb.graph.sources), or rdflib data."""
+def load_source(source: "str | Path | Store | Dataset | Graph | Quads") -> Quads:
+    """A saved graph, store directory or endpoint (opened by rsk.kb.graph.store.open_store), an
+    rsk Store, or rdflib data."""
     if isinstance(source, Quads):
         return source
     if isinstance(source, (Dataset, Graph)):
         return Quads.from_rdflib(source)
-    from rsk.kb.graph.sources import load_source as open_source
-    from rsk.kb.graph.store import Store
+    from rsk.kb.graph.store import open_store
 
-    store = source if isinstance(source, Store) else open_source(source)
-    return Quads.from_store(store)
-
-
-def _local(iri: str) -> str:
-    for sep in ("#", "/", ":"):
-        if sep in iri:
-            tail = iri.rsplit(sep, 1)[1]
-            if tail:
-                return tail
-    return iri
+    return Quads.from_store(open_store(source, read_only=True))
 
 
 # --------------------------------------------------------------------------- clips
@@ -437,23 +428,11 @@ def _flat_triples(index: dict, clip: str) -> list[tuple]:
 
 @functools.lru_cache(maxsize=1)
 def _bundled_ontology() -> Graph:
-    """The bundled ontology when it is installed; an empty graph otherwise (the run's own
-    `<base>ontology` graph still classifies its entities)."""
-    try:
-        from rsk.kb.ontology.knowledge import load_graph
-    except ImportError:
-        load_graph = None
-    try:
-        if load_graph is not None:
-            return load_graph(None)
-        from rsk.kb.resources import ontology_file
+    """The bundled ontology. A broken one raises OntologyLoadError (exit 3, with the file and
+    line) rather than a drawing that silently lost its classes."""
+    from rsk.kb.ontology.knowledge import load_graph
 
-        with ontology_file() as path:
-            if path.exists():
-                return Graph().parse(path)
-    except Exception:  # a broken bundle must not stop a drawing; `rsk reason` reports it
-        pass
-    return Graph()
+    return load_graph(None)
 
 
 class Hierarchy:
@@ -486,7 +465,7 @@ class Hierarchy:
         for quant, word in ((OWL.someValuesFrom, "some"), (OWL.allValuesFrom, "only")):
             filler = g.value(sup, quant)
             if prop is not None and isinstance(filler, URIRef):
-                self.restrictions.setdefault(str(c), set()).add((_local(str(prop)), word, str(filler)))
+                self.restrictions.setdefault(str(c), set()).add((local_name(str(prop)), word, str(filler)))
 
     def ancestors(self, c: str) -> set[str]:
         seen: set[str] = set()
@@ -501,8 +480,8 @@ class Hierarchy:
     def kind(self, types: Iterable[str]) -> str | None:
         names = set()
         for t in types:
-            names.add(_local(t))
-            names.update(_local(a) for a in self.ancestors(t))
+            names.add(local_name(t))
+            names.update(local_name(a) for a in self.ancestors(t))
         for kind, roots in KIND_ROOTS:
             if names & set(roots):
                 return kind
@@ -560,7 +539,7 @@ def build_scene(data: Quads, clips: list[ClipInfo], title: str, ontology: bool =
             kind = hier.kind(types.get(iri, ())) or role_kind.get(iri) or "object"
             if kind in ("action", "class"):
                 kind = role_kind.get(iri, "object")
-            scene.nodes[nid] = Node(nid, labels.get(iri, _local(str(iri))), kind, str(iri))
+            scene.nodes[nid] = Node(nid, labels.get(iri, local_name(str(iri))), kind, str(iri))
         return nid
 
     def edge(s: str, t: str, pred: str, group: str, clip: ClipInfo | None) -> None:
@@ -589,7 +568,7 @@ def build_scene(data: Quads, clips: list[ClipInfo], title: str, ontology: bool =
             aid = scene.id_for("a_", action)
             node = scene.nodes.get(aid)
             if node is None:
-                node = scene.nodes[aid] = Node(aid, _local(str(action)), "action", str(action))
+                node = scene.nodes[aid] = Node(aid, local_name(str(action)), "action", str(action))
             if not node.clips or node.clips[-1] != clip.index:
                 node.clips.append(clip.index)
             node.t0, node.t1 = min(node.t0, clip.start), max(node.t1, clip.end)
@@ -608,7 +587,7 @@ def _add_classes(scene: Scene, types: dict[str, set[str]], hier: Hierarchy) -> N
     def cls(iri: str) -> str:
         cid = scene.id_for("c_", iri)
         if cid not in scene.nodes:
-            scene.nodes[cid] = Node(cid, _local(str(iri)), "class", str(iri))
+            scene.nodes[cid] = Node(cid, local_name(str(iri)), "class", str(iri))
         return cid
 
     todo: list[str] = []

@@ -21,6 +21,7 @@ from pathlib import Path
 from rdflib import Dataset, Graph, Literal, URIRef
 
 from rsk.errors import QueryError
+from rsk.kb.rdf import RS_NS
 from rsk.kb.views.draw import (
     ClipFacts,
     ClipInfo,
@@ -40,8 +41,7 @@ from rsk.kb.views.draw import (
     select_clips,
 )
 
-PREFIXES = """PREFIX rs: <https://w3id.org/rsk/onto#>
-"""
+PREFIXES = f"PREFIX rs: <{RS_NS}>\n"
 
 # (question, SPARQL over the contract's model: facts in clip graphs ?g, clip times in the default
 # graph); a window binds ?g to its clips, as `rsk sparql --between` does.
@@ -234,25 +234,13 @@ def _select(data: Quads, query: str) -> tuple[list[str], list[tuple]]:
         from rsk.kb.graph.sources import sparql
 
         result = sparql(data.store, query)
-        return list(result.variables), [tuple(_from_ox(t) for t in row) for row in result.rows]
+        return list(result.variables), [tuple(row) for row in result.rows]
     source = data.dataset if data.dataset is not None else Dataset()
     try:
         result = source.query(query)
     except Exception as exc:  # rdflib raises its own parser and evaluation errors
         raise QueryError(f"standard question failed on this graph: {str(exc).splitlines()[0]}") from None
     return [str(v) for v in result.vars], [tuple(row) for row in result]
-
-
-def _from_ox(t):
-    import pyoxigraph as ox
-
-    if t is None:
-        return None
-    if isinstance(t, ox.NamedNode):
-        return URIRef(t.value)
-    if isinstance(t, ox.Literal):
-        return Literal(t.value, lang=t.language) if t.language else Literal(t.value, datatype=URIRef(t.datatype.value))
-    return Literal(str(t))
 
 
 def _cell(value, labels: dict):

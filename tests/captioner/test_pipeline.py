@@ -35,11 +35,11 @@ def test_clips_captions_and_times(tmp_path: Path, backbone, model):
     # each frame through the CNN once: 75 frames, not 4 clips x 30
     assert backbone.frames_seen - before == 75
     c = out[1]
-    assert (c.start_seconds, c.end_seconds, c.fps) == (pytest.approx(15 / 25), pytest.approx(44 / 25), 25.0)
-    assert c.caption.attention.shape == (30, 7, 7)
-    np.testing.assert_allclose(c.caption.attention.sum(axis=(1, 2)), 1.0, atol=1e-5)
-    assert all(w in model.vocab for w in c.caption.tokens)
-    assert len(c.caption.probs) == len(c.caption.tokens)
+    assert (c.start, c.end, c.fps) == (pytest.approx(15 / 25), pytest.approx(44 / 25), 25.0)
+    assert c.maps.shape == (30, 7, 7)
+    np.testing.assert_allclose(c.maps.sum(axis=(1, 2)), 1.0, atol=1e-5)
+    assert all(w in model.vocab for w in c.tokens)
+    assert len(c.probs) == len(c.tokens)
     assert c.captioned >= c.captured
     assert c.frames == ()  # nothing but the caption is kept unless asked
 
@@ -49,8 +49,8 @@ def test_reused_features_give_the_same_caption_as_a_fresh_clip(tmp_path: Path, b
     streamed = list(caption_stream(open_source(video), model, backbone=backbone))[1]  # frames 15..44
     frames = [f.image for f in open_source(video)][15:45]
     direct = model.caption(backbone(frames), 15, 44)
-    assert streamed.caption.tokens == direct.tokens
-    np.testing.assert_allclose(streamed.caption.probs, direct.probs, atol=1e-5)
+    assert list(streamed.tokens) == direct.tokens
+    np.testing.assert_allclose(streamed.probs, direct.probs, atol=1e-5)
 
 
 def test_frames_a_strided_model_never_reads_skip_the_cnn(tmp_path: Path, backbone):
@@ -64,9 +64,9 @@ def test_frames_a_strided_model_never_reads_skip_the_cnn(tmp_path: Path, backbon
     for clip in (out[1], out[-1]):
         every_frame = backbone(images[clip.start_frame : clip.end_frame + 1])  # all frames, computed
         direct = model.caption(every_frame, clip.start_frame, clip.end_frame)
-        assert clip.caption.tokens == direct.tokens
-        np.testing.assert_allclose(clip.caption.probs, direct.probs, atol=1e-5)
-        np.testing.assert_allclose(clip.caption.attention, direct.attention, atol=1e-5)
+        assert list(clip.tokens) == direct.tokens
+        np.testing.assert_allclose(clip.probs, direct.probs, atol=1e-5)
+        np.testing.assert_allclose(clip.maps, direct.attention, atol=1e-5)
 
 
 def test_short_video_needs_tail(tmp_path: Path, backbone, model):
@@ -75,7 +75,7 @@ def test_short_video_needs_tail(tmp_path: Path, backbone, model):
         list(caption_stream(open_source(video), model, backbone=backbone))
     (only,) = caption_stream(open_source(video), model, backbone=backbone, tail=True)
     assert (only.start_frame, only.end_frame) == (0, 19)
-    assert only.caption.attention.shape == (20, 7, 7)
+    assert only.maps.shape == (20, 7, 7)
 
 
 def test_tail_clip_after_the_last_full_one(tmp_path: Path, backbone, model):
@@ -127,7 +127,7 @@ def test_overlay_marks_the_attention_peak():
 def test_model_without_attention_streams_too(tmp_path: Path, backbone):
     video = write_video(tmp_path / "v.mp4", n=30)
     (clip,) = caption_stream(open_source(video), tiny_model(attention=False), backbone=backbone)
-    assert clip.caption.attention is None
+    assert clip.maps is None
 
 
 def test_frame_images_are_resized_from_any_size(backbone):

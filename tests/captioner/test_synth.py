@@ -205,16 +205,16 @@ def test_stream_split_is_slower_with_pauses():
 def test_cli_synth(tmp_path: Path):
     runner = CliRunner()
     out = tmp_path / "d"
-    res = runner.invoke(app, ["synth", str(out), "--videos", "1", "--size", "64x48"])
+    res = runner.invoke(app, ["synth", "-o", str(out), "--videos", "1", "--size", "64x48"])
     assert res.exit_code == 0, res.output
     assert "1 videos" in res.output
-    res = runner.invoke(app, ["synth", str(out), "--videos", "1", "--size", "64x48"])
+    res = runner.invoke(app, ["synth", "-o", str(out), "--videos", "1", "--size", "64x48"])
     assert res.exit_code == 2 and "exists; pass --overwrite" in res.output
-    res = runner.invoke(app, ["synth", str(out), "--size", "big"])
+    res = runner.invoke(app, ["synth", "-o", str(out), "--size", "big"])
     assert res.exit_code == 2 and "--size 'big'" in res.output
-    res = runner.invoke(app, ["synth", str(out), "--size", "97x73", "--format", "mp4"])
+    res = runner.invoke(app, ["synth", "-o", str(out), "--size", "97x73", "--emit", "mp4"])
     assert res.exit_code == 2 and "mp4 needs an even width and height (e.g. 96x72)" in res.output
-    res = runner.invoke(app, ["synth", str(out), "--split", "nope"])
+    res = runner.invoke(app, ["synth", "-o", str(out), "--split", "nope"])
     assert res.exit_code == 2 and "unknown split" in res.output
 
 

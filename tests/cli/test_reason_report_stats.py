@@ -37,7 +37,7 @@ def test_reason_bundled_then_cached():
     assert "consistent: yes (HermiT" in first.output
     assert "unsatisfiable classes: 0" in first.output
     assert "HotWater SubClassOf HotSubstance" in first.output
-    second = runner.invoke(app, ["reason", "--format", "json"])
+    second = runner.invoke(app, ["reason", "--emit", "json"])
     assert second.exit_code == 0
     data = json.loads(second.output)
     assert data["cached"] is True and data["consistent"] is True and data["ok"] is True
@@ -109,7 +109,7 @@ def test_report_bundled_is_clean():
 
 
 def test_report_authors_file_fails_with_errors(authors_owl):
-    result = runner.invoke(app, ["report", "--ontology", str(authors_owl), "--format", "tsv"])
+    result = runner.invoke(app, ["report", "--ontology", str(authors_owl), "--emit", "tsv"])
     assert result.exit_code == 1
     rows = [line.split("\t") for line in result.output.strip().splitlines()]
     assert rows[0] == ["Level", "Rule Name", "Subject", "Message"]
@@ -126,7 +126,7 @@ def test_report_fail_on_levels(tmp_path):
 ex:A a owl:Class ; rdfs:label "a" .
 """)
     assert runner.invoke(app, ["report", "--ontology", str(onto)]).exit_code == 0
-    result = runner.invoke(app, ["report", "--ontology", str(onto), "--fail-on", "warn", "--format", "json"])
+    result = runner.invoke(app, ["report", "--ontology", str(onto), "--fail-on", "warn", "--emit", "json"])
     assert result.exit_code == 1
     problems = json.loads(result.output)["problems"]
     assert [(p["severity"], p["check"]) for p in problems] == [("warn", "missing_comment"), ("info", "missing_superclass")]
@@ -141,13 +141,13 @@ def test_stats_text_and_json():
     text = runner.invoke(app, ["stats"])
     assert text.exit_code == 0
     assert "OWL 2 profile: DL" in text.output and "not EL:" in text.output
-    data = json.loads(runner.invoke(app, ["stats", "--format", "json"]).output)
+    data = json.loads(runner.invoke(app, ["stats", "--emit", "json"]).output)
     assert data["classes"] >= 65 and data["individuals"] >= 30 and data["object_properties"] >= 14
     assert data["restrictions"]["some"] > 0 and data["restrictions"]["only"] > 0
 
 
 def test_stats_authors_file(authors_owl):
-    data = json.loads(runner.invoke(app, ["stats", "--ontology", str(authors_owl), "-f", "json"]).output)
+    data = json.loads(runner.invoke(app, ["stats", "--ontology", str(authors_owl), "--emit", "json"]).output)
     # the facts measured in ../shared/reference/README.md
     assert (data["classes"], data["object_properties"], data["data_properties"], data["individuals"]) == (65, 10, 0, 22)
     assert data["restrictions"] == {"only": 1, "some": 112}
@@ -162,9 +162,9 @@ def test_console_script_runs_reason_without_typer_or_owlready2_when_cached(tmp_p
 
     from rsk.cli.launch import fast_path
 
-    assert fast_path(["reason", "--format", "json"]) == 0  # cold: HermiT runs
+    assert fast_path(["reason", "--emit", "json"]) == 0  # cold: HermiT runs
     cold = json.loads(capsys.readouterr().out)
-    full = runner.invoke(app, ["reason", "--format", "json"])  # the typer command, same library call
+    full = runner.invoke(app, ["reason", "--emit", "json"])  # the typer command, same library call
     assert full.exit_code == 0 and json.loads(full.output) == {**cold, "cached": True}
     probe = ("import sys; from rsk.cli.launch import fast_path; code = fast_path(['reason']); "
              "print(code, 'typer' in sys.modules, 'owlready2' in sys.modules, file=sys.stderr)")
@@ -181,8 +181,8 @@ def test_console_script_reports_errors_like_the_cli(tmp_path, capsys):
 
 
 @pytest.mark.parametrize("argv", [["parse", "wam grasp glass_cup"], ["reason", "--help"], ["reason", "--no-cache"],
-                                  ["reason", "--timeout", "0.5"], ["reason", "--format", "ttl"], ["--debug", "reason"],
-                                  ["reason", "--ontology"], ["reason", "--ontology", "--format"]])
+                                  ["reason", "--timeout", "0.5"], ["reason", "--emit", "ttl"], ["--debug", "reason"],
+                                  ["reason", "--ontology"], ["reason", "--ontology", "--emit"]])
 def test_console_script_leaves_everything_else_to_the_cli(argv):
     from rsk.cli.launch import fast_path
 

@@ -33,7 +33,7 @@ def test_sparql_table_and_window():
     ("tsv", lambda out: out.splitlines()[0] == "?t" and f"<{RS}Pouring>" in out),
 ])
 def test_sparql_formats(fmt, check):
-    r = rsk("sparql", DEMO, TYPES, "--between", "4", "5", "--format", fmt)
+    r = rsk("sparql", DEMO, TYPES, "--between", "4", "5", "--emit", fmt)
     assert r.exit_code == 0 and check(r.output), r.output
 
 
@@ -53,7 +53,7 @@ def test_sparql_refuses_update_and_service():
 
 def test_sparql_update_on_store_dir(tmp_path):
     store = tmp_path / "store"
-    assert rsk("merge", store, DEMO).exit_code == 0
+    assert rsk("merge", DEMO, "-o", store).exit_code == 0
     r = rsk("sparql", store, "DELETE WHERE { GRAPH ?g { ?e a <https://w3id.org/rsk/onto#NoAction> } }", "--allow-update")
     assert r.exit_code == 0, r.output
     r = rsk("sparql", store, TYPES)
@@ -80,9 +80,9 @@ def test_sparql_bad_turtle(tmp_path):
 
 def test_merge_and_info(tmp_path):
     out = tmp_path / "both.trig"
-    r = rsk("merge", out, DEMO, HUMAN)
+    r = rsk("merge", DEMO, HUMAN, "-o", out)
     assert r.exit_code == 0, r.output
-    r = rsk("info", out, "--format", "json")
+    r = rsk("info", out, "--emit", "json")
     info = json.loads(r.output)
     assert len(info["runs"]) == 2 and info["clips"] == 23 + 9
     assert {run["run"] for run in info["runs"]} == {"urn:rsk:run:demo-wam/run", "urn:rsk:run:demo-human/run"}
@@ -92,13 +92,13 @@ def test_merge_and_info(tmp_path):
 
 def test_merge_into_flat_turtle_keeps_time(tmp_path):
     out = tmp_path / "flat.ttl"
-    assert rsk("merge", out, DEMO).exit_code == 0
+    assert rsk("merge", DEMO, "-o", out).exit_code == 0
     r = rsk("sparql", out, f"SELECT ?t WHERE {{ ?e <{RS}observedIn> ?g ; a ?t }}", "--at", "0.2")
     assert r.exit_code == 0 and "rs:NoAction" in r.output
 
 
 def test_merge_refuses_out_as_source():
-    r = rsk("merge", DEMO, DEMO)
+    r = rsk("merge", DEMO, "-o", DEMO)
     assert r.exit_code == 2
 
 
@@ -111,18 +111,20 @@ def test_info_not_a_store(tmp_path):
 
 def test_info_loads_and_reports_a_killed_writers_clip_log(tmp_path):
     from rsk.kb.graph.dynamic_graph import DynamicGraph
-    from rsk.kb.graph.store import END_MARK, LOG_PREFIX, LOG_SUFFIX, EmbeddedStore
+    from rsk.kb.graph.cliplog import END_MARK, LOG_PREFIX, LOG_SUFFIX
+    from rsk.kb.graph.store import open_store
 
     bodies = []
-    src = EmbeddedStore(tmp_path / "src", clip_log=False)
-    src.append_clip = lambda body: (bodies.append(body), EmbeddedStore.append_clip(src, body))
+    src = open_store(tmp_path / "src", durability="transaction")
+    real = src.append_clip
+    src.append_clip = lambda body, span: (bodies.append(body), real(body, span))
     dg = DynamicGraph(src, base="urn:rsk:run:killed/")
     for k in range(3):
         dg.add_clip("wam grasp glass_cup", 15 * k, 15 * k + 29, 30.0)
-    EmbeddedStore(tmp_path / "store").close()
+    open_store(tmp_path / "store").close()
     (tmp_path / "store" / f"{LOG_PREFIX}00000000{LOG_SUFFIX}").write_bytes(
         b"".join(b.encode() + END_MARK for b in bodies) + b"<urn:torn")
-    r = runner.invoke(app, ["info", str(tmp_path / "store"), "--format", "json"])
+    r = runner.invoke(app, ["info", str(tmp_path / "store"), "--emit", "json"])
     assert r.exit_code == 0, r.output
     assert "loaded 3 clip(s) an interrupted writer left in its clip log" in r.stderr
     assert json.loads(r.stdout)["clips"] == 3

@@ -32,12 +32,12 @@ def test_conforming_graph_exits_0(tmp_path):
 
 
 def test_json_and_ttl_reports(tmp_path):
-    result = runner.invoke(app, ["validate", EXAMPLE, "--format", "json", "--engine", "turbo"])
+    result = runner.invoke(app, ["validate", EXAMPLE, "--emit", "json", "--engine", "turbo"])
     assert result.exit_code == 1
     data = json.loads(result.output)
     assert data["engine"] == "turbo" and len(data["results"]) == 6
     out = tmp_path / "report.ttl"
-    result = runner.invoke(app, ["validate", EXAMPLE, "--format", "ttl", "-o", str(out)])
+    result = runner.invoke(app, ["validate", EXAMPLE, "--emit", "ttl", "-o", str(out)])
     assert result.exit_code == 1
     g = Graph().parse(out)
     assert len(list(g.objects(None, g.namespace_manager.expand_curie("sh:result")))) == 6

@@ -7,15 +7,19 @@ import time
 
 import pyoxigraph as ox
 import pytest
-from rdflib import Namespace
+from rdflib import BNode, Namespace, URIRef
 
 from rsk.errors import StoreError
 from rsk.kb.graph.dynamic_graph import DynamicGraph
-from rsk.kb.graph.store import END_MARK, LOG_PREFIX, LOG_SUFFIX, ClipLog, EmbeddedStore, pending_segments
+from rsk.kb.graph.backends.embedded import EmbeddedStore
+from rsk.kb.graph.cliplog import END_MARK, LOG_PREFIX, LOG_SUFFIX, ClipLog, pending_segments
+from rsk.kb.graph.store import Durability
+from rsk.kb.graph.timeindex import ClipSpan
 
 RS = Namespace("https://w3id.org/rsk/onto#")
 B = "urn:rsk:run:log/"
 CAPS = ["wam grasp glass_cup", "wam pour cold_water from glass_cup to centric_bowl", "wam release glass_cup"]
+SPAN = ClipSpan("urn:x:clip/0", 0.0, 1.0)
 CLIP_COUNT = f"SELECT (COUNT(?c) AS ?n) WHERE {{ ?c a <{RS.Clip}> }}"
 
 
@@ -35,9 +39,9 @@ class Recording(EmbeddedStore):
         super().__init__(*a, **kw)
         self.bodies: list[str] = []
 
-    def append_clip(self, body: str) -> None:
+    def append_clip(self, body: str, span) -> None:
         self.bodies.append(body)
-        super().append_clip(body)
+        super().append_clip(body, span)
 
 
 def segment(directory, number: int, data: bytes):
@@ -68,20 +72,19 @@ def test_appended_clips_are_read_back_at_once_and_the_log_empties(tmp_path):
 def test_log_and_transactions_store_the_same_quads(tmp_path):
     quads = []
     for log in (True, False):
-        store = EmbeddedStore(tmp_path / f"s{log}", clip_log=log)
+        store = EmbeddedStore(tmp_path / f"s{log}", durability=Durability.clip_log if log else Durability.transaction)
         assert (store.log is not None) == log
         dg = DynamicGraph(store, base=B, started=__import__("datetime").datetime(2026, 1, 1))
         write_clips(dg, 12)
-        quads.append({q for q in store.quads() if q.graph_name != ox.NamedNode(B + "ontology")})
-        ontology = ox.NamedNode(B + "ontology")
-        assert len(list(store.quads_for(None, None, None, ontology))) > 0  # G_e written once either way
+        quads.append({q for q in store.quads() if q[3] != URIRef(B + "ontology")})
+        assert store.query(f"ASK {{ GRAPH <{B}ontology> {{ ?s ?p ?o }} }}").boolean  # G_e written once either way
         store.close()
     assert quads[0] == quads[1]
-    assert not any(isinstance(t, ox.BlankNode) for q in quads[0] for t in (q.subject, q.object))
+    assert not any(isinstance(t, BNode) for q in quads[0] for t in (q[0], q[2]))
 
 
 def test_recovery_drops_a_torn_tail_and_keeps_every_complete_body(tmp_path):
-    src = Recording(tmp_path / "src", clip_log=False)
+    src = Recording(tmp_path / "src", durability=Durability.transaction)
     dg = DynamicGraph(src, base=B)
     write_clips(dg, 3)
     torn = src.bodies[2].encode()[: len(src.bodies[2]) // 2]  # killed in the middle of clip 2
@@ -121,11 +124,11 @@ def test_a_segment_that_does_not_parse_is_kept_aside_and_the_store_opens(tmp_pat
 
 def test_a_failed_background_load_is_reported_and_its_segment_kept(tmp_path):
     store = EmbeddedStore(tmp_path / "s")
-    store.append_clip('<urn:a> <urn:b> "unterminated .\n')
+    store.append_clip('<urn:a> <urn:b> "unterminated .\n', SPAN)
     with pytest.raises(StoreError, match="loading the clip log failed.*load when the store is next opened"):
         store.sync()
     with pytest.raises(StoreError, match="loading the clip log failed"):
-        store.append_clip("<urn:a> <urn:b> <urn:c> .\n")
+        store.append_clip("<urn:a> <urn:b> <urn:c> .\n", SPAN)
     with pytest.raises(StoreError):
         store.close()
     assert len(pending_segments(tmp_path / "s")) == 1  # kept
@@ -134,7 +137,7 @@ def test_a_failed_background_load_is_reported_and_its_segment_kept(tmp_path):
 
 
 def test_a_read_only_open_recovers_a_killed_writers_log(tmp_path):
-    src = Recording(tmp_path / "src", clip_log=False)
+    src = Recording(tmp_path / "src", durability=Durability.transaction)
     write_clips(DynamicGraph(src, base=B), 4)
     EmbeddedStore(tmp_path / "s").close()
     segment(tmp_path / "s", 0, marked(src.bodies))
@@ -155,14 +158,14 @@ def test_the_timer_loads_a_live_writers_clips_without_a_query(tmp_path):
     while time.monotonic() < deadline and pending_segments(tmp_path / "s"):
         time.sleep(0.05)
     assert pending_segments(tmp_path / "s") == []
-    assert len(list(store.ox.quads_for_pattern(None, clip_index, None))) == 3  # in RocksDB, no sync
+    assert len(list(store._ox.quads_for_pattern(None, clip_index, None))) == 3  # in RocksDB, no sync
     dg.close()
 
 
 def test_big_batches_are_split_and_all_land(tmp_path):
     store = EmbeddedStore(tmp_path / "s")
     store.log.close()
-    store.log = ClipLog(store.ox, tmp_path / "s", batch=25, delay=10.0)  # only size rotates here
+    store.log = ClipLog(store._ox, tmp_path / "s", batch=25, delay=10.0)  # only size rotates here
     dg = DynamicGraph(store, base=B)
     write_clips(dg, 260)
     assert clip_count(store) == 260
@@ -187,7 +190,7 @@ class Counting:
 def test_a_lone_segment_is_loaded_in_pieces_by_both_loaders(tmp_path):
     store = EmbeddedStore(tmp_path / "s")
     store.log.close()
-    counting = Counting(store.ox)
+    counting = Counting(store._ox)
     store.log = ClipLog(counting, tmp_path / "s", batch=10_000, delay=60.0, min_piece=40)
     dg = DynamicGraph(store, base=B)
     write_clips(dg, 101)
@@ -201,7 +204,7 @@ def test_a_lone_segment_is_loaded_in_pieces_by_both_loaders(tmp_path):
 def test_a_failed_piece_keeps_the_whole_segment_for_the_next_open(tmp_path):
     store = EmbeddedStore(tmp_path / "s")
     store.log.close()
-    store.log = ClipLog(Counting(store.ox, fail_on=2), tmp_path / "s", batch=10_000, delay=60.0, min_piece=40)
+    store.log = ClipLog(Counting(store._ox, fail_on=2), tmp_path / "s", batch=10_000, delay=60.0, min_piece=40)
     dg = DynamicGraph(store, base=B)
     write_clips(dg, 100)
     with pytest.raises(StoreError, match="kept"):

@@ -15,7 +15,7 @@ from rdflib.compare import isomorphic
 
 from rsk.errors import ParseError, UsageError
 from rsk.kb.graph.dynamic_graph import DynamicGraph, model_iri, new_base
-from rsk.kb.graph.store import EmbeddedStore
+from rsk.kb.graph.store import open_store
 from rsk.kb.graph.timeindex import ClipSpan, TimeIndex, bind_graphs
 
 RS = Namespace("https://w3id.org/rsk/onto#")
@@ -87,14 +87,14 @@ def test_clip_metadata(dg):
     assert (begin, RDF.type, TIME.Instant) not in meta and (pos, RDF.type, TIME.TimePosition) not in meta
     run_facts = dg.store.query(f"""SELECT ?fps WHERE {{ <{B}run> <{RS.fps}> ?fps .
         <{clock}> a <{TIME.TRS}> ; <{RDFS.comment}> ?why }}""").rows
-    assert [float(r[0].value) for r in run_facts] == [30.0]
+    assert [float(r[0]) for r in run_facts] == [30.0]
 
 
 def test_a_clip_at_another_frame_rate_says_so():
     dg = DynamicGraph(None, base=B)
     dg.add_clip(POUR, 0, 29, 30.0)
     dg.add_clip(POUR, 15, 44, 25.0)
-    fps = {r[0].value: float(r[1].value) for r in dg.store.query(
+    fps = {str(r[0]): float(r[1]) for r in dg.store.query(
         f"SELECT ?c ?f WHERE {{ ?c <{RS.fps}> ?f }}").rows}
     assert fps == {B + "run": 30.0, B + "clip/1": 25.0}
 
@@ -102,12 +102,12 @@ def test_a_clip_at_another_frame_rate_says_so():
 def test_entities_are_stable_across_clips(dg):
     rows = dg.store.query(
         f"SELECT DISTINCT ?x WHERE {{ GRAPH ?g {{ ?x a <{RS.GlassCup}> }} }}").rows
-    assert [r[0].value for r in rows] == [B + "entity/glass_cup"]
+    assert [str(r[0]) for r in rows] == [B + "entity/glass_cup"]
 
 
 def test_ontology_graph_written_once(dg):
     n = dg.store.query(f"SELECT (COUNT(*) AS ?n) WHERE {{ GRAPH <{B}ontology> {{ ?s ?p ?o }} }}").rows[0][0]
-    assert int(n.value) > 0
+    assert int(n) > 0
     subclass = dg.store.query(
         f"ASK {{ GRAPH <{B}ontology> {{ <{RS.GlassCup}> ?p ?o }} }}")
     assert subclass.boolean
@@ -149,7 +149,7 @@ def test_unparsed_caption_is_kept_as_metadata():
     dg = DynamicGraph(None, base="urn:rsk:run:bad/")
     c = dg.add_clip("pour pour the wam", 0, 29, 30.0)
     rows = dg.store.query(f"SELECT ?t ?why WHERE {{ <{c}> <{RS.captionText}> ?t ; <{RDFS.comment}> ?why }}").rows
-    assert rows[0][0].value == "pour pour the wam" and "did not parse" in rows[0][1].value
+    assert str(rows[0][0]) == "pour pour the wam" and "did not parse" in str(rows[0][1])
     with pytest.raises(ParseError):
         dg.add_clip("pour pour the wam", 15, 44, 30.0, strict=True)
     assert dg.clips_written == 1
@@ -168,7 +168,7 @@ def test_bad_arguments():
 
 
 def test_runs_merge_without_collision():
-    store = EmbeddedStore(None)
+    store = open_store(None)
     a = write(STREAM, base=new_base(), store=store)
     b = write(STREAM[:3], base=new_base(), store=store)
     assert a.base != b.base
@@ -179,7 +179,7 @@ def test_runs_merge_without_collision():
 
 
 def test_reusing_a_base_goes_on_numbering():
-    store = EmbeddedStore(None)
+    store = open_store(None)
     write(STREAM[:2], store=store)
     dg = DynamicGraph(store, base=B)
     assert dg.add_clip("none", 300, 329, 30.0) == URIRef(B + "clip/2")
@@ -201,9 +201,9 @@ def test_wallclock_is_an_xsd_datetimestamp():
     when = datetime(2026, 12, 14, 9, 0, 0, tzinfo=timezone.utc)
     dg.add_clip("none", 0, 29, 30.0, wallclock_start=when)
     rows = dg.store.query(f"SELECT ?w WHERE {{ <{B}clip/0/begin> <{TIME.inXSDDateTimeStamp}> ?w }}").rows
-    assert rows[0][0].value.startswith("2026-12-14T09:00:00")
+    assert str(rows[0][0]).startswith("2026-12-14T09:00:00")
     # written as xsd:dateTimeStamp; Oxigraph stores that value space as xsd:dateTime
-    assert rows[0][0].datatype.value.endswith(("#dateTimeStamp", "#dateTime"))
+    assert str(rows[0][0].datatype).endswith(("#dateTimeStamp", "#dateTime"))
 
 
 # --- the time index ---------------------------------------------------------------------------
@@ -279,7 +279,7 @@ def test_sigkill_keeps_every_finished_clip(tmp_path, after):
     proc.send_signal(signal.SIGKILL)
     proc.wait()
     assert reported >= after, "the writer did not get going"
-    store = EmbeddedStore(path)
+    store = open_store(path)
     ks = sorted(r[0] for r in store.query(f"SELECT ?k WHERE {{ ?c <{RS.clipIndex}> ?k }}").values())
     assert ks == list(range(len(ks))) and len(ks) > reported  # contiguous, nothing reported is lost
     complete = store.query(f"""SELECT (COUNT(?c) AS ?n) WHERE {{ ?c <{RS.clipIndex}> ?k ;

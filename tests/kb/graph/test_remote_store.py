@@ -14,8 +14,13 @@ import pytest
 
 from rsk.errors import StoreError
 from rsk.kb.graph.dynamic_graph import DynamicGraph
-from rsk.kb.graph.sources import load_source, merge, sparql
-from rsk.kb.graph.store import RemoteStore
+from rsk.kb.graph.backends.remote import RemoteStore
+from rsk.kb.graph.sources import merge, sparql
+from rsk.kb.graph.store import open_store
+
+
+def load_source(spec):
+    return open_store(spec, read_only=True)
 
 RS = "https://w3id.org/rsk/onto#"
 OXIGRAPH = Path(sys.executable).with_name("oxigraph")

@@ -6,7 +6,7 @@ import pytest
 from rsk.errors import QueryError, UsageError
 from rsk.kb.graph.dynamic_graph import DynamicGraph
 from rsk.kb.graph.sources import is_update, sparql
-from rsk.kb.graph.store import EmbeddedStore
+from rsk.kb.graph.store import Store, open_store
 
 RS = "https://w3id.org/rsk/onto#"
 STREAM = ["none", "wam grasp glass_cup", "wam grasp glass_cup",
@@ -15,7 +15,7 @@ TYPES = f"SELECT DISTINCT ?t WHERE {{ GRAPH ?g {{ ?e <{RS}observedIn> ?g ; a ?t 
 
 
 @pytest.fixture(scope="module")
-def store() -> EmbeddedStore:
+def store() -> Store:
     dg = DynamicGraph(None, base="urn:rsk:run:q/")
     for k, text in enumerate(STREAM):  # clip k covers [0.5 k, 0.5 k + 0.9667]
         dg.add_clip(text, 15 * k, 15 * k + 29, 30.0)
@@ -41,10 +41,10 @@ def test_between_equals_a_filter_scan(store):
 
 
 def test_flattened_graph_uses_observed_in(store, tmp_path):
-    from rsk.kb.graph.sources import load_source, serialize
+    from rsk.kb.graph.sources import serialize
 
     (tmp_path / "flat.ttl").write_bytes(serialize(store, "ttl"))
-    flat = load_source(tmp_path / "flat.ttl")
+    flat = open_store(tmp_path / "flat.ttl", read_only=True)
     q = f"SELECT DISTINCT ?t WHERE {{ ?e <{RS}observedIn> ?g ; a ?t }} ORDER BY ?t"
     assert local(sparql(flat, q, at=2.6).values()) == ["NoAction", "Releasing"]
 
@@ -69,13 +69,13 @@ def test_not_updates():
 
 
 def test_update_allowed_on_a_store():
-    s = EmbeddedStore(None)
+    s = open_store(None)
     with pytest.raises(UsageError, match="saved file would be lost"):
         sparql(s, "INSERT DATA { <urn:a> <urn:b> <urn:c> }", allow_update=True)
 
 
 def test_update_allowed_on_a_store_dir(tmp_path):
-    s = EmbeddedStore(tmp_path / "s")
+    s = open_store(tmp_path / "s")
     assert sparql(s, "INSERT DATA { GRAPH <urn:g> { <urn:a> <urn:b> <urn:c> } }", allow_update=True) is None
     assert len(s) == 1
 

@@ -10,9 +10,16 @@ import pyoxigraph as ox
 from rdflib import Namespace
 
 from rsk.errors import GraphLoadError, QueryError, StoreError
+from rsk.kb.graph.backends.embedded import INDEX_CACHE
+from rsk.kb.graph.backends.remote import RemoteStore, endpoints_for
 from rsk.kb.graph.dynamic_graph import DynamicGraph
-from rsk.kb.graph.sources import EMIT_FORMATS, load_source, serialize
-from rsk.kb.graph.store import EmbeddedStore, RemoteStore, endpoints_for, nt_double, nt_string, open_store
+from rsk.kb.graph.sources import serialize
+from rsk.kb.graph.store import EMIT_FORMATS, Store, open_store
+from rsk.kb.rdf import nt_double, nt_string
+
+
+def load_source(spec):
+    return open_store(spec, read_only=True)
 
 RS = Namespace("https://w3id.org/rsk/onto#")
 STREAM = ["none", "wam grasp glass_cup", "wam pour cold_water from glass_cup to centric_bowl",
@@ -23,7 +30,7 @@ LINKS = f"SELECT DISTINCT ?ev ?c WHERE {{ {{ ?ev <{RS.observedIn}> ?c }} UNION {
 
 
 @pytest.fixture(scope="module")
-def original() -> EmbeddedStore:
+def original() -> Store:
     dg = DynamicGraph(None, base="urn:rsk:run:rt/")
     for k, text in enumerate(STREAM):
         dg.add_clip(text, 15 * k, 15 * k + 29, 30.0, confidence=0.8, token_probs=[0.5, 0.25])
@@ -32,6 +39,8 @@ def original() -> EmbeddedStore:
 
 def canonical(quads) -> set:
     """Quads with blank nodes canonically relabelled: equal sets <=> isomorphic datasets."""
+    if isinstance(quads, Store):
+        quads = ox.parse(quads.dump(), ox.RdfFormat.N_QUADS)
     ds = ox.Dataset(quads)
     ds.canonicalize(ox.CanonicalizationAlgorithm.UNSTABLE)
     return set(ds)
@@ -45,11 +54,11 @@ def test_round_trip_keeps_every_clip_and_time(original, fmt, tmp_path):
     assert back.query(CLIPS).values() == original.query(CLIPS).values()
     assert back.query(LINKS).values() == original.query(LINKS).values()
     if fmt in ("trig", "nquads"):  # named graphs kept: the datasets are isomorphic
-        assert canonical(original.quads()) == canonical(back.quads())
+        assert canonical(original) == canonical(back)
     else:  # flattened: the same triples, all in the default graph
-        flat = {ox.Quad(q.subject, q.predicate, q.object) for q in original.quads()}
-        assert canonical(flat) == canonical(back.quads())
-        assert not list(back.ox.named_graphs())
+        flat = {ox.Quad(q.subject, q.predicate, q.object) for q in ox.parse(original.dump(), ox.RdfFormat.N_QUADS)}
+        assert canonical(flat) == canonical(back)
+        assert all(g is None for *_, g in back.quads())
 
 
 def test_malformed_turtle_names_the_line(tmp_path):
@@ -93,7 +102,7 @@ def test_store_survives_reopen(tmp_path):
     dg = DynamicGraph(tmp_path / "s", base="urn:rsk:run:re/")
     dg.add_clip("wam grasp glass_cup", 0, 29, 30.0)
     dg.close()
-    again = EmbeddedStore(tmp_path / "s")
+    again = open_store(tmp_path / "s")
     assert again.query(CLIPS).values()[0][0] == "urn:rsk:run:re/clip/0"
 
 
@@ -111,7 +120,7 @@ def test_query_syntax_error_has_position(original):
 
 
 def test_string_escaping_round_trips():
-    store = EmbeddedStore(None)
+    store = open_store(None)
     text = 'a "quoted" \\ back\nslash\ttab \x01'
     store.write(f"<urn:a> <urn:p> {nt_string(text)} .\n")
     assert store.query("SELECT ?o WHERE { ?s ?p ?o }").values() == [(text,)]
@@ -169,29 +178,27 @@ def test_failed_remote_write_keeps_clip_number():
 
 
 def test_time_index_cache_in_store_dir(tmp_path, monkeypatch):
-    from rsk.kb.graph import timeindex
-    from rsk.kb.graph.sources import INDEX_CACHE, time_index
+    from rsk.kb.graph.backends.memory import MemoryStore
 
     path = tmp_path / "s"
     dg = DynamicGraph(path, base="urn:rsk:run:cache/")
     for k in range(5):
         dg.add_clip("wam grasp glass_cup", 15 * k, 15 * k + 29, 30.0)
     dg.close()
-    first = time_index(load_source(path))
+    first = load_source(path).index
     assert (path / INDEX_CACHE).exists() and len(first) == 5
     built = []
-    real = timeindex.TimeIndex.from_store.__func__
-    monkeypatch.setattr(timeindex.TimeIndex, "from_store",
-                        classmethod(lambda cls, store: built.append(1) or real(cls, store)))
-    again = time_index(load_source(path))  # from the cache file: no scan
+    real = MemoryStore._build_index
+    monkeypatch.setattr(MemoryStore, "_build_index", lambda self: built.append(1) or real(self))
+    again = load_source(path).index  # from the cache file: no scan
     assert built == [] and again.clips == first.clips and again.starts == first.starts
     dg = DynamicGraph(path, base="urn:rsk:run:cache/")  # the store changes: the cache is stale
     dg.add_clip("wam release glass_cup", 75, 104, 30.0)
     dg.close()
-    fresh = time_index(load_source(path))
+    fresh = load_source(path).index
     assert built == [1] and len(fresh) == 6 and fresh.clips[-1].endswith("clip/5")
     (path / INDEX_CACHE).write_bytes(b"garbage")  # a damaged cache is ignored
-    assert len(time_index(load_source(path))) == 6
+    assert len(load_source(path).index) == 6
 
 
 def test_store_locked_by_another_process(tmp_path):
