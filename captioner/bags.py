@@ -18,7 +18,7 @@ from typing import Iterator
 import cv2
 import numpy as np
 
-from rsk.captioner.stream import Frame
+from rsk.captioner.frames import Frame
 from rsk.errors import VideoError
 
 IMAGE_TYPES = ("sensor_msgs/msg/Image", "sensor_msgs/msg/CompressedImage")

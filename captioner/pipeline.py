@@ -37,8 +37,9 @@ def check_backbone(model: CaptionModel, backbone: Backbone) -> None:
     want_shape = model.backbone.get("feature_shape")
     if want_name and want_name != backbone.name:
         raise CheckpointError(
-            f"the checkpoint was trained on {want_name} features, not {backbone.name}; "
-            f"run it with the {want_name} backbone (rsk caption picks the checkpoint's own)"
+            f"the checkpoint was trained on {want_name} features, not {backbone.name}; caption with a "
+            f"{want_name} backbone (`rsk caption` loads the checkpoint's own"
+            + (", given its weights with --backbone-weights)" if want_name == "resnet50" else ")")
         )
     if want_shape and tuple(want_shape) != tuple(backbone.feature_shape):
         raise CheckpointError(

@@ -18,30 +18,20 @@ import re
 import threading
 import time
 from collections.abc import Iterable, Iterator
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any, Generic, Protocol, TypeVar
 
 import numpy as np
 
+from rsk.captioner.frames import Frame
 from rsk.errors import VideoError
 
 DEFAULT_FPS = 30.0  # RS-RGBD frame folders and image sequences carry no rate; the dataset is 30 fps
 IMAGE_SUFFIXES = {".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp"}
 BAG_SUFFIXES = {".bag", ".mcap", ".db3"}
 _RGB_NAME = re.compile(r"^(\d+)_rgb\.png$")
-
-
-@dataclass(frozen=True)
-class Frame:
-    """One decoded frame: `image` is (H, W, 3) uint8 RGB, `t` seconds from the stream start."""
-
-    index: int
-    image: np.ndarray
-    t: float
-    wallclock: datetime | None = None
-    captured: float = field(default_factory=time.perf_counter, compare=False)  # perf_counter at decode
 
 
 class HasIndex(Protocol):
@@ -344,7 +334,7 @@ def open_source(
     if not path.exists():
         raise VideoError(f"{path}: no such file or directory")
     if path.suffix.lower() in BAG_SUFFIXES or (path / "metadata.yaml").is_file():
-        from rsk.captioner.bags import BagSource  # imports this module: import it late
+        from rsk.captioner.bags import BagSource  # rosbags is imported only for a bag
 
         return BagSource(path, topic=topic)
     if path.is_dir():

@@ -68,8 +68,6 @@ def fast_path(argv: list[str]) -> int | None:
 
 def render_text(report, show_inferred: bool) -> str:
     """The text form of a ReasonerReport (shared with rsk.cli.reason)."""
-    from rsk.kb.ontology.reasoner import local_name
-
     source = "cached" if report.cached else f"HermiT {report.seconds:.2f} s"
     lines = [f"inputs: {', '.join(report.inputs)}",
              f"consistent: {'yes' if report.consistent else 'no'} ({source})"]
@@ -83,6 +81,12 @@ def render_text(report, show_inferred: bool) -> str:
             lines.append("cause: not explained (Pellet's explanation failed); try a smaller input")
         return "\n".join(lines)
     lines.append(f"classes: {report.classes}")
+
+    def local_name(iri: str) -> str:  # rdflib is imported only when a name is shown
+        from rsk.kb.rdf import local_name as name
+
+        return name(iri)
+
     lines.append(f"unsatisfiable classes: {len(report.unsatisfiable)}")
     lines += [f"  {local_name(iri)}  <{iri}>" for iri in report.unsatisfiable]
     lines.append(f"inferred subsumptions: {len(report.inferred)}")

@@ -18,7 +18,7 @@ from rdflib import BNode, Literal, URIRef
 
 from rsk.kb.ontology.terms import RS
 
-RS_NS = str(RS._NS)  # "https://w3id.org/rsk/onto#"
+RS_NS = str(RS._NS)  # the rs: namespace, as a plain string
 RDF_NS = "http://www.w3.org/1999/02/22-rdf-syntax-ns#"
 RDFS_NS = "http://www.w3.org/2000/01/rdf-schema#"
 OWL_NS = "http://www.w3.org/2002/07/owl#"

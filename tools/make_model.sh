@@ -22,9 +22,9 @@ PRESET=${PRESET:-shipped-synth}
 SHIPPED=captioner/checkpoints/rsk-seq2seq-concat-att.pt
 
 if [ ! -d "$DATA" ]; then
-  "$RSK" synth "$DATA" --videos "$VIDEOS" --split all --seed "$SEED" --workers "$WORKERS"
+  "$RSK" synth -o "$DATA" --videos "$VIDEOS" --split all --seed "$SEED" --workers "$WORKERS"
   for i in $(seq 1 "$EXTRA"); do
-    "$RSK" synth "$DATA" --videos "$MORE" --split train --seed "$((SEED + i))" --workers "$WORKERS"
+    "$RSK" synth -o "$DATA" --videos "$MORE" --split train --seed "$((SEED + i))" --workers "$WORKERS"
   done
 fi
 # examples/pour.mp4 is one of the rendered training videos (video 0 of seed 7, docs/data.md): leave

@@ -33,7 +33,7 @@ from rdflib import OWL, RDF, RDFS, SKOS, BNode, Graph, Literal, URIRef
 from rdflib.util import guess_format
 
 from rsk.errors import OntologyLoadError, ReasonerError, RenderError, UnknownEntityError, UsageError
-from rsk.kb.ontology.linking import local_name
+from rsk.kb.rdf import local_name
 
 __all__ = ["load_graph", "entity_graph", "entity_rdf", "entity_triples", "entity_dot", "entity_json",
            "entity_text", "render_dot", "resolve_entity", "query", "edge_text", "iter_edges"]

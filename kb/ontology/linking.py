@@ -19,6 +19,8 @@ from dataclasses import dataclass
 
 from rdflib import OWL, RDF, RDFS, SKOS, Graph, URIRef
 
+from rsk.kb.rdf import local_name
+
 DEFAULT_THRESHOLD = 0.8
 _CACHE_SIZE = 65536
 
@@ -53,15 +55,6 @@ def normalise(text: str) -> str:
 def split_name(name: str) -> str:
     """A local name as words: `CentricMug` -> `centric mug`, `WAMArm` -> `wam arm`."""
     return normalise(_CAMEL.sub(" ", name))
-
-
-def local_name(term: URIRef) -> str:
-    text = str(term)
-    for sep in ("#", "/", ":"):
-        if sep in text:
-            text = text.rsplit(sep, 1)[1] or text
-            break
-    return text
 
 
 class Linker:

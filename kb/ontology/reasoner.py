@@ -92,11 +92,6 @@ class ReasonerReport:
         return cls(**data)
 
 
-def local_name(iri: str) -> str:
-    """`https://w3id.org/rsk/onto#GlassCup` -> `GlassCup` (for people; reports keep full IRIs)."""
-    return re.split(r"[#/]", iri.rstrip("#/"))[-1] or iri
-
-
 def cache_dir() -> Path:
     return Path(os.environ.get("RSK_CACHE_DIR") or Path.home() / ".cache" / "rsk") / "reason"
 

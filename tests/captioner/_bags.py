@@ -23,6 +23,13 @@ def _frame(i: int, h: int = 48, w: int = 64) -> np.ndarray:
     return img
 
 
+def stamp_ns(i: int, stall_after: int | None = None, stall_ns: int = 0) -> int:
+    """The header stamp of frame i: FPS frames a second from T0, and `stall_ns` more for every frame
+    after `stall_after` (a camera that stopped sending for a while)."""
+    late = stall_ns if stall_after is not None and i > stall_after else 0
+    return T0 * 10**9 + i * 10**9 // FPS + late
+
+
 def _header(ts, i: int, ns: int):
     Header = ts.types["std_msgs/msg/Header"]
     Time = ts.types["builtin_interfaces/msg/Time"]
@@ -30,9 +37,9 @@ def _header(ts, i: int, ns: int):
     return Header(stamp=Time(sec=ns // 10**9, nanosec=ns % 10**9), frame_id="camera", **extra)
 
 
-def _image_msg(ts, i: int, encoding: str, rgb: np.ndarray):
+def _image_msg(ts, i: int, encoding: str, rgb: np.ndarray, ns: int | None = None):
     Image = ts.types["sensor_msgs/msg/Image"]
-    ns = T0 * 10**9 + i * 10**9 // FPS
+    ns = stamp_ns(i) if ns is None else ns
     if encoding == "bgr8":
         data = rgb[..., ::-1]
     elif encoding == "mono8":
@@ -49,9 +56,9 @@ def _image_msg(ts, i: int, encoding: str, rgb: np.ndarray):
     ), ns
 
 
-def _compressed_msg(ts, i: int, rgb: np.ndarray, fmt: str):
+def _compressed_msg(ts, i: int, rgb: np.ndarray, fmt: str, ns: int | None = None):
     CompressedImage = ts.types["sensor_msgs/msg/CompressedImage"]
-    ns = T0 * 10**9 + i * 10**9 // FPS
+    ns = stamp_ns(i) if ns is None else ns
     ok, buf = cv2.imencode("." + fmt, rgb[..., ::-1])
     assert ok
     header = _header(ts, i, ns)
@@ -74,13 +81,16 @@ def write_ros1(path: Path, topics: dict[str, str], n: int = 20) -> Path:
     return path
 
 
-def write_ros2(path: Path, encoding: str = "rgb8", storage=StoragePlugin.SQLITE3, n: int = 20) -> Path:
+def write_ros2(path: Path, encoding: str = "rgb8", storage=StoragePlugin.SQLITE3, n: int = 20,
+               stall_after: int | None = None, stall: float = 0.0) -> Path:
+    """A ROS 2 bag of n frames; with `stall_after`, the frames after it are stamped `stall` seconds late."""
     ts = get_typestore(Stores.ROS2_HUMBLE)
     kind = "sensor_msgs/msg/CompressedImage" if encoding in ("jpeg", "png") else "sensor_msgs/msg/Image"
     with Writer2(path, version=9, storage_plugin=storage) as writer:
         conn = writer.add_connection("/camera/color/image_raw", kind, typestore=ts)
         for i in range(n):
-            msg, ns = (_compressed_msg(ts, i, _frame(i), encoding) if encoding in ("jpeg", "png")
-                       else _image_msg(ts, i, encoding, _frame(i)))
+            stamp = stamp_ns(i, stall_after, int(stall * 10**9))
+            msg, ns = (_compressed_msg(ts, i, _frame(i), encoding, stamp) if encoding in ("jpeg", "png")
+                       else _image_msg(ts, i, encoding, _frame(i), stamp))
             writer.write(conn, ns + 5_000_000, ts.serialize_cdr(msg, kind))
     return path

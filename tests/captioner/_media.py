@@ -96,7 +96,8 @@ def sentence_checkpoint(path: Path, sentence: str = "wam grasp glass_cup", clip_
     torch.set_num_threads(1)
     net.train()
     for step in range(steps):
-        feats = torch.rand(4, 6, 1280, 1, 1, generator=gen)  # mean-pooled model: 1 x 1 maps teach the same * (1 + 5 * torch.rand(4, 1, 1, 1, 1, generator=gen))
+        # (4, 6, 1280, 1, 1), each clip at its own scale; a mean-pooled model: 1 x 1 maps teach the same
+        feats = torch.rand(4, 6, 1280, 1, 1, generator=gen) * (1 + 5 * torch.rand(4, 1, 1, 1, 1, generator=gen))
         logits, _ = net(feats, words_in.expand(4, -1))
         loss = torch.nn.functional.cross_entropy(logits.reshape(-1, logits.size(-1)), target.expand(4, -1).reshape(-1))
         opt.zero_grad()

@@ -94,8 +94,18 @@ def test_window_is_the_checkpoint_clip_length_unless_given(tmp_path: Path, backb
 
 def test_checkpoint_of_another_backbone(tmp_path: Path, backbone):
     video = write_video(tmp_path / "v.mp4", n=30)
-    with pytest.raises(CheckpointError, match="trained on resnet50 features"):
+    with pytest.raises(CheckpointError, match="trained on resnet50 features") as err:
         list(caption_stream(open_source(video), tiny_model(backbone="resnet50"), backbone=backbone))
+    # the advice names only options `rsk caption` has (it once advised a --backbone no command took)
+    import re
+
+    import typer.main
+
+    from rsk.cli.main import app
+
+    caption_opts = {o for p in typer.main.get_command(app).commands["caption"].params for o in p.opts}
+    advised = set(re.findall(r"--[a-z][a-z-]+", str(err.value)))
+    assert advised and advised <= caption_opts, advised
 
 
 def test_attention_video_writes_each_frame_once(tmp_path: Path, backbone, model):

@@ -19,7 +19,7 @@ from typer.testing import CliRunner
 
 from rsk.cli.main import app
 from rsk.kb.graph.serve import SERVE_FILE, served_write_url, start
-from tests.captioner._bags import FPS, T0, write_ros1, write_ros2
+from tests.captioner._bags import FPS, T0, stamp_ns, write_ros1, write_ros2
 from tests.captioner._media import ROOT, sentence_checkpoint, write_video
 
 RS = Namespace("https://w3id.org/rsk/onto#")
@@ -63,6 +63,37 @@ def test_bag_is_captioned_with_message_stamps_as_clip_times(tmp_path, ckpt, kind
     for frame, stamp in stamps:
         expected = epoch + timedelta(microseconds=frame * 10**6 // FPS)
         assert abs(stamp - expected) < timedelta(milliseconds=1), (frame, stamp, expected)
+
+
+def test_a_stalled_bag_stores_every_clip_on_its_frames_stamps(tmp_path, ckpt):
+    """The camera stops for 2 s after frame 39: each clip's rs:startSeconds/endSeconds are its first
+    and last frame's header stamps (not frame / fps), and --at inside the stall answers from them."""
+    bag = write_ros2(tmp_path / "stall", n=N_FRAMES, stall_after=39, stall=2.0)
+    out = tmp_path / "run.trig"
+    result = runner.invoke(app, ["caption", str(bag), "--checkpoint", str(ckpt), "--out", str(out),
+                                 "--base", "urn:rsk:run:stall/"])
+    assert result.exit_code == 0, result.output
+    ds = Dataset()
+    ds.parse(out, format="trig")
+    g = ds.default_graph
+    t = lambda i: (stamp_ns(i, 39, 2 * 10**9) - stamp_ns(0)) / 1e9  # noqa: E731 - frame i's stamp, s
+    spans = {}
+    for clip in g.subjects(RS.startFrame, None):
+        first, last = int(g.value(clip, RS.startFrame)), int(g.value(clip, RS.endFrame))
+        start, end = float(g.value(clip, RS.startSeconds)), float(g.value(clip, RS.endSeconds))
+        assert start == pytest.approx(t(first), abs=1e-6) and end == pytest.approx(t(last), abs=1e-6), (first, last)
+        pos = g.value(g.value(clip, TIME.hasBeginning), TIME.inTimePosition)
+        assert float(g.value(pos, TIME.numericPosition)) == pytest.approx(t(first), abs=1e-6)
+        spans[str(clip)] = (start, end)
+    assert len(spans) == 4 and spans["urn:rsk:run:stall/clip/3"][0] == pytest.approx(3.5)  # not 45 / fps
+    inside = t(39) + 1.0  # the middle of the stall
+    assert t(39) < inside < t(40)
+    result = runner.invoke(app, ["sparql", str(out), "SELECT ?g WHERE { GRAPH ?g { ?e a ?t } }", "--at", str(inside),
+                                 "--emit", "csv"])
+    assert result.exit_code == 0, result.output
+    answered = set(result.stdout.split()[1:])
+    assert answered == {c for c, (a, b) in spans.items() if a <= inside <= b} == {
+        "urn:rsk:run:stall/clip/1", "urn:rsk:run:stall/clip/2"}
 
 
 def test_realsense_bag_without_topic_uses_the_colour_stream(tmp_path, ckpt):

@@ -12,7 +12,8 @@ from rdflib import Graph
 from rsk.errors import OntologyLoadError, ReasonerError
 from rsk.kb import resources
 from rsk.kb.ontology.terms import RS
-from rsk.kb.ontology.reasoner import check, local_name
+from rsk.kb.ontology.reasoner import check
+from rsk.kb.rdf import local_name
 
 PREFIXES = "@prefix rs: <https://w3id.org/rsk/onto#> . @prefix owl: <http://www.w3.org/2002/07/owl#> .\n"
 

@@ -254,3 +254,23 @@ def test_two_runs_keep_their_own_individuals(tmp_path: Path):
     cups = sorted(n.id for n in scene.nodes.values() if n.label == "glass_cup")
     assert cups == ["e_glass_cup", "e_glass_cup_2"]
     assert len({n.iri for n in scene.nodes.values() if n.label == "glass_cup"}) == 2
+
+
+def test_a_broken_bundled_ontology_is_reported_not_drawn_around(tmp_path, monkeypatch):
+    """A damaged install (the bundled OWL file cut short) must fail with the file and line, not
+    give a drawing whose entities silently lost their kinds (draw once swallowed the error)."""
+    from rsk.errors import OntologyLoadError
+    from rsk.kb import resources
+
+    broken = tmp_path / "robot_semantics.owl"
+    broken.write_text('<?xml version="1.0"?>\n<rdf:RDF xmlns:rdf="http://www.w3.org/1999/02/22-rdf-syntax-ns#">\n<owl:Class')
+    monkeypatch.setattr(resources, "ontology_resource", lambda: broken)  # where the install's file is
+    kdraw._bundled_ontology.cache_clear()
+    kdraw._bundled_hierarchy.cache_clear()
+    demo = Path(__file__).resolve().parents[3] / "examples" / "demo_graph.trig"
+    try:
+        with pytest.raises(OntologyLoadError, match=r"robot_semantics\.owl:\d+"):
+            kdraw.draw(demo, fmt="dot")
+    finally:
+        kdraw._bundled_ontology.cache_clear()
+        kdraw._bundled_hierarchy.cache_clear()

@@ -1,0 +1,157 @@
+"""The import layering of rsk, read from the source (every import, the lazy ones inside functions too).
+
+- no import cycles between rsk's modules;
+- the store protocol at the bottom of kb: it needs only the errors, the RDF plumbing and the time index;
+- the backends need only the protocol and what sits below it;
+- captioner never imports kb, kb never imports torch, the captioner or the CLI, the shared clip
+  record needs nothing of rsk, and no library module imports typer;
+- nothing outside the backends reaches into a store's pyoxigraph object;
+- the rs: namespace is spelled only in kb/ontology/terms.py.
+"""
+from __future__ import annotations
+
+import ast
+from functools import lru_cache
+from pathlib import Path
+
+import pytest
+
+from .conftest import ROOT
+
+PACKAGES = {"rsk": ROOT / "rsk", "rsk.kb": ROOT / "kb", "rsk.captioner": ROOT / "captioner", "rsk.cli": ROOT / "cli"}
+
+# Cycles that another change removes (kb/ontology's one Ontology index object, issue 17 item 3):
+# listed so that this test catches every other cycle meanwhile. Delete an entry once it is gone.
+KNOWN_CYCLES = [{"rsk.kb.ontology.knowledge", "rsk.kb.ontology.linking"}]
+# The temporal rules' own files (issue 17 item 4 rewrites them) still spell the namespace in SPARQL text.
+NAMESPACE_ALLOWED = {"kb/ontology/terms.py", "kb/rules/temporal_rules.py", "kb/rules/shacl.py"}
+
+
+@lru_cache(maxsize=1)
+def modules() -> dict[str, Path]:
+    out = {}
+    for prefix, folder in PACKAGES.items():
+        for path in folder.rglob("*.py"):
+            parts = list(path.relative_to(folder).with_suffix("").parts)
+            if parts[-1] == "__init__":
+                parts = parts[:-1]
+            out[".".join([prefix, *parts])] = path
+    return out
+
+
+def imported(path: Path) -> set[str]:
+    """Every module name an import statement in the file names (top level or inside a function)."""
+    names = set()
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.Import):
+            names.update(a.name for a in node.names)
+        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+            names.add(node.module)
+            names.update(f"{node.module}.{a.name}" for a in node.names)
+    return names
+
+
+@lru_cache(maxsize=1)
+def graph() -> dict[str, set[str]]:
+    mods = modules()
+    return {name: {m for m in imported(path) if m in mods and m != name} for name, path in mods.items()}
+
+
+def reachable(start: str) -> set[str]:
+    g, seen, todo = graph(), set(), [start]
+    while todo:
+        for nxt in g[todo.pop()]:
+            if nxt not in seen:
+                seen.add(nxt)
+                todo.append(nxt)
+    return seen
+
+
+def cycles() -> list[set[str]]:
+    """The strongly connected components of more than one module (Tarjan)."""
+    g = graph()
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    on_stack: set[str] = set()
+    found: list[set[str]] = []
+
+    def visit(v: str) -> None:
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        on_stack.add(v)
+        for w in g[v]:
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on_stack:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            component = set()
+            while True:
+                w = stack.pop()
+                on_stack.discard(w)
+                component.add(w)
+                if w == v:
+                    break
+            if len(component) > 1:
+                found.append(component)
+
+    for v in sorted(g):
+        if v not in index:
+            visit(v)
+    return found
+
+
+def test_the_scan_sees_the_modules_and_their_lazy_imports():
+    assert {"rsk.kb.graph.store", "rsk.kb.graph.backends.embedded", "rsk.captioner.pipeline", "rsk.clip"} <= set(modules())
+    assert "rsk.kb.ontology.command" in graph()["rsk.kb.graph.dynamic_graph"]  # imported inside a method
+
+
+def test_no_import_cycles():
+    assert [c for c in cycles() if c not in KNOWN_CYCLES] == []
+
+
+def test_the_store_protocol_is_at_the_bottom_of_kb():
+    below = reachable("rsk.kb.graph.store")
+    assert below <= {"rsk.errors", "rsk.kb.rdf", "rsk.kb.graph.timeindex", "rsk.kb.ontology.terms"}, below
+    for name in below:  # and nothing it stands on reaches back up
+        assert "rsk.kb.graph.store" not in reachable(name)
+
+
+@pytest.mark.parametrize("backend", ["memory", "embedded", "remote"])
+def test_a_backend_needs_only_the_protocol_and_what_is_below_it(backend):
+    allowed = {"rsk.errors", "rsk.kb.rdf", "rsk.kb.graph.timeindex", "rsk.kb.ontology.terms", "rsk.kb.graph.store",
+               "rsk.kb.graph.cliplog"} | {f"rsk.kb.graph.backends.{b}" for b in ("memory", "embedded", "remote")}
+    assert reachable(f"rsk.kb.graph.backends.{backend}") <= allowed
+
+
+def inside(name: str, *packages: str) -> bool:
+    return any(name == p or name.startswith(p + ".") for p in packages)
+
+
+def test_the_halves_of_rsk_stay_apart():
+    for name, path in modules().items():
+        names = imported(path)
+        if inside(name, "rsk.captioner"):
+            assert not {n for n in names if inside(n, "rsk.kb", "rsk.cli")}, name
+        if inside(name, "rsk.kb"):
+            assert not {n for n in names if inside(n, "torch", "rsk.captioner", "rsk.cli")}, name
+        if not inside(name, "rsk.cli"):
+            assert "typer" not in names, f"{name}: library code never imports typer"
+    assert not {n for n in imported(modules()["rsk.clip"]) if n.startswith("rsk")}
+
+
+def test_nothing_reaches_into_a_stores_pyoxigraph_object():
+    backends = ROOT / "kb" / "graph" / "backends"
+    for name, path in modules().items():
+        if path.parent == backends:
+            continue
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.Attribute) and node.attr in ("ox", "_ox"):
+                raise AssertionError(f"{path.relative_to(ROOT)}:{node.lineno}: .{node.attr} reaches into a store")
+
+
+def test_the_rs_namespace_is_spelled_only_in_terms():
+    spelled = {str(p.relative_to(ROOT)) for p in modules().values() if "w3id.org/rsk/onto#" in p.read_text()}
+    assert spelled <= NAMESPACE_ALLOWED and "kb/ontology/terms.py" in spelled
