@@ -451,10 +451,11 @@ class DynamicGraph:
         for hook in self.on_write:
             hook(text)
 
-    def finish(self) -> None:
-        """Record the run's end (prov:endedAtTime) when it wrote clips; the store stays open."""
+    def finish(self, at: datetime | None = None) -> None:
+        """Record the run's end (prov:endedAtTime, now unless `at`) when it wrote clips; the
+        store stays open."""
         if self._run_written and self.store.writable and not self._finished:
-            now = datetime.now(timezone.utc).isoformat()
+            now = (at or datetime.now(timezone.utc)).isoformat()
             text = f'<{self.run}> <{PROV}endedAtTime> "{now}"^^<{XSD}dateTime> .\n'
             self.store.write(text, clips=())
             self._finished = True

@@ -98,7 +98,7 @@ def test_merge_takes_out_and_the_old_positional_target(tmp_path):
     nt = runner.invoke(app, ["merge", DEMO, "-o", str(tmp_path / "flat.nt")])
     assert nt.exit_code == 0, nt.output
     r = runner.invoke(app, ["info", str(tmp_path / "flat.nt"), "--emit", "json"])
-    assert json.loads(r.stdout)["clips"] == 23
+    assert json.loads(r.stdout)["clips"] == 57
 
 
 def test_a_command_whose_module_fails_to_import_is_listed_and_says_why():

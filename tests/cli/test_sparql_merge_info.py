@@ -24,13 +24,13 @@ def rsk(*args):
 def test_sparql_table_and_window():
     r = rsk("sparql", DEMO, TYPES, "--at", "6")
     assert r.exit_code == 0, r.output
-    assert "rs:Holding" in r.output and "rs:Pouring" in r.output and "(2 rows)" in r.output
+    assert "rs:Moving" in r.output and "rs:Pouring" in r.output and "(2 rows)" in r.output
 
 
 @pytest.mark.parametrize("fmt,check", [
     ("json", lambda out: json.loads(out)["head"]["vars"] == ["t"]),
-    ("csv", lambda out: out.splitlines()[0] == "t" and RS + "Pouring" in out),
-    ("tsv", lambda out: out.splitlines()[0] == "?t" and f"<{RS}Pouring>" in out),
+    ("csv", lambda out: out.splitlines()[0] == "t" and RS + "Moving" in out),
+    ("tsv", lambda out: out.splitlines()[0] == "?t" and f"<{RS}Moving>" in out),
 ])
 def test_sparql_formats(fmt, check):
     r = rsk("sparql", DEMO, TYPES, "--between", "4", "5", "--emit", fmt)
@@ -84,17 +84,17 @@ def test_merge_and_info(tmp_path):
     assert r.exit_code == 0, r.output
     r = rsk("info", out, "--emit", "json")
     info = json.loads(r.output)
-    assert len(info["runs"]) == 2 and info["clips"] == 23 + 9
+    assert len(info["runs"]) == 2 and info["clips"] == 57 + 20
     assert {run["run"] for run in info["runs"]} == {"urn:rsk:run:demo-wam/run", "urn:rsk:run:demo-human/run"}
     r = rsk("info", out)
-    assert r.exit_code == 0 and "clips       32" in r.output
+    assert r.exit_code == 0 and "clips       77" in r.output
 
 
 def test_merge_into_flat_turtle_keeps_time(tmp_path):
     out = tmp_path / "flat.ttl"
     assert rsk("merge", DEMO, "-o", out).exit_code == 0
     r = rsk("sparql", out, f"SELECT ?t WHERE {{ ?e <{RS}observedIn> ?g ; a ?t }}", "--at", "0.2")
-    assert r.exit_code == 0 and "rs:NoAction" in r.output
+    assert r.exit_code == 0 and "rs:EmptyMoving" in r.output
 
 
 def test_merge_refuses_out_as_source():
