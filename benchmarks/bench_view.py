@@ -13,7 +13,7 @@ from __future__ import annotations
 import argparse
 import time
 
-from rsk.kb.views.draw import draw, load_source
+from rsk.kb.views.draw import draw, read_quads
 from rsk.kb.graph.dynamic_graph import DynamicGraph
 from rsk.kb.views.viewer import build_report
 
@@ -51,7 +51,7 @@ def main() -> None:
     for n in args.clips:
         dg = run(n)
         store = dg.store
-        t_read, _ = best(lambda: load_source(store), args.repeat)
+        t_read, _ = best(lambda: read_quads(store), args.repeat)
         t_draw, svg = best(lambda: draw(store, fmt="svg"), args.repeat)
         t_view, page = best(lambda: build_report(store), args.repeat)
         print(f"| {n:,} | {len(store):,} | {t_read:.2f} | {t_draw:.2f} | {t_view:.2f} | {len(page.encode()) / 1e6:.2f} |")

@@ -212,20 +212,20 @@ def evaluate_dataset(data: Path, checkpoints: Sequence[Path] = (), variants_dir:
     try:
         for model in models:
             length = model.clip_len
-            store = dataset_features(videos, model.backbone["name"], model.train_config.frame_stride, Path(data),
+            store = dataset_features(videos, model.backbone["name"], model.frame_stride, Path(data),
                                      features_dir, threads=model.train_config.threads, progress=progress)
             clip_list = []  # (id, video, start, end, reference, box | None)
             for v in videos:
                 boxes = v.target_boxes()
                 for s, e, text in sample_clips(v, length, max(1, length // 2)):
-                    box = clip_box(boxes, s, e, model.train_config.frame_stride)
+                    box = clip_box(boxes, s, e, model.frame_stride)
                     clip_list.append((f"{v.key}:{s}-{e}", v, s, e, text, box))
             hyps, refs, split_of, hits, chance, preds = {}, {}, {}, {}, {}, []
             bar = tqdm(total=len(clip_list), desc=f"captioning ({model.model_config.variant})", unit="clip",
                        file=sys.stderr, disable=not progress, leave=False)
             for b in range(0, len(clip_list), batch):
                 chunk = clip_list[b : b + batch]
-                stride = model.train_config.frame_stride
+                stride = model.frame_stride
                 feats = np.stack([store.clip(v.key, s, e, stride) for _, v, s, e, _, _ in chunk])  # (B, T, C, H, W)
                 captions = model.caption_batch(feats, [(s, e) for _, _, s, e, _, _ in chunk], beam_size=beam_size,
                                                sampled=True)

@@ -286,7 +286,7 @@ class Quads:
         return g
 
 
-def load_source(source: "str | Path | Store | Dataset | Graph | Quads") -> Quads:
+def read_quads(source: "str | Path | Store | Dataset | Graph | Quads") -> Quads:
     """A saved graph, store directory or endpoint (opened by rsk.kb.graph.store.open_store), an
     rsk Store, or rdflib data."""
     if isinstance(source, Quads):
@@ -724,7 +724,7 @@ def draw(source: "str | Path | Dataset | Graph | Quads", at: float | None = None
         raise UsageError(f"cannot draw as {fmt!r}: use one of {', '.join(FORMATS)} (the output file's suffix)")
     if layout not in LAYOUTS:
         raise UsageError(f"--layout {layout}: use one of {', '.join(LAYOUTS)}")
-    data = load_source(source)
+    data = read_quads(source)
     clips, when = select_clips(read_clips(data), at=at, between=between)
     first, last = clips[0].index, clips[-1].index
     what = f"clip {first}" if len(clips) == 1 else f"{len(clips)} clips ({first}–{last})"

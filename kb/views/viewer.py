@@ -34,7 +34,7 @@ from rsk.kb.views.draw import (
     clip_facts,
     edge_ids,
     entity_types,
-    load_source,
+    read_quads,
     read_clips,
     render_dot,
     scene_dot,
@@ -80,7 +80,7 @@ def _asset(name: str) -> str:
 def build_report(source: "str | Path | Dataset | Graph | Quads", title: str | None = None,
                  between: tuple[float, float] | None = None) -> str:
     """The HTML page for a saved graph, store or endpoint (optionally only a window of it)."""
-    data = load_source(source)
+    data = read_quads(source)
     clips, when = select_clips(read_clips(data), between=between)
     facts = clip_facts(data, clips)
     name = title or (Path(str(source)).name if isinstance(source, (str, Path)) else "dynamic graph")

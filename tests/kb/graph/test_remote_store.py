@@ -19,8 +19,9 @@ from rsk.kb.graph.sources import merge, sparql
 from rsk.kb.graph.store import open_store
 
 
-def load_source(spec):
+def read_store(spec):
     return open_store(spec, read_only=True)
+
 
 RS = "https://w3id.org/rsk/onto#"
 OXIGRAPH = Path(sys.executable).with_name("oxigraph")
@@ -83,7 +84,7 @@ def test_write_and_query_over_http(oxigraph):
     dg = DynamicGraph(oxigraph.url, base="urn:rsk:run:http/")
     for k, text in enumerate(STREAM):
         dg.add_clip(text, 15 * k, 15 * k + 29, 30.0, confidence=0.9)
-    source = load_source(oxigraph.url)
+    source = read_store(oxigraph.url)
     assert [r[0].rsplit("#")[-1] for r in sparql(source, TYPES).values()] == ["Grasping", "Pouring", "Releasing"]
     assert [r[0].rsplit("#")[-1] for r in sparql(source, TYPES, at=1.2).values()] == ["Pouring", "Releasing"]
     assert [e.index for e in DynamicGraph(source).events()] == [0, 1, 2]
@@ -101,7 +102,7 @@ def test_server_going_away_loses_nothing(oxigraph, tmp_path):
         dg.add_clip("none", 45, 74, 30.0)
     oxigraph.start()  # same on-disk location
     assert dg.add_clip("none", 45, 74, 30.0).endswith("clip/3")  # the failed clip's number is reused
-    ks = load_source(oxigraph.url).query(f"SELECT ?k WHERE {{ ?c <{RS}clipIndex> ?k }} ORDER BY ?k").values()
+    ks = read_store(oxigraph.url).query(f"SELECT ?k WHERE {{ ?c <{RS}clipIndex> ?k }} ORDER BY ?k").values()
     assert [k for (k,) in ks] == [0, 1, 2, 3]
 
 
@@ -168,7 +169,7 @@ def test_virtuoso_write_and_query(virtuoso):
     dg = DynamicGraph(virtuoso, base="urn:rsk:run:virtuoso/")
     for k, text in enumerate(STREAM):
         dg.add_clip(text, 15 * k, 15 * k + 29, 30.0, confidence=0.9)
-    source = load_source(virtuoso)
+    source = read_store(virtuoso)
     got = sparql(source, f"""SELECT DISTINCT ?t WHERE {{ GRAPH ?g {{ ?e <{RS}observedIn> ?g ; a ?t }}
         FILTER(STRSTARTS(STR(?g), "urn:rsk:run:virtuoso/")) }} ORDER BY ?t""", at=1.2)
     assert [r[0].rsplit("#")[-1] for r in got.values()] == ["Pouring", "Releasing"]

@@ -18,8 +18,9 @@ from rsk.kb.graph.store import EMIT_FORMATS, Store, open_store
 from rsk.kb.rdf import nt_double, nt_string
 
 
-def load_source(spec):
+def read_store(spec):
     return open_store(spec, read_only=True)
+
 
 RS = Namespace("https://w3id.org/rsk/onto#")
 STREAM = ["none", "wam grasp glass_cup", "wam pour cold_water from glass_cup to centric_bowl",
@@ -50,7 +51,7 @@ def canonical(quads) -> set:
 def test_round_trip_keeps_every_clip_and_time(original, fmt, tmp_path):
     path = tmp_path / f"g.{EXT[fmt]}"
     path.write_bytes(serialize(original, fmt))
-    back = load_source(path)
+    back = read_store(path)
     assert back.query(CLIPS).values() == original.query(CLIPS).values()
     assert back.query(LINKS).values() == original.query(LINKS).values()
     if fmt in ("trig", "nquads"):  # named graphs kept: the datasets are isomorphic
@@ -65,23 +66,23 @@ def test_malformed_turtle_names_the_line(tmp_path):
     bad = tmp_path / "bad.ttl"
     bad.write_text("@prefix rs: <https://w3id.org/rsk/onto#> .\n<urn:a> a rs:Clip .\n<urn:b> rs:x \"open .\n")
     with pytest.raises(GraphLoadError, match=r"bad\.ttl:3"):
-        load_source(bad)
+        read_store(bad)
 
 
 def test_malformed_trig_names_the_line(tmp_path):
     bad = tmp_path / "bad.trig"
     bad.write_text("<urn:g> {\n<urn:a> <urn:p> <urn:o> .\n<urn:a> <urn:p> .\n}\n")
     with pytest.raises(GraphLoadError, match=r"bad\.trig:3"):
-        load_source(bad)
+        read_store(bad)
 
 
 def test_missing_and_unknown_sources(tmp_path):
     with pytest.raises(GraphLoadError, match="no such file"):
-        load_source(tmp_path / "nope.trig")
+        read_store(tmp_path / "nope.trig")
     (tmp_path / "junk").mkdir()
     (tmp_path / "junk" / "notes.txt").write_text("hi")
     with pytest.raises(GraphLoadError, match="not an rsk/Oxigraph store"):
-        load_source(tmp_path / "junk")
+        read_store(tmp_path / "junk")
     with pytest.raises(StoreError, match="not an rsk/Oxigraph store"):
         open_store(tmp_path / "junk")
     with pytest.raises(StoreError, match="is a file"):
@@ -94,7 +95,7 @@ def test_locked_store(tmp_path):
     with pytest.raises(StoreError, match="locked by another process"):
         open_store(tmp_path / "s")
     # readers are not blocked by the writer
-    assert len(load_source(tmp_path / "s").query("SELECT * WHERE { ?s ?p ?o }").rows) == 1
+    assert len(read_store(tmp_path / "s").query("SELECT * WHERE { ?s ?p ?o }").rows) == 1
     first.close()
 
 
@@ -185,20 +186,20 @@ def test_time_index_cache_in_store_dir(tmp_path, monkeypatch):
     for k in range(5):
         dg.add_clip("wam grasp glass_cup", 15 * k, 15 * k + 29, 30.0)
     dg.close()
-    first = load_source(path).index
+    first = read_store(path).index
     assert (path / INDEX_CACHE).exists() and len(first) == 5
     built = []
     real = MemoryStore._build_index
     monkeypatch.setattr(MemoryStore, "_build_index", lambda self: built.append(1) or real(self))
-    again = load_source(path).index  # from the cache file: no scan
+    again = read_store(path).index  # from the cache file: no scan
     assert built == [] and again.clips == first.clips and again.starts == first.starts
     dg = DynamicGraph(path, base="urn:rsk:run:cache/")  # the store changes: the cache is stale
     dg.add_clip("wam release glass_cup", 75, 104, 30.0)
     dg.close()
-    fresh = load_source(path).index
+    fresh = read_store(path).index
     assert built == [1] and len(fresh) == 6 and fresh.clips[-1].endswith("clip/5")
     (path / INDEX_CACHE).write_bytes(b"garbage")  # a damaged cache is ignored
-    assert len(load_source(path).index) == 6
+    assert len(read_store(path).index) == 6
 
 
 def test_store_locked_by_another_process(tmp_path):

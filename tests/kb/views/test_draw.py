@@ -101,7 +101,7 @@ def test_generator_is_valid_trig():
 
 
 def test_clips_are_read_in_time_order(small: Path):
-    clips = kdraw.read_clips(kdraw.load_source(small))
+    clips = kdraw.read_clips(kdraw.read_quads(small))
     assert [c.index for c in clips] == [0, 1, 2, 3]
     assert clips[2].caption == "wam pour cold_water from glass_cup to centric_bowl"
     assert clips[3].start == 3.0 and clips[3].end == 4.0
@@ -109,7 +109,7 @@ def test_clips_are_read_in_time_order(small: Path):
 
 
 def test_select_at_and_between(window: Path):
-    clips = kdraw.read_clips(kdraw.load_source(window))
+    clips = kdraw.read_clips(kdraw.read_quads(window))
     chosen, words = kdraw.select_clips(clips, at=10.5)
     assert [c.index for c in chosen] == [10] and "10.5" in words
     chosen, _ = kdraw.select_clips(clips, between=(10.2, 12.5))
@@ -121,7 +121,7 @@ def test_select_at_and_between(window: Path):
 
 
 def test_kinds_come_from_the_class_hierarchy(small: Path):
-    data = kdraw.load_source(small)
+    data = kdraw.read_quads(small)
     scene = kdraw.build_scene(data, kdraw.read_clips(data), "t")
     kinds = {n.label: n.kind for n in scene.nodes.values()}
     assert kinds["wam"] == "manipulator"
@@ -228,7 +228,7 @@ def test_draws_what_the_dynamic_graph_writes():
     dg = DynamicGraph(None, base="urn:rsk:run:drawtest/")
     for k in range(8):
         dg.add_clip(captions[k % 4], 15 * k, 15 * k + 29, 30.0, confidence=0.9)
-    data = kdraw.load_source(dg.store)
+    data = kdraw.read_quads(dg.store)
     scene = kdraw.build_scene(data, kdraw.read_clips(data), "t")
     kinds = {n.label: n.kind for n in scene.nodes.values()}
     assert kinds["human"] == "manipulator" and kinds["glass_cup"] == "object"
@@ -249,7 +249,7 @@ def test_two_runs_keep_their_own_individuals(tmp_path: Path):
     """Merged runs: each run's glass_cup is its own individual, drawn as its own node."""
     both = tmp_path / "both.trig"
     both.write_text(demo_trig(4) + demo_trig(4, base="urn:rsk:run:other/").split("\n", 5)[5])
-    data = kdraw.load_source(both)
+    data = kdraw.read_quads(both)
     scene = kdraw.build_scene(data, kdraw.read_clips(data), "t", ontology=False)
     cups = sorted(n.id for n in scene.nodes.values() if n.label == "glass_cup")
     assert cups == ["e_glass_cup", "e_glass_cup_2"]
