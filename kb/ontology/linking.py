@@ -8,7 +8,8 @@ without labels (the authors' file) links too. Normalising lower-cases and treats
 alike. A token equal to a label is an `exact` link (score 1.0); otherwise the closest name by
 difflib's ratio (the paper's close matching) is a `close` link when its score reaches the threshold
 (0.8 by default) and no other term ties with it; anything else is `unknown` with `term=None`,
-never a silent guess.
+never a silent guess. The other way, `command_word(term, graph)` is the one word a caption uses for a
+term (its `rs:commandWord`), so a recogniser that decides on a class writes the ontology's word for it.
 """
 from __future__ import annotations
 
@@ -19,6 +20,7 @@ from dataclasses import dataclass
 
 from rdflib import OWL, RDF, RDFS, SKOS, Graph, URIRef
 
+from rsk.kb.ontology.terms import RS
 from rsk.kb.rdf import local_name
 
 DEFAULT_THRESHOLD = 0.8
@@ -55,6 +57,12 @@ def normalise(text: str) -> str:
 def split_name(name: str) -> str:
     """A local name as words: `CentricMug` -> `centric mug`, `WAMArm` -> `wam arm`."""
     return normalise(_CAMEL.sub(" ", name))
+
+
+def command_word(term: URIRef, graph: Graph) -> str | None:
+    """The command-language word for `term` (`rs:commandWord`); None when the term has none."""
+    word = graph.value(term, RS.commandWord)
+    return str(word) if word is not None else None
 
 
 class Linker:

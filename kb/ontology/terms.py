@@ -19,20 +19,27 @@ class RS(DefinedNamespace):
 
     Action: URIRef
     Bag: URIRef
+    BeerBottle: URIRef
+    BeerGlass: URIRef
     Beverage: URIRef
     BlenderCup: URIRef
     Bottle: URIRef
     Bowl: URIRef
     Box: URIRef
+    Bucket: URIRef
     BurningHot: URIRef
     BurningHotWater: URIRef
+    Caldron: URIRef
     Can: URIRef
+    Carton: URIRef
     Centric: URIRef
     CentricBowl: URIRef
     CentricMug: URIRef
     Cereal: URIRef
     CerealBox: URIRef
     Clip: URIRef
+    CoffeeMug: URIRef
+    Coffeepot: URIRef
     Cold: URIRef
     ColdMilk: URIRef
     ColdOil: URIRef
@@ -40,17 +47,25 @@ class RS(DefinedNamespace):
     Container: URIRef
     Context: URIRef
     Cup: URIRef
+    DexterousHand: URIRef
+    DutchOven: URIRef
     Empty: URIRef
     EmptyMoving: URIRef
+    EndEffector: URIRef
     Event: URIRef
+    Expectation: URIRef
     FluidFood: URIRef
     Food: URIRef
+    FrankaArm: URIRef
+    FryingPan: URIRef
     Glass: URIRef
     GlassCup: URIRef
     GlassMug: URIRef
     GlassWaterKettle: URIRef
+    Goblet: URIRef
     GranularFood: URIRef
     Grasping: URIRef
+    HandHeldGripper: URIRef
     Hard: URIRef
     HardBottle: URIRef
     HardWaterKettle: URIRef
@@ -66,47 +81,83 @@ class RS(DefinedNamespace):
     Iron: URIRef
     IronPan: URIRef
     IronPot: URIRef
+    Jug: URIRef
     KinovaArm: URIRef
     KinovaGraspable: URIRef
+    KitchenUtensil: URIRef
+    Ladle: URIRef
+    Lid: URIRef
     Manipulator: URIRef
     MaterialPartition: URIRef
+    MeasuringCup: URIRef
     Milk: URIRef
     MilkCan: URIRef
+    MilkChurn: URIRef
+    MixingBowl: URIRef
     Model: URIRef
     Moving: URIRef
     Mug: URIRef
     NoAction: URIRef
+    ObjectMoving: URIRef
     Oil: URIRef
     OilBottle: URIRef
+    Packet: URIRef
     Pan: URIRef
     Paper: URIRef
     PaperCup: URIRef
+    ParallelGripper: URIRef
     Pasta: URIRef
     PastaBox: URIRef
     PhysicalObject: URIRef
     PhysicalThing: URIRef
+    PillBottle: URIRef
+    Pitcher: URIRef
     Plastic: URIRef
+    PlasticBag: URIRef
     PlasticBottle: URIRef
     PlasticCup: URIRef
+    Plate: URIRef
     Pointing: URIRef
+    PointingTask: URIRef
+    PopBottle: URIRef
     Pot: URIRef
     PourContext: URIRef
     Pourable: URIRef
     Pouring: URIRef
+    PouringTask: URIRef
+    PouringVessel: URIRef
     Releasing: URIRef
     Rice: URIRef
     RiceBag: URIRef
     RobotArm: URIRef
     Run: URIRef
+    Saucepan: URIRef
+    SoupBowl: URIRef
+    Spatula: URIRef
+    Spoon: URIRef
     StaticContext: URIRef
+    Step: URIRef
     Substance: URIRef
+    Task: URIRef
+    Teapot: URIRef
     TemperatureValuePartition: URIRef
     ThinPlastic: URIRef
+    TransportTask: URIRef
+    URArm: URIRef
     ValuePartition: URIRef
     WAMArm: URIRef
     WAMGraspable: URIRef
     Water: URIRef
+    WaterBottle: URIRef
+    WaterJug: URIRef
     WaterKettle: URIRef
+    WateringCan: URIRef
+    WhiskeyJug: URIRef
+    WineBottle: URIRef
+    Wok: URIRef
+    Wood: URIRef
+    WoodenSpoon: URIRef
+    XArm: URIRef
     actsOn: URIRef
     attentionFile: URIRef
     blenderCup1: URIRef
@@ -125,33 +176,47 @@ class RS(DefinedNamespace):
     cerealBox1: URIRef
     cerealBox2: URIRef
     clipIndex: URIRef
+    commandWord: URIRef
     confidence: URIRef
     contains: URIRef
+    directlyFollowedBy: URIRef
     endFrame: URIRef
     endSeconds: URIRef
+    expectedAction: URIRef
+    expectedAgent: URIRef
+    expectedCommand: URIRef
+    expectedNext: URIRef
+    expectedObject: URIRef
     fps: URIRef
     glassCup1: URIRef
     glassCup2: URIRef
     glassMug1: URIRef
     glassWaterKettle1: URIRef
     grasps: URIRef
+    handAfter: URIRef
+    handBefore: URIRef
     hardBottle1: URIRef
     hardWaterKettle1: URIRef
     hasAgent: URIRef
     hasDestination: URIRef
+    hasEndEffector: URIRef
     hasInstrument: URIRef
     hasMaterial: URIRef
     hasParticipant: URIRef
     hasPatient: URIRef
     hasQuality: URIRef
     hasSource: URIRef
+    hasStep: URIRef
     hasTemperature: URIRef
+    heldVia: URIRef
     holds: URIRef
     humanHand1: URIRef
     inRun: URIRef
+    inStep: URIRef
     intends: URIRef
     ironPan1: URIRef
     ironPot1: URIRef
+    isEndEffectorOf: URIRef
     isGraspableBy: URIRef
     isTemperatureOf: URIRef
     kinova1: URIRef
@@ -177,5 +242,6 @@ class RS(DefinedNamespace):
     riceBag1: URIRef
     startFrame: URIRef
     startSeconds: URIRef
+    stepIndex: URIRef
     tokenProbabilities: URIRef
     wam1: URIRef
