@@ -140,7 +140,7 @@ def main() -> int:
             gt = DynamicGraph(None, base=f"urn:rsk:truth:{v.name}/", fps=v.fps)
             for s, e, text in v.segments:
                 gt.add_clip(text, s, e, v.fps)
-            totals["shacl_truth"] += sum(r.severity == "Violation" for r in validate(gt.store.ox).results)
+            totals["shacl_truth"] += sum(r.severity == "Violation" for r in validate(gt.store).results)
             if args.verbose:
                 print(v.name, file=sys.stderr)
                 for s in smooth.steps:

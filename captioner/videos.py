@@ -20,8 +20,9 @@ import numpy as np
 
 from rsk.captioner.backbone import Backbone, load_backbone
 from rsk.captioner.model import CaptionModel, default_checkpoint, load_checkpoint
-from rsk.captioner.pipeline import CaptionedClip, caption_stream
+from rsk.captioner.pipeline import caption_stream
 from rsk.captioner.stream import open_source
+from rsk.clip import ClipObservation
 from rsk.errors import CheckpointError, UsageError
 
 
@@ -68,7 +69,7 @@ def checkpoint_paths(checkpoints: Sequence[Path] = (), variants_dir: Path | None
 
 
 def captioned_clips(source: str | Path, model: CaptionModel, backbone: Backbone, tail: bool = True,
-                    beam_size: int = 1) -> Iterator[CaptionedClip]:
+                    beam_size: int = 1) -> Iterator[ClipObservation]:
     """The clips `rsk caption SOURCE [--tail]` stores, one by one (window: the checkpoint's)."""
     return caption_stream(open_source(str(source)), model, backbone=backbone, tail=tail, beam_size=beam_size)
 
@@ -87,10 +88,9 @@ def caption_videos(videos: Sequence[Path], model: CaptionModel, backbone: Backbo
     for video in videos:
         last = -1
         for clip in captioned_clips(video, model, backbone, tail=tail, beam_size=beam_size):
-            cap = clip.caption
-            run.clips.append(VideoClip(str(video), clip.index, cap.start_frame, cap.end_frame, clip.start_seconds,
-                                       clip.end_seconds, cap.text, cap.confidence, tuple(float(p) for p in cap.probs)))
-            last = max(last, cap.end_frame)
+            run.clips.append(VideoClip(str(video), clip.index, clip.start_frame, clip.end_frame, clip.start,
+                                       clip.end, clip.text, clip.confidence, tuple(clip.probs)))
+            last = max(last, clip.end_frame)
         run.frames += last + 1
         bar.update(1)
     run.seconds = time.perf_counter() - started

@@ -1,24 +1,20 @@
 """`rsk ask SOURCE "question"`: a question in controlled English over the steps, compiled to SPARQL.
 
-    rsk ask examples/demo_graph.trig "what did the wam pour into the centric_bowl?"
+    rsk ask examples/demo_graph.trig "what did the wam pour into the glass_cup?"
     rsk ask run.trig "when did the human grasp the glass cup?" --show-sparql --emit csv
 """
 from __future__ import annotations
 
 import sys
-from enum import Enum
 from pathlib import Path
 from typing import Optional
 
 import typer
 
-from rsk.cli.common import EXIT_CODES_HELP, command, write_output
+from rsk.cli.common import EXIT_CODES_HELP, command, emit_choices, write_output
 
 
-class AskEmit(str, Enum):
-    table = "table"
-    json = "json"
-    csv = "csv"
+AskEmit = emit_choices("AskEmit", "table", "json", "csv")
 
 
 @command
@@ -41,10 +37,10 @@ def ask(
     from rsk.kb.episodes.episode import has_steps, with_episodes
     from rsk.kb.episodes.question import ask as ask_question
     from rsk.kb.episodes.question import compile_question
-    from rsk.kb.graph.sources import load_source
+    from rsk.kb.graph.store import open_store
 
     compile_question(question)  # an unreadable question fails before the source is read
-    store = load_source(source)
+    store = open_store(source, read_only=True)
     if not has_steps(store):
         store = with_episodes(store, causal=False).store
     try:
@@ -53,7 +49,7 @@ def ask(
         store.close()
     if show_sparql:
         typer.echo(answer.question.sparql, err=True)
-    text = {AskEmit.table: answer.table, AskEmit.json: lambda: answer.json() + "\n", AskEmit.csv: answer.csv}[emit]()
+    text = {"table": answer.table, "json": lambda: answer.json() + "\n", "csv": answer.csv}[emit.value]()
     write_output(text, out)
     if not answer.rows:
         raise typer.Exit(1)

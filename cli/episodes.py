@@ -6,25 +6,15 @@
 from __future__ import annotations
 
 import json
-from enum import Enum
 from pathlib import Path
 from typing import Optional
 
 import typer
 
-from rsk.cli.common import EXIT_CODES_HELP, command, write_output
+from rsk.cli.common import EXIT_CODES_HELP, command, emit_choices, write_output
 
-
-class EpisodesEmit(str, Enum):
-    """text for people, json, or an RDF format (the source's clips plus the steps, tasks, expectations)."""
-
-    text = "text"
-    json = "json"
-    ttl = "ttl"
-    trig = "trig"
-    nquads = "nquads"
-    nt = "nt"
-    json_ld = "json-ld"
+# text for people, json, or an RDF format (the source's clips plus the steps, tasks, expectations)
+EpisodesEmit = emit_choices("EpisodesEmit", "text", "json", "ttl", "trig", "nquads", "nt", "json-ld")
 
 
 @command

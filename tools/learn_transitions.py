@@ -19,7 +19,7 @@ OUT = ROOT / "kb" / "episodes" / "transitions.json"
 
 def main(argv: list[str]) -> int:
     from rsk.captioner.datasets import load_rsrgbd
-    from rsk.kb.episodes.grammar import learn_transitions
+    from rsk.kb.episodes.decoder import learn_transitions
 
     if len(argv) != 1:
         print(__doc__, file=sys.stderr)

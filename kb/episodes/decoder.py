@@ -418,3 +418,41 @@ def with_poured(steps: list[Step]) -> list[Step]:
         elif s.key.action in ("release", "empty_move", "grasp"):
             poured[agent] = False
     return out
+
+
+def learn_transitions(videos, grammar: TaskGrammar | None = None, source: str = "") -> dict:
+    """The transition table from annotated videos: each a time-ordered list of (start s, end s, sentence).
+
+    Counts how often each phase follows each phase (`other:` when the agent changes) and the mean length
+    of each phase in seconds; what the table holds is what TaskGrammar.load reads.
+    """
+    base = grammar or TaskGrammar.load(transitions={})
+    counts: dict[str, dict[str, float]] = {}
+    lengths: dict[str, list[float]] = {}
+    for segments in videos:
+        steps = []
+        for i, (a, b, text) in enumerate(segments):
+            key = observation(text, a, b).key
+            if key is None:
+                continue
+            if steps and steps[-1].key == key and abs(steps[-1].end - a) < 0.1:
+                steps[-1].end = b
+                continue
+            steps.append(Step(key, i, i, a, b, 1.0))
+        steps = with_poured(steps)
+        for s, nxt in zip(steps, steps[1:]):
+            if nxt.start - s.end > 1.0:  # a gap in the annotation: not a transition
+                continue
+            here = base.phase(s.key.action, s.poured)
+            there = base.phase(nxt.key.action, nxt.poured)
+            prefix = "" if s.key.agent == nxt.key.agent else "other:"
+            row = counts.setdefault(here, {})
+            row[prefix + there] = row.get(prefix + there, 0) + 1
+        for s in steps:
+            lengths.setdefault(base.phase(s.key.action, s.poured), []).append(s.end - s.start)
+    return {
+        "source": source,
+        "videos": len(videos),
+        "counts": {k: dict(sorted(v.items())) for k, v in sorted(counts.items())},
+        "durations": {k: round(sum(v) / len(v), 3) for k, v in sorted(lengths.items())},
+    }

@@ -1,6 +1,6 @@
 """Episodes of a dynamic graph: its clips smoothed into steps, steps grouped into tasks, what comes next.
 
-    episodes = build_episodes(load_source("run.trig"))   # one Episode per run
+    episodes = build_episodes(open_store("run.trig", read_only=True))   # one Episode per run
     text = narrative(episodes); body = episodes_trig(episodes)   # for people; for the store
 
 Per run with base B, written beside the clips (which stay as they are):
@@ -36,8 +36,9 @@ from rsk.kb.episodes.decoder import (
     raw_steps,
 )
 from rsk.kb.episodes.grammar import TaskGrammar, TaskType
+from rsk.kb.rdf import RS_NS, local_name, term_value
 
-RS = "https://w3id.org/rsk/onto#"
+RS = RS_NS
 PROV = "http://www.w3.org/ns/prov#"
 TIME = "http://www.w3.org/2006/time#"
 RDF_TYPE = "http://www.w3.org/1999/02/22-rdf-syntax-ns#type"
@@ -95,10 +96,10 @@ def observations(store) -> dict[str, list[Observation]]:
     parsed: dict[str, Observation] = {}
     runs: dict[str, list[tuple]] = {}
     for run, c, k, s, e, cap, conf, probs in store.query(CLIPS_QUERY).rows:
-        runs.setdefault(run.value, []).append((int(k.value), float(s.value), float(e.value), c.value,
-                                               cap.value if cap is not None else None,
-                                               float(conf.value) if conf is not None else None,
-                                               probs.value if probs is not None else None))
+        runs.setdefault(str(run), []).append((int(term_value(k)), float(str(s)), float(str(e)), str(c),
+                                              str(cap) if cap is not None else None,
+                                              float(str(conf)) if conf is not None else None,
+                                              str(probs) if probs is not None else None))
     if any(r[4] is None for rows in runs.values() for r in rows):
         told = _event_sentences(store)
         runs = {run: [r if r[4] is not None else (*r[:4], told.get(r[3]), *r[5:]) for r in rows]
@@ -130,13 +131,13 @@ def _event_sentences(store) -> dict[str, str]:
     }}""").rows
     events: dict[str, dict] = {}
     for c, t, role, x, y in rows:
-        ev = events.setdefault(c.value, {"word": None})
-        if t is not None and t.value in word_of:
-            ev["word"] = word_of[t.value]
+        ev = events.setdefault(str(c), {"word": None})
+        if t is not None and str(t) in word_of:
+            ev["word"] = word_of[str(t)]
         if role is not None:
-            ev[role.value.rsplit("#", 1)[-1]] = x.value.rsplit("/", 1)[-1]
+            ev[local_name(role)] = str(x).rsplit("/", 1)[-1]
             if y is not None:
-                ev["with"] = y.value.rsplit("/", 1)[-1]
+                ev["with"] = str(y).rsplit("/", 1)[-1]
     out = {}
     for clip, ev in events.items():
         word, agent = ev["word"], ev.get("hasAgent")
@@ -159,10 +160,10 @@ def run_fps(store, run: str) -> float | None:
     """The run's frame rate (rs:fps), else what a clip's end frame and end time imply."""
     rows = store.query(f"SELECT ?f WHERE {{ <{run}> <{RS}fps> ?f }}").rows
     if rows:
-        return float(rows[0][0].value)
+        return float(str(rows[0][0]))
     rows = store.query(f"""SELECT ?ef ?e WHERE {{ ?c <{RS}inRun> <{run}> ; <{RS}endFrame> ?ef ; <{RS}endSeconds> ?e
       FILTER(?e > 0) }} LIMIT 1""").rows
-    return float(rows[0][0].value) / float(rows[0][1].value) if rows else None
+    return float(str(rows[0][0])) / float(str(rows[0][1])) if rows else None
 
 
 # --- building -----------------------------------------------------------------------------------------
@@ -366,7 +367,7 @@ def episodes_trig(episodes: Sequence[Episode], grammar: TaskGrammar | None = Non
     from rdflib import URIRef
 
     from rsk.kb.ontology.command import command_graph, parse
-    from rsk.kb.graph.store import nt_term
+    from rsk.kb.rdf import nt_term
 
     grammar = grammar or TaskGrammar.load()
     parts: list[str] = []
@@ -463,7 +464,7 @@ def layer(store, which: str) -> ox.Store:
     """
     if which not in ("clips", "steps"):
         raise UsageError(f"--layer {which!r}: use clips or steps")
-    quads = list(store.quads())
+    quads = list(ox.parse(store.dump(), ox.RdfFormat.N_QUADS))  # as pyoxigraph quads: the engines' own terms
     steps = {q.subject.value for q in quads if q.predicate.value == RDF_TYPE and q.object.value == RS + "Step"
              and isinstance(q.graph_name, ox.DefaultGraph)}
     derived = {q.subject.value for q in quads if q.predicate.value == RS + "hasStep"}
@@ -532,7 +533,7 @@ class EpisodesRun:
     """What `rsk episodes` computed: the episodes and a store holding the clips and the episode layer."""
 
     episodes: list[Episode]
-    store: object  # an in-memory EmbeddedStore (a copy of the source plus the steps), or the source itself
+    store: object  # an in-memory Store (a copy of the source plus the steps), or the source itself
     written: bool = False
 
 
@@ -545,8 +546,7 @@ def with_episodes(source, grammar: TaskGrammar | None = None, smooth: bool = Tru
     """
     from pathlib import Path
 
-    from rsk.kb.graph.sources import load_source
-    from rsk.kb.graph.store import EmbeddedStore, is_url, open_store
+    from rsk.kb.graph.store import is_url, open_store
 
     grammar = grammar or TaskGrammar.load()
     if write:
@@ -554,17 +554,17 @@ def with_episodes(source, grammar: TaskGrammar | None = None, smooth: bool = Tru
         if not is_url(spec) and not Path(spec).is_dir():
             raise UsageError(f"{source}: --write needs a store folder or an endpoint URL; a saved file is never "
                              "rewritten (use --emit trig -o FILE)")
-        load_source(spec).close()  # the same checks and messages as a read
-        store = open_store(spec)
+        open_store(spec, read_only=True).close()  # the same checks and messages as a read
+        store = open_store(spec, durability="transaction")
         if has_steps(store):
             drop_episodes(store)
         episodes = build_episodes(store, grammar, smooth, causal)
         write_episodes(store, episodes, grammar)
         return EpisodesRun(episodes, store, True)
-    src = load_source(source)
-    mem = EmbeddedStore(None)
-    mem.ox.extend(src.quads())
-    if src is not mem:
+    src = open_store(source, read_only=True)
+    mem = open_store(None)
+    mem.load(src.dump(), "nquads")
+    if src is not source:
         src.close()
     if has_steps(mem):
         drop_episodes(mem)
@@ -575,9 +575,9 @@ def with_episodes(source, grammar: TaskGrammar | None = None, smooth: bool = Tru
 
 def layer_of(source, which: str) -> ox.Store:
     """`layer` of a saved graph or store folder; the steps are derived (in memory) when it has none."""
-    from rsk.kb.graph.sources import load_source
+    from rsk.kb.graph.store import open_store
 
-    store = load_source(source)
+    store = open_store(source, read_only=True)
     try:
         if which == "steps" and not has_steps(store):
             run = with_episodes(store, causal=False)

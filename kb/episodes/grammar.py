@@ -21,8 +21,9 @@ from rdflib.collection import Collection
 
 from rsk.errors import OntologyLoadError
 from rsk.kb.ontology.command import ACTIONS
+from rsk.kb.rdf import RS_NS
 
-RS = "https://w3id.org/rsk/onto#"
+RS = RS_NS
 FREE, HOLDING, ANY, SAME = "free", "holding", "any", "same"
 # The action word of a move with an object: rs:ObjectMoving (a move of nothing is rs:EmptyMoving).
 OBJECT_MOVE = "move"
@@ -186,43 +187,3 @@ def _task_types(ontology: Graph, word_of: dict[URIRef, str]) -> list[TaskType]:
                 label = str(ontology.value(klass, RDFS.label) or str(klass).rsplit("#", 1)[-1])
                 out.append(TaskType(str(klass), label, frozenset(requires), parents))
     return sorted(out, key=lambda t: t.iri)
-
-
-def learn_transitions(videos, grammar: TaskGrammar | None = None, source: str = "") -> dict:
-    """The transition table from annotated videos: each a time-ordered list of (start s, end s, sentence).
-
-    Counts how often each phase follows each phase (`other:` when the agent changes) and the mean length
-    of each phase in seconds; what the table holds is what TaskGrammar.load reads.
-    """
-    from rsk.kb.episodes.decoder import Step, observation, with_poured
-
-    base = grammar or TaskGrammar.load(transitions={})
-    counts: dict[str, dict[str, float]] = {}
-    lengths: dict[str, list[float]] = {}
-    for segments in videos:
-        steps = []
-        for i, (a, b, text) in enumerate(segments):
-            key = observation(text, a, b).key
-            if key is None:
-                continue
-            if steps and steps[-1].key == key and abs(steps[-1].end - a) < 0.1:
-                steps[-1].end = b
-                continue
-            steps.append(Step(key, i, i, a, b, 1.0))
-        steps = with_poured(steps)
-        for s, nxt in zip(steps, steps[1:]):
-            if nxt.start - s.end > 1.0:  # a gap in the annotation: not a transition
-                continue
-            here = base.phase(s.key.action, s.poured)
-            there = base.phase(nxt.key.action, nxt.poured)
-            prefix = "" if s.key.agent == nxt.key.agent else "other:"
-            row = counts.setdefault(here, {})
-            row[prefix + there] = row.get(prefix + there, 0) + 1
-        for s in steps:
-            lengths.setdefault(base.phase(s.key.action, s.poured), []).append(s.end - s.start)
-    return {
-        "source": source,
-        "videos": len(videos),
-        "counts": {k: dict(sorted(v.items())) for k, v in sorted(counts.items())},
-        "durations": {k: round(sum(v) / len(v), 3) for k, v in sorted(lengths.items())},
-    }

@@ -20,8 +20,9 @@ import re
 from dataclasses import dataclass, field
 
 from rsk.errors import QueryError
+from rsk.kb.rdf import RS_NS
 
-RS = "https://w3id.org/rsk/onto#"
+RS = RS_NS
 PROV = "http://www.w3.org/ns/prov#"
 PREFIXES = f"PREFIX rs: <{RS}>\nPREFIX prov: <{PROV}>\nPREFIX rdfs: <http://www.w3.org/2000/01/rdf-schema#>\n"
 
@@ -373,7 +374,7 @@ def step_index(store):
     index = getattr(store, "_rsk_step_index", None)
     if index is None:
         rows = store.query(f"SELECT ?s ?a ?b WHERE {{ ?s a <{RS}Step> ; <{RS}startSeconds> ?a ; <{RS}endSeconds> ?b }}").rows
-        index = TimeIndex([ClipSpan(s.value, float(a.value), float(b.value)) for s, a, b in rows])
+        index = TimeIndex([ClipSpan(str(s), float(str(a)), float(str(b))) for s, a, b in rows])
         store._rsk_step_index = index  # type: ignore[attr-defined]
     return index
 
@@ -383,7 +384,7 @@ def last_steps(store) -> list[str]:
     if rows is None:
         found = store.query(f"""SELECT ?run (MAX(?i) AS ?m) WHERE {{ ?s a <{RS}Step> ; <{RS}inRun> ?run ; <{RS}stepIndex> ?i }}
           GROUP BY ?run""").rows
-        rows = [f"{run.value[:-len('run')]}step/{int(m.value)}" for run, m in found if m is not None]
+        rows = [f"{str(run)[:-len('run')]}step/{int(str(m))}" for run, m in found if m is not None]
         store._rsk_last_steps = rows  # type: ignore[attr-defined]
     return rows
 
@@ -421,10 +422,12 @@ def _clip_order(iri: str) -> tuple:
 
 
 def _value(term):
+    """A query answer's term (rdflib) as a Python value: numbers as float / int, the rest as text."""
     if term is None:
         return None
-    if hasattr(term, "datatype") and term.datatype is not None and term.datatype.value.endswith(("#double", "#decimal", "#float")):
-        return float(term.value)
-    if hasattr(term, "datatype") and term.datatype is not None and term.datatype.value.endswith("#integer"):
-        return int(term.value)
-    return term.value
+    datatype = str(getattr(term, "datatype", None) or "")
+    if datatype.endswith(("#double", "#decimal", "#float")):
+        return float(str(term))
+    if datatype.endswith("#integer"):
+        return int(str(term))
+    return str(term)

@@ -16,7 +16,7 @@ runner = CliRunner()
 
 def test_episodes_text_json_and_rdf(tmp_path):
     r = runner.invoke(app, ["episodes", DEMO])
-    assert r.exit_code == 0 and "pouring task: wam pours cold_water from glass_cup into centric_bowl" in r.output
+    assert r.exit_code == 0 and "pouring task: wam pours cold_milk from milk_can into glass_cup" in r.output
     r = runner.invoke(app, ["episodes", DEMO, "--emit", "json"])
     data = json.loads(r.output)["episodes"][0]
     assert data["tasks"][0]["type"].endswith("#PouringTask") and data["steps"][0]["clips"]
@@ -37,14 +37,14 @@ def test_episodes_write_refuses_a_file():
 
 def test_episodes_write_into_a_store(tmp_path):
     store = tmp_path / "store"
-    assert runner.invoke(app, ["merge", str(store), DEMO]).exit_code == 0
+    assert runner.invoke(app, ["merge", DEMO, "-o", str(store)]).exit_code == 0
     assert runner.invoke(app, ["episodes", str(store), "--write"]).exit_code == 0
-    r = runner.invoke(app, ["ask", str(store), "what did the wam pour into the centric_bowl?", "--emit", "csv"])
-    assert r.exit_code == 0 and r.output.splitlines()[1].startswith("cold_water,")
+    r = runner.invoke(app, ["ask", str(store), "what did the wam pour into the glass_cup?", "--emit", "csv"])
+    assert r.exit_code == 0 and r.output.splitlines()[1].startswith("cold_milk,")
 
 
 def test_ask_formats_sparql_and_errors():
-    r = runner.invoke(app, ["ask", DEMO, "when did the wam grasp the glass cup?", "--show-sparql", "--emit", "json"])
+    r = runner.invoke(app, ["ask", DEMO, "when did the wam grasp the milk can?", "--show-sparql", "--emit", "json"])
     assert r.exit_code == 0 and "SELECT" in r.output and "\"rows\"" in r.output
     r = runner.invoke(app, ["ask", DEMO, "when did the wam grasp the glas cup?"])
     assert r.exit_code == 2 and "did you mean glass_cup" in r.output

@@ -46,7 +46,7 @@ def test_shacl_on_steps_reports_fewer_violations_and_keeps_the_true_ones():
     on_clips = [r for r in validate(layer(said.store, "clips")).results if r.severity == "Violation"]
     on_steps = [r for r in validate(layer(said.store, "steps")).results if r.severity == "Violation"]
     assert len(on_steps) < len(on_clips)
-    truth = violations(run(flicker=False).store.ox)
+    truth = violations(run(flicker=False).store)
     assert ("PourTemperatureShape", ("human", "burning_hot_water", "paper_cup")) in truth
     clips_found = {(r.rule, r.entities) for r in on_clips}
     steps_found = {(r.rule, r.entities) for r in on_steps}

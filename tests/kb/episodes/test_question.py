@@ -14,14 +14,16 @@ def store():
     return with_episodes(ROOT / "examples" / "demo_graph.trig", causal=False).store
 
 
+# examples/demo_graph.trig: the WAM pours cold milk from a milk can into a glass cup, then a drink
+# from a plastic bottle into a centric mug (tools/make_demo_graph.py).
 @pytest.mark.parametrize("question, answer", [
-    ("what did the wam pour into the centric_bowl?", ["cold_water"]),
-    ("who grasped the cup?", ["wam"]),  # a class stands for its subclasses: glass_cup is a cup
-    ("what did the wam grasp?", ["glass_cup", "plastic_bottle"]),
-    ("which container did the wam pour cold_milk from?", ["plastic_bottle"]),
-    ("what was the wam holding at 4.5 s?", ["glass_cup"]),
-    ("what is in the centric_mug now?", ["cold_milk"]),
-    ("what happened after the wam grasped the glass cup?", ["wam hold glass_cup with cold_water"]),
+    ("what did the wam pour into the glass_cup?", ["cold_milk"]),
+    ("who grasped the bottle?", ["wam"]),  # a class stands for its subclasses: plastic_bottle is a bottle
+    ("what did the wam grasp?", ["milk_can", "plastic_bottle"]),
+    ("which container did the wam pour beverage from?", ["plastic_bottle"]),
+    ("what was the wam holding at 4.5 s?", ["milk_can"]),
+    ("what is in the centric_mug now?", ["beverage"]),
+    ("what happened after the wam grasped the milk can?", ["wam hold milk_can with cold_milk"]),
 ])
 def test_answers(store, question, answer):
     assert ask(store, question).values == answer
@@ -30,9 +32,9 @@ def test_answers(store, question, answer):
 def test_counts_durations_and_intervals(store):
     a = ask(store, "how many times did the wam grasp?")
     assert a.summary == "2 times" and [r[1] < r[2] for r in a.rows] == [True, True]
-    assert ask(store, "how long did the wam pour cold_water?").summary.endswith("s in all")
-    assert "clips" in ask(store, "when did the wam grasp the glass_cup?").json()
-    assert ask(store, "when did the wam grasp the glass_cup?").csv().startswith("agent,from (s),to (s),step,clips")
+    assert ask(store, "how long did the wam pour cold_milk?").summary.endswith("s in all")
+    assert "clips" in ask(store, "when did the wam grasp the milk_can?").json()
+    assert ask(store, "when did the wam grasp the milk_can?").csv().startswith("agent,from (s),to (s),step,clips")
 
 
 def test_unknown_words_get_suggestions_and_unknown_forms_the_list():
