@@ -155,3 +155,16 @@ def test_nothing_reaches_into_a_stores_pyoxigraph_object():
 def test_the_rs_namespace_is_spelled_only_in_terms():
     spelled = {str(p.relative_to(ROOT)) for p in modules().values() if "w3id.org/rsk/onto#" in p.read_text()}
     assert spelled <= NAMESPACE_ALLOWED and "kb/ontology/terms.py" in spelled
+
+
+def test_one_open_store_and_a_thin_caption_command():
+    defined = {}
+    for name, path in modules().items():
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.FunctionDef) and node.name in ("open_store", "load_source", "load_file"):
+                defined.setdefault(node.name, []).append(name)
+    assert defined["open_store"] == ["rsk.kb.graph.store"]
+    # shacl.load_source hands the engines a pyoxigraph copy of what open_store opened (kb/rules is issue 17 item 4's)
+    assert defined.get("load_source", []) == ["rsk.kb.rules.shacl"] and "load_file" not in defined
+    assert "open_store(" in modules()["rsk.kb.rules.shacl"].read_text()
+    assert len((ROOT / "cli" / "caption.py").read_text().splitlines()) <= 40

@@ -464,7 +464,7 @@ def layer(store, which: str) -> ox.Store:
     """
     if which not in ("clips", "steps"):
         raise UsageError(f"--layer {which!r}: use clips or steps")
-    quads = list(ox.parse(store.dump(), ox.RdfFormat.N_QUADS))  # as pyoxigraph quads: the engines' own terms
+    quads = list(ox.parse(store.dump(), ox.RdfFormat.N_QUADS, lenient=True))  # pyoxigraph quads, the engines' terms
     steps = {q.subject.value for q in quads if q.predicate.value == RDF_TYPE and q.object.value == RS + "Step"
              and isinstance(q.graph_name, ox.DefaultGraph)}
     derived = {q.subject.value for q in quads if q.predicate.value == RS + "hasStep"}

@@ -37,7 +37,7 @@ def serialize(store: Store, fmt: str) -> bytes:
     data = store.dump()
     if fmt == "nquads":
         return data
-    quads = ox.parse(data, ox.RdfFormat.N_QUADS)
+    quads = ox.parse(data, ox.RdfFormat.N_QUADS, lenient=True)  # the store's own dump: already valid
     if fmt in KEEPS_GRAPHS:
         items: list = list(quads)
     else:

@@ -284,7 +284,7 @@ def _as_store(data):
         return data
     if isinstance(data, Store):
         store = ox.Store()
-        store.bulk_load(data.dump(), ox.RdfFormat.N_QUADS)
+        store.bulk_load(data.dump(), ox.RdfFormat.N_QUADS, lenient=True)  # a store's own dump: valid
         return store
     if isinstance(data, Graph):
         store = ox.Store()

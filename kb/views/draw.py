@@ -223,7 +223,7 @@ class Quads:
     @staticmethod
     def _read_quads(store, graphs, named, literal, literals, ox) -> None:
         bucket, last_graph = None, object()
-        for q in ox.parse(store.dump(), ox.RdfFormat.N_QUADS):
+        for q in ox.parse(store.dump(), ox.RdfFormat.N_QUADS, lenient=True):  # a store's own dump: valid
             g = q.graph_name
             if g != last_graph:
                 last_graph = g
