@@ -143,3 +143,23 @@ def test_model_without_attention_streams_too(tmp_path: Path, backbone):
 def test_frame_images_are_resized_from_any_size(backbone):
     feats = backbone([frame_image(0, (640, 480)), frame_image(0, (1280, 720))])
     assert feats.shape == (2, 1280, 7, 7)
+
+
+def test_inference_settings_come_from_the_checkpoint_and_the_caller():
+    from rsk.captioner.config import InferenceConfig
+    from rsk.errors import UsageError
+
+    model = tiny_model(clip_len=10, backbone="efficientnet-lite0-s16")
+    assert model.inference() == InferenceConfig(window=10, backbone="efficientnet-lite0-s16")
+    assert model.inference(window=20, tail=True, beam_size=None).window == 20  # None keeps the default
+    with pytest.raises(UsageError, match="--window 0"):
+        model.inference(window=0)
+
+
+def test_caption_source_opens_the_source_before_the_checkpoint(tmp_path: Path):
+    from rsk.captioner.pipeline import caption_source
+
+    with pytest.raises(VideoError, match="no such file"):  # a bad source fails first, whatever the checkpoint
+        caption_source(str(tmp_path / "nope.mp4"), tmp_path / "no-checkpoint.pt")
+    with pytest.raises(CheckpointError, match="checkpoint not found"):
+        caption_source(str(write_video(tmp_path / "v.mp4", n=30)), tmp_path / "no-checkpoint.pt")
