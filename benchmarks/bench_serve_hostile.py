@@ -72,7 +72,7 @@ def main() -> None:
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         store = Path(tmp) / "demo.store"
-        subprocess.run([str(RSK), "merge", str(store), str(ROOT / "examples" / "demo_graph.trig")],
+        subprocess.run([str(RSK), "merge", str(ROOT / "examples" / "demo_graph.trig"), "-o", str(store)],
                        check=True, capture_output=True)
         extra = ["--max-result-mb", str(args.max_result_mb)] if args.max_result_mb else []
         serve = subprocess.Popen([str(RSK), "serve", str(store), "--port", "0", *extra],
@@ -98,7 +98,7 @@ def main() -> None:
 
         def forged():
             (store / "rsk-serve.json").write_text(json.dumps({**note, "write_url": "http://127.0.0.1:9", "pid": 1}))
-            done = subprocess.run([str(RSK), "merge", str(store), str(ROOT / "examples" / "demo_human.trig")],
+            done = subprocess.run([str(RSK), "merge", str(ROOT / "examples" / "demo_human.trig"), "-o", str(store)],
                                   capture_output=True, text=True)
             (store / "rsk-serve.json").write_text(json.dumps(note))
             return f"merge exit {done.returncode}", 0

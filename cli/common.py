@@ -1,7 +1,11 @@
-"""Helpers every sub-command shares: error handling, the `--emit` enum, output writing.
+"""Helpers every sub-command shares: error handling, the one `--emit` vocabulary, output writing,
+and the old option spellings that still work for one release.
 
     @command
     def reason(...): ...   # RskError -> `rsk: error: ...` on stderr and its exit code
+
+Every output format is a value of `Emit`; a command offers the subset it writes, as an Enum made by
+`emit_choices` (so its --help lists exactly those). Every output file is `-o/--out`.
 """
 from __future__ import annotations
 
@@ -17,6 +21,7 @@ from typing import Callable, TypeVar
 import typer
 
 from rsk.errors import RskError, UsageError
+from rsk.outputs import check_writable  # noqa: F401 - the CLI checks its outputs with it
 
 F = TypeVar("F", bound=Callable)
 
@@ -61,7 +66,8 @@ def command(fn: F) -> F:
 
 
 class Emit(str, Enum):
-    """RDF output formats: values are rdflib format names, plus `text` for people."""
+    """Every output format of every command: rdflib's RDF format names, `text` for people, and
+    the other formats commands write (results tables, pictures, pages, media)."""
 
     text = "text"
     ttl = "ttl"
@@ -69,6 +75,45 @@ class Emit(str, Enum):
     nt = "nt"
     nquads = "nquads"
     json_ld = "json-ld"
+    json = "json"
+    jsonl = "jsonl"
+    table = "table"
+    csv = "csv"
+    tsv = "tsv"
+    md = "md"
+    dot = "dot"
+    svg = "svg"
+    png = "png"
+    html = "html"
+    mp4 = "mp4"
+
+
+def emit_choices(name: str, *values: str) -> type[Enum]:
+    """A command's `--emit` choices: an Enum of some `Emit` values (in the order given), so typer
+    validates and lists exactly what the command writes."""
+    unknown = [v for v in values if v not in Emit._value2member_map_]
+    if unknown:
+        raise ValueError(f"not Emit values: {unknown}")
+    members = {Emit(v).name: v for v in values}
+    return Enum(name, members, type=str)  # type: ignore[return-value]
+
+
+def deprecated(old: str, new: str) -> None:
+    """One line on stderr for an option spelling kept for one release."""
+    typer.echo(f"rsk: warning: {old} is deprecated and will be removed in the next release; use {new}", err=True)
+
+
+def renamed(new, old, new_flag: str, old_flag: str, default=None):
+    """The value of an option renamed from `old_flag` to `new_flag`: the old spelling works, with a
+    warning, for one release; both at once is a usage error."""
+    from rsk.errors import UsageError
+
+    if old is not None:
+        if new is not None:
+            raise UsageError(f"{old_flag} is the old spelling of {new_flag}: give {new_flag} only")
+        deprecated(old_flag, new_flag)
+        return old
+    return default if new is None else new
 
 
 def write_output(data: str | bytes, out: Path | None) -> None:
@@ -89,29 +134,3 @@ def write_output(data: str | bytes, out: Path | None) -> None:
         with contextlib.suppress(OSError):
             tmp.unlink()
         raise UsageError(f"{out}: cannot write the output ({exc.strerror or exc}); pick another path") from None
-
-
-def check_writable(path: Path | None, flag: str = "-o") -> None:
-    """Fail before any work when `path` cannot be written: a folder, a file under a file, a
-    read-only place. Creates nothing (a probe file in the nearest existing folder is removed)."""
-    if path is None:
-        return
-    if path.is_dir():
-        raise UsageError(f"{flag} {path}: is a folder; give a file name")
-    folder = path.parent
-    while not folder.exists():
-        if folder == folder.parent:
-            break
-        folder = folder.parent
-    if not folder.is_dir():
-        raise UsageError(f"{flag} {path}: {folder} is a file, not a folder; pick another path")
-    probe = folder / f".rsk-probe-{os.getpid()}"
-    try:
-        probe.touch(exist_ok=False)
-        probe.unlink()
-        if path.exists() and not os.access(path, os.W_OK):
-            raise PermissionError(13, "Permission denied")
-    except FileExistsError:
-        pass
-    except OSError as exc:
-        raise UsageError(f"{flag} {path}: cannot write there ({exc.strerror or exc}); pick another path") from None

@@ -1,25 +1,25 @@
 """`rsk info SOURCE`: runs, clips, time span, entities and triple counts of a dynamic graph.
 
-    rsk info run.trig --format json
+    rsk info run.trig --emit json
 """
 from __future__ import annotations
 
-from enum import Enum
+from pathlib import Path
+from typing import Optional
 
 import typer
 
-from rsk.cli.common import EXIT_CODES_HELP, command, write_output
+from rsk.cli.common import EXIT_CODES_HELP, check_writable, command, emit_choices, renamed, write_output
 
-
-class InfoFormat(str, Enum):
-    text = "text"
-    json = "json"
+InfoEmit = emit_choices("InfoEmit", "text", "json")
 
 
 @command
 def info(
     source: str = typer.Argument(..., help="Saved graph, store directory or http(s) endpoint."),
-    fmt: InfoFormat = typer.Option(InfoFormat.text, "--format", help="text or json."),
+    emit: Optional[InfoEmit] = typer.Option(None, "--emit", help="text (default) or json."),
+    out: Optional[Path] = typer.Option(None, "-o", "--out", help="Write to FILE instead of stdout."),
+    old_format: Optional[InfoEmit] = typer.Option(None, "--format", hidden=True),
     repair: bool = typer.Option(False, "--repair", help="Move a store's set-aside clip-log records out of it, "
                                 "into STORE.set-aside.trig beside it (nothing is deleted)."),
 ) -> None:
@@ -28,20 +28,21 @@ def info(
     A store that could not load some records of a killed writer's clip log says so on every open;
     --repair moves those records out (to read and fix by hand), and the notes stop.
     """
-    from pathlib import Path
+    from rsk.kb.graph.sources import describe
+    from rsk.kb.graph.store import open_store
 
-    from rsk.kb.graph.sources import describe, load_source
-
+    emit = renamed(emit, old_format, "--emit", "--format", default=InfoEmit.text)
+    check_writable(out)
     if repair:
         from rsk.errors import UsageError
-        from rsk.kb.graph.clip_log_recovery import repair as repair_store
+        from rsk.kb.graph.cliplog import repair as repair_store
 
         if not Path(source).is_dir():
             raise UsageError(f"--repair: {source} is not a store folder")
         done = repair_store(Path(source))
         typer.echo(f"{source}: moved {done.records} set-aside record(s) to {done.moved_to}" if done.moved_to
                    else f"{source}: nothing set aside", err=True)
-    store = load_source(source)
+    store = open_store(source, read_only=True)
     recovery = getattr(store, "recovery", None)
     if recovery is not None and recovery.bodies:
         typer.echo(f"rsk: note: {source}: loaded {recovery.bodies} clip(s) an interrupted writer left in "
@@ -50,7 +51,7 @@ def info(
         summary = describe(store, source)
     finally:
         store.close()
-    write_output(summary.to_json() + "\n" if fmt is InfoFormat.json else summary.to_text(), None)
+    write_output(summary.to_json() + "\n" if emit.value == "json" else summary.to_text(), out)
 
 
 info.__doc__ = (info.__doc__ or "").rstrip() + "\n\n" + EXIT_CODES_HELP

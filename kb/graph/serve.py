@@ -28,11 +28,9 @@ from __future__ import annotations
 import contextlib
 import ctypes
 import errno
-import hashlib
 import hmac
 import http.client
 import http.server
-import ipaddress
 import json
 import os
 import random
@@ -52,13 +50,24 @@ from pathlib import Path
 from typing import Iterator
 
 from rsk.errors import QueryError, StoreError, UsageError
+from rsk.kb.graph.backends.embedded import (
+    HELLO_PATH,
+    LOCK_FILE,
+    SERVE_FILE,
+    Served,
+    is_loopback,
+    note_proof,
+    served_remote,
+    served_write_url,
+)
+from rsk.kb.graph.cliplog import note_set_aside, pending_segments
 from rsk.kb.graph.sparql_limits import check_query, check_timeout
-from rsk.kb.graph.store import EmbeddedStore, pending_segments
+from rsk.kb.graph.store import open_store
 
-SERVE_FILE = "rsk-serve.json"
-LOCK_FILE = "rsk-serve.lock"
+__all__ = ["LOCK_FILE", "SERVE_FILE", "Limits", "Served", "Server", "oxigraph_binary", "serve_store", "served_remote",
+           "served_write_url", "start"]
+
 QUERY_PATHS = ("/query", "/sparql")
-HELLO_PATH = "/rsk/hello"
 SPARQL_QUERY = "application/sparql-query"
 FORM = "application/x-www-form-urlencoded"
 CHUNK = 64 * 1024
@@ -120,146 +129,6 @@ def _private_host() -> str:
         except OSError:
             continue
     return "127.0.0.1"
-
-
-def is_loopback(host: str) -> bool:
-    """Whether `host` (a name or an address) is this machine's loopback only."""
-    name = host.strip("[]")
-    if name == "localhost":
-        return True
-    try:
-        return ipaddress.ip_address(name).is_loopback
-    except ValueError:
-        pass
-    try:
-        infos = socket.getaddrinfo(name, None)
-    except OSError:
-        return False
-    return bool(infos) and all(ipaddress.ip_address(info[4][0]).is_loopback for info in infos)
-
-
-# --- the note: how a writer finds the server, and how it checks that the note is true --------------
-
-
-@dataclass(frozen=True)
-class Served:
-    """A live `rsk serve` of a store, checked: where to send queries and writes, and how."""
-
-    url: str
-    headers: dict[str, str]
-    pid: int
-
-
-def served_remote(store: Path) -> Served | None:
-    """The private endpoint of the `rsk serve` holding this store, checked; None if none is.
-
-    None when the store is not being served (no note, or the serve lock is free: a stale or
-    copied note is ignored, so the store opens as usual). StoreError when a server holds the store
-    but its note does not check out (pid, socket, token), so a forged note never gets a byte."""
-    store = Path(store)
-    note_file = store / SERVE_FILE
-    if not note_file.exists() or not _lock_held(store / LOCK_FILE):
-        return None
-    try:
-        stat = note_file.lstat()
-        note = json.loads(note_file.read_text())
-        pid, url, token = int(note["pid"]), str(note["write_url"]), str(note["token"])
-    except (OSError, ValueError, KeyError, TypeError):
-        raise StoreError(f"{note_file}: a server holds {store} but its note cannot be read; stop that "
-                         "`rsk serve`, or remove the note if none runs") from None
-    why = _note_problem(stat, pid, url)
-    if why is None:
-        why = _hello_problem(url, token, store)
-    if why is not None:
-        raise StoreError(f"{note_file}: does not check out ({why}); nothing was sent. Stop the "
-                         f"`rsk serve` of {store}, or remove the note if it is not yours")
-    return Served(url, {"Authorization": f"Bearer {token}"}, pid)
-
-
-def served_write_url(store: Path) -> str | None:
-    """The private write endpoint of a live, checked `rsk serve` on this store, if there is one."""
-    served = served_remote(store)
-    return served.url if served is not None else None
-
-
-def _lock_held(lock_file: Path) -> bool:
-    import fcntl
-
-    try:
-        fd = os.open(lock_file, os.O_RDONLY | os.O_CLOEXEC)
-    except OSError:
-        return False
-    try:
-        fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
-    except OSError:
-        return True
-    finally:
-        os.close(fd)  # closing drops a lock we took
-    return False
-
-
-def _note_problem(stat: os.stat_result, pid: int, url: str) -> str | None:
-    import stat as stat_mod
-
-    if not stat_mod.S_ISREG(stat.st_mode):
-        return "not a regular file"
-    if hasattr(os, "getuid") and stat.st_uid != os.getuid():
-        return "written by another user"
-    if stat.st_mode & 0o077:
-        return "readable or writable by others (a note rsk writes is mode 0600)"
-    parts = urllib.parse.urlsplit(url)
-    if parts.scheme != "http" or not parts.hostname or not is_loopback(parts.hostname) or not parts.port:
-        return f"write_url {url!r} is not an http URL on this machine's loopback"
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return f"no process {pid}"
-    except PermissionError:
-        return f"process {pid} is not yours"
-    if Path("/proc/net/tcp").exists() and not _listens(pid, parts.hostname, parts.port):
-        return f"process {pid} does not listen on {parts.hostname}:{parts.port}"
-    return None
-
-
-def _listens(pid: int, host: str, port: int) -> bool:
-    """Whether process `pid` holds the socket listening on host:port (Linux /proc)."""
-    inodes = set()
-    try:
-        packed = socket.inet_aton(socket.gethostbyname(host))
-    except OSError:
-        return False
-    want = f"{int.from_bytes(packed, 'little'):08X}:{port:04X}"
-    with contextlib.suppress(OSError), open("/proc/net/tcp") as table:
-        for line in table.readlines()[1:]:
-            cols = line.split()
-            if len(cols) > 9 and cols[1] == want and cols[3] == "0A":  # 0A: LISTEN
-                inodes.add(f"socket:[{cols[9]}]")
-    if not inodes:
-        return False
-    try:
-        return any(os.readlink(f"/proc/{pid}/fd/{fd}") in inodes for fd in os.listdir(f"/proc/{pid}/fd"))
-    except OSError:
-        return False
-
-
-def _proof(token: str, nonce: str) -> str:
-    return hmac.new(token.encode(), nonce.encode(), hashlib.sha256).hexdigest()
-
-
-def _hello_problem(url: str, token: str, store: Path) -> str | None:
-    """Ask the endpoint to prove it holds the token (an HMAC of a fresh nonce), and which store it
-    serves; the token itself is not sent."""
-    nonce = secrets.token_hex(16)
-    try:
-        with urllib.request.urlopen(f"{url.rstrip('/')}{HELLO_PATH}?nonce={nonce}", timeout=5) as resp:
-            answer = json.loads(resp.read(4096))
-    except (OSError, ValueError) as exc:
-        return f"the endpoint did not answer rsk's check ({type(exc).__name__})"
-    if not isinstance(answer, dict) or not hmac.compare_digest(str(answer.get("proof", "")), _proof(token, nonce)):
-        return "the endpoint does not hold the note's token"
-    if str(answer.get("store")) != str(store.resolve()):
-        return f"the endpoint serves {answer.get('store')}, not {store.resolve()}"
-    return None
 
 
 # --- the listeners --------------------------------------------------------------------------------
@@ -485,7 +354,7 @@ class _PrivateHandler(_Handler):
         parts = urllib.parse.urlsplit(self.path)
         if method == "GET" and parts.path == HELLO_PATH:
             nonce = urllib.parse.parse_qs(parts.query).get("nonce", [""])[0][:128]
-            body = json.dumps({"proof": _proof(self.server.token, nonce), "pid": os.getpid(),
+            body = json.dumps({"proof": note_proof(self.server.token, nonce), "pid": os.getpid(),
                                "store": self.server.store_path}).encode()
             self.send_response(200)
             self.send_header("Content-Type", "application/json")
@@ -681,11 +550,11 @@ def _start_locked(store, bind, port, timeout, loopback, allow_service, limits, l
     try:
         private = _Listener(("127.0.0.1", 0), _PrivateHandler)
         cleanup.append(private.server_close)
+        with contextlib.suppress(FileNotFoundError):
+            (store / SERVE_FILE).unlink()  # we hold the serve lock: any note there is a dead server's
         if pending_segments(store):  # a killed writer's clip log: load it before the server owns the store
-            EmbeddedStore(store).close()
+            open_store(store).close()
         else:
-            from rsk.kb.graph.clip_log_recovery import note_set_aside
-
             note_set_aside(store)  # records a killed writer's log could not load: said on every open
         host = _private_host()
         inner_port = _free_port(host)

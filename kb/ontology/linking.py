@@ -21,6 +21,7 @@ from dataclasses import dataclass
 from rdflib import OWL, RDF, RDFS, SKOS, Graph, URIRef
 
 from rsk.kb.ontology.terms import RS
+from rsk.kb.rdf import local_name
 
 DEFAULT_THRESHOLD = 0.8
 _CACHE_SIZE = 65536
@@ -56,15 +57,6 @@ def normalise(text: str) -> str:
 def split_name(name: str) -> str:
     """A local name as words: `CentricMug` -> `centric mug`, `WAMArm` -> `wam arm`."""
     return normalise(_CAMEL.sub(" ", name))
-
-
-def local_name(term: URIRef) -> str:
-    text = str(term)
-    for sep in ("#", "/", ":"):
-        if sep in text:
-            text = text.rsplit(sep, 1)[1] or text
-            break
-    return text
 
 
 def command_word(term: URIRef, graph: Graph) -> str | None:

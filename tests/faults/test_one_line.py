@@ -34,15 +34,15 @@ ASK = "ASK { ?s ?p ?o }"
     (["train", "data", "--hidden", "0"], 2, "--hidden 0"),
     # what typer itself rejects: one line, not a usage line and a boxed panel
     (["sparql"], 2, "`rsk sparql` needs SOURCE"),
-    (["sparql", DEMO, ASK, "--format", "xml"], 2, "--format xml: must be one of table, csv, tsv, json"),
+    (["sparql", DEMO, ASK, "--emit", "xml"], 2, "--emit xml: must be one of table, csv, tsv, json"),
     (["sparql", DEMO, ASK, "--nope"], 2, "`rsk sparql` has no option --nope"),
     (["serve", "x", "--port", "abc"], 2, "--port abc: must be a whole number"),
     (["sparql", DEMO, ASK, "--between", "1"], 2, "requires 2 arguments"),
     (["no-such-command"], 2, "no such command"),
     (["query", "glass_cup", "--depth", "0"], 2, "--depth 0: must be at least 1"),
     # a refused argument before any work: no empty progress bar
-    (["synth", "{tmp}/data", "--split", "bogus"], 2, "unknown split"),
-    (["synth", "{tmp}/data", "--videos", "0"], 2, "--videos 0"),
+    (["synth", "-o", "{tmp}/data", "--split", "bogus"], 2, "unknown split"),
+    (["synth", "-o", "{tmp}/data", "--videos", "0"], 2, "--videos 0"),
     # third-party warnings: OpenCV's camera log, torch's loader
     (["caption", "7", "-o", "{tmp}/cam.trig"], 3, "camera 7 did not open"),
 ])

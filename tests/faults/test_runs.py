@@ -16,8 +16,11 @@ import pytest
 from rdflib import Dataset, URIRef
 
 from rsk.kb.graph.dynamic_graph import DynamicGraph
-from rsk.kb.graph.sources import load_source, merge
-from rsk.kb.graph.store import END_MARK, LOG_PREFIX, LOG_SUFFIX, EmbeddedStore
+from rsk.kb.graph.backends.embedded import EmbeddedStore
+from rsk.kb.graph.backends.memory import MemoryStore
+from rsk.kb.graph.cliplog import END_MARK, LOG_PREFIX, LOG_SUFFIX
+from rsk.kb.graph.sources import merge
+from rsk.kb.graph.store import open_store
 from tests._proc import RSK, run_rsk
 from tests.captioner._media import ROOT, sentence_checkpoint, write_video
 
@@ -124,18 +127,20 @@ def test_a_killed_runs_partial_is_never_overwritten_by_the_next_run(media, tmp_p
 
 # --- case 10: a corrupt clip-log segment ---------------------------------------------------------
 
-class Recording(EmbeddedStore):
-    def __init__(self, *a, **kw):
-        super().__init__(*a, **kw)
+class Recording(MemoryStore):
+    """An in-memory store keeping every clip body it is given (to build a clip log by hand)."""
+
+    def __init__(self):
+        super().__init__()
         self.bodies: list[str] = []
 
-    def append_clip(self, body: str) -> None:
+    def append_clip(self, body: str, span) -> None:
         self.bodies.append(body)
-        super().append_clip(body)
+        super().append_clip(body, span)
 
 
 def test_a_corrupt_record_costs_only_itself_and_is_reported_until_repaired(tmp_path):
-    source = Recording(None)
+    source = Recording()
     dg = DynamicGraph(source, base="urn:rsk:run:log/")
     for k in range(6):
         dg.add_clip("wam grasp glass_cup", 15 * k, 15 * k + 29, 30.0)
@@ -153,7 +158,7 @@ def test_a_corrupt_record_costs_only_itself_and_is_reported_until_repaired(tmp_p
         assert "clips       6" in run.out  # the valid records before and after the bad one
         assert "1 clip-log record(s) could not be loaded and are set aside" in run.err
         assert "--repair" in run.err
-    run = run_rsk("sparql", store_dir, CLIP_COUNT, "--format", "csv")
+    run = run_rsk("sparql", store_dir, CLIP_COUNT, "--emit", "csv", memory=4 << 30)
     assert run.code == 0 and run.out.split()[-1] == "6" and "set aside" in run.err
 
     run = run_rsk("info", store_dir, "--repair")
@@ -183,7 +188,7 @@ def test_an_unwritable_out_is_refused_before_captioning(media, tmp_path):
     ["validate", str(DEMO), "-o", "{bad}"],
     ["draw", str(DEMO), "-o", "{bad}.dot"],
     ["view", str(DEMO), "-o", "{bad}"],
-    ["merge", "{bad}.trig", str(DEMO)],
+    ["merge", str(DEMO), "-o", "{bad}.trig"],
 ], ids=lambda a: a[0])
 def test_unwritable_outputs_are_one_line(tmp_path, argv):
     blocker = tmp_path / "a-file"
@@ -213,7 +218,7 @@ def test_no_wrote_when_nothing_was_written(media, tmp_path):
 @pytest.mark.slow
 def test_train_refuses_bad_overrides_before_any_work(tmp_path):
     data = tmp_path / "data"
-    made = run_rsk("synth", data, "--videos", "1", "--size", "96x72", cpu=120, memory=8 << 30)
+    made = run_rsk("synth", "-o", data, "--videos", "1", "--size", "96x72", cpu=120, memory=8 << 30)
     assert made.code == 0, made.err
     for flag, value, words in (("--epochs", "-1", "at least 1"), ("--lr", "nan", "finite"),
                                ("--lr", "0", "above 0"), ("--batch-size", "0", "at least 1"),
@@ -227,17 +232,17 @@ def test_train_refuses_bad_overrides_before_any_work(tmp_path):
 
 def test_merge_with_a_failing_source_leaves_out_as_it_was(tmp_path):
     store = tmp_path / "store"
-    run = run_rsk("merge", store, DEMO, tmp_path / "missing.trig")
+    run = run_rsk("merge", DEMO, tmp_path / "missing.trig", "-o", store, memory=4 << 30)
     assert run.code == 3 and run.one_line
     assert not store.exists() and not list(tmp_path.glob(".store*")), "no partial store"
-    run = run_rsk("merge", store, DEMO)
+    run = run_rsk("merge", DEMO, "-o", store, memory=4 << 30)
     assert run.code == 0
-    before = run_rsk("sparql", store, "SELECT (COUNT(*) AS ?n) WHERE { GRAPH ?g { ?s ?p ?o } }", "--format", "csv").out
+    before = run_rsk("sparql", store, "SELECT (COUNT(*) AS ?n) WHERE { GRAPH ?g { ?s ?p ?o } }", "--emit", "csv", memory=4 << 30).out
     broken = tmp_path / "broken.trig"
     broken.write_text("<urn:a> <urn:b> .")
-    run = run_rsk("merge", store, HUMAN, broken)
+    run = run_rsk("merge", HUMAN, broken, "-o", store, memory=4 << 30)
     assert run.code == 3 and run.one_line
-    after = run_rsk("sparql", store, "SELECT (COUNT(*) AS ?n) WHERE { GRAPH ?g { ?s ?p ?o } }", "--format", "csv").out
+    after = run_rsk("sparql", store, "SELECT (COUNT(*) AS ?n) WHERE { GRAPH ?g { ?s ?p ?o } }", "--emit", "csv", memory=4 << 30).out
     assert after == before, "the human run was not half added"
 
 
@@ -247,22 +252,22 @@ def test_merging_a_run_twice_adds_nothing(tmp_path):
     twice = tmp_path / "twice.trig"
     report, data = merge(twice, [DEMO, DEMO])
     twice.write_bytes(data)
-    a, b = load_source(once), load_source(twice)
-    assert len(a.ox) == len(b.ox)  # G_e's blank nodes were not copied a second time
+    a, b = open_store(once, read_only=True), open_store(twice, read_only=True)
+    assert a.count() == b.count()  # G_e's blank nodes were not copied a second time
     assert report.skipped == ["urn:rsk:run:demo-wam/run"]
     store = tmp_path / "store"
     merge(store, [DEMO])
-    n = len(EmbeddedStore(store, read_only=True).ox)
+    n = open_store(store, read_only=True).count()
     report, _ = merge(store, [DEMO, HUMAN])
     assert report.skipped == ["urn:rsk:run:demo-wam/run"] and report.runs == 2
-    run = run_rsk("merge", store, DEMO)
+    run = run_rsk("merge", DEMO, "-o", store, memory=4 << 30)
     assert run.code == 0 and "already in" in run.err
-    assert len(EmbeddedStore(store, read_only=True).ox) > n
+    assert open_store(store, read_only=True).count() > n
 
 
 def test_merge_into_an_unknown_suffix_makes_no_folder(tmp_path):
-    run = run_rsk("merge", tmp_path / "out.pdf", DEMO)
+    run = run_rsk("merge", DEMO, "-o", tmp_path / "out.pdf", memory=4 << 30)
     assert run.code == 2 and run.one_line and "unknown graph file extension .pdf" in run.err
-    run = run_rsk("merge", tmp_path / "run.store", DEMO)
+    run = run_rsk("merge", DEMO, "-o", tmp_path / "run.store", memory=4 << 30)
     assert run.code == 0 and (tmp_path / "run.store" / "CURRENT").exists()
     assert not (tmp_path / "out.pdf").exists()

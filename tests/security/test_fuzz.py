@@ -15,8 +15,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from rsk.errors import RskError
-from rsk.kb.graph.sources import load_file, sparql
-from rsk.kb.graph.store import EmbeddedStore
+from rsk.kb.graph.sources import sparql
+from rsk.kb.graph.store import Store, open_store
 from rsk.kb.safe_parse import MAX_ENTITY_EXPANSION, check_file
 from tests.conftest import ROOT
 
@@ -25,8 +25,8 @@ FUZZ = settings(max_examples=150, deadline=None, derandomize=True,
 
 
 @pytest.fixture(scope="module")
-def store() -> EmbeddedStore:
-    s = EmbeddedStore(None)
+def store() -> Store:
+    s = open_store(None)
     s.write("".join(f"<urn:s{i}> <urn:p{i % 3}> \"{i}\" .\n" for i in range(12)))
     return s
 
@@ -134,7 +134,7 @@ def test_the_entity_check_matches_a_reference_count(tmp_path_factory, dtd):
     assert refused == too_big, (longest, added)
     if not refused:
         try:
-            load_file(path)
+            open_store(path, read_only=True)
         except RskError:
             pass  # e.g. a comment datatype IRI the parser refuses: still one line
 
@@ -154,6 +154,6 @@ def test_a_damaged_file_loads_or_is_one_error(tmp_path_factory, suffix, edits):
     path = Path(tmp_path_factory.mktemp("damaged")) / f"g{suffix}"
     path.write_bytes(bytes(data))
     try:
-        load_file(path)
+        open_store(path, read_only=True)
     except RskError as exc:
         assert "\n" not in str(exc)

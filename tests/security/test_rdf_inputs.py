@@ -73,7 +73,7 @@ def hostile(request, tmp_path):
     ["sparql", "{f}", "ASK {{ ?s ?p ?o }}"],
     ["info", "{f}"],
     ["validate", "{f}"],
-    ["merge", "{tmp}/out.trig", "{f}"],
+    ["merge", "{f}", "-o", "{tmp}/out.trig"],
     ["draw", "{f}", "-o", "{tmp}/g.dot"],
     ["view", "{f}", "-o", "{tmp}/v.html"],
 ], ids=lambda a: a[0])
@@ -120,7 +120,7 @@ def test_protege_style_entities_still_load(tmp_path):
                     '<!ENTITY ex "urn:ex#" >\n]>\n' + RDF_HEAD
                     + "".join(f'<owl:Class rdf:about="&ex;C{i}"><rdfs:subClassOf rdf:resource="&owl;Thing"/></owl:Class>\n'
                               for i in range(500)) + "</rdf:RDF>\n")
-    run = run_rsk("sparql", onto, "SELECT (COUNT(*) AS ?n) WHERE { ?s ?p ?o }", "--format", "csv")
+    run = run_rsk("sparql", onto, "SELECT (COUNT(*) AS ?n) WHERE { ?s ?p ?o }", "--emit", "csv")
     assert run.code == 0 and run.out.split()[-1] == "1000", run.err
     run = run_rsk("stats", "--ontology", onto)
     assert run.code == 0 and "classes: 500" in run.out, run.err
@@ -163,10 +163,10 @@ def test_a_local_json_ld_context_needs_allow_imports(tmp_path):
         doc.write_text(json.dumps({"@context": ref, "@id": "urn:a", "name": "x"}))
         run = run_rsk("stats", "--ontology", doc)  # rdflib would read the local file it names
         assert run.code == 3 and run.one_line and "--allow-imports" in run.err, run.err
-        run = run_rsk("sparql", doc, "SELECT ?n WHERE { ?s <urn:v#name> ?n }", "--format", "csv")
+        run = run_rsk("sparql", doc, "SELECT ?n WHERE { ?s <urn:v#name> ?n }", "--emit", "csv")
         assert run.code == 3 and run.one_line and "--allow-imports" in run.err
         run = run_rsk("--allow-imports", tmp_path / "ctx", "sparql", doc, "SELECT ?n WHERE { ?s <urn:v#name> ?n }",
-                      "--format", "csv")
+                      "--emit", "csv")
         assert run.code == 0 and run.out.split()[-1] == "x", run.err
     # a folder that does not hold the context does not allow it
     (tmp_path / "other").mkdir()

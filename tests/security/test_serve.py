@@ -24,6 +24,7 @@ import pytest
 from rsk.errors import StoreError, UsageError
 from rsk.kb.graph.serve import LOCK_FILE, SERVE_FILE, Limits, served_remote, serve_store, start
 from rsk.kb.graph.sources import merge
+from rsk.kb.graph.store import open_store
 from tests._proc import RSK, run_rsk
 from tests.conftest import ROOT
 
@@ -32,7 +33,7 @@ pytestmark = pytest.mark.server
 DEMO = ROOT / "examples" / "demo_graph.trig"
 HUMAN = ROOT / "examples" / "demo_human.trig"
 COUNT = "SELECT (COUNT(*) AS ?n) WHERE { { ?s ?p ?o } UNION { GRAPH ?g { ?s ?p ?o } } }"
-DEMO_QUADS = 1176
+DEMO_QUADS = open_store(DEMO, read_only=True).count()  # every quad of the demo run, default graph included
 SERVE_CAP = 400 << 20  # rsk serve and its Oxigraph server together, while answering 2 GB (docs/security.md)
 
 
@@ -250,7 +251,7 @@ def test_a_2_gb_answer_is_streamed_and_cut_with_memory_bounded(tmp_path):
     store = make_store(tmp_path / "s")
     proc, url = _serve(store, "--max-result-mb", "24", "--query-timeout", "60")
     try:
-        product = "SELECT * WHERE { ?a ?b ?c . ?d ?e ?f . ?g ?h ?i }"  # 1176^3 rows, far past 2 GB of JSON
+        product = "SELECT * WHERE { ?a ?b ?c . ?d ?e ?f . ?g ?h ?i }"  # DEMO_QUADS^3 rows, far past 2 GB of JSON
         request = urllib.request.Request(url, data=urllib.parse.urlencode({"query": product}).encode(),
                                          headers={"Content-Type": "application/x-www-form-urlencoded"})
         got = 0
@@ -277,10 +278,10 @@ def test_a_forged_note_without_a_server_is_ignored(tmp_path, trap):
     note = store / SERVE_FILE
     note.write_text(json.dumps({"pid": 1, "write_url": trap.url, "query_url": trap.url + "/query", "token": "x"}))
     os.chmod(note, 0o600)
-    run = run_rsk("merge", store, HUMAN)
+    run = run_rsk("merge", HUMAN, "-o", store, memory=4 << 30)
     assert trap.hits == [], "nothing went to the URL the note named"
     assert run.code == 0, run.err
-    run = run_rsk("sparql", store, COUNT, "--format", "csv")
+    run = run_rsk("sparql", store, COUNT, "--emit", "csv", memory=4 << 30)
     assert run.code == 0 and int(run.out.split()[-1]) > DEMO_QUADS
     assert trap.hits == []
     assert served_remote(store) is None
@@ -297,7 +298,7 @@ def test_a_forged_note_beside_a_live_server_gets_nothing(tmp_path, trap):
                        {**real, "token": "guessed"}):  # the real URL, a token the server does not hold
             note.write_text(json.dumps(forged))
             os.chmod(note, 0o600)
-            run = run_rsk("merge", store, HUMAN)
+            run = run_rsk("merge", HUMAN, "-o", store, memory=4 << 30)
             assert trap.hits == [], "nothing went to the URL the note named"
             assert run.code == 3 and run.one_line and "does not check out" in run.err
             with pytest.raises(StoreError, match="does not check out"):

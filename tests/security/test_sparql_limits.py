@@ -52,7 +52,7 @@ def test_a_query_at_the_limits_runs(tmp_path):
     assert measure(chain).elements <= MAX_ELEMENTS
     for i, text in enumerate((at_limit, chain)):
         (tmp_path / f"q{i}.rq").write_text(text)
-        run = run_rsk("sparql", DEMO, "--file", tmp_path / f"q{i}.rq", "--format", "csv")
+        run = run_rsk("sparql", DEMO, "--file", tmp_path / f"q{i}.rq", "--emit", "csv")
         assert run.code == 0, run.err[-300:]
 
 
