@@ -6,7 +6,7 @@ and a forged note, side by side with an ordinary query, in one run.
 Starts `rsk serve` (default limits unless --max-result-mb is given) on a store holding the demo run,
 and reads the peak resident memory (VmHWM, Linux /proc) of `rsk serve` and of its Oxigraph server
 after each request, and the time each took. The 2 GB answer is a three-way cartesian product of the
-store (1,176^3 rows, about 2.5 TB as JSON); the proxy streams it and cuts it at --max-result-mb.
+store (2,214^3 rows, terabytes as JSON); the proxy streams it and cuts it at --max-result-mb.
 """
 from __future__ import annotations
 
