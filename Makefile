@@ -18,7 +18,7 @@ $(STAMP): pyproject.toml Makefile
 	@test -x $(PY) || python3 -m venv $(VENV)
 	# torch first, pinned: the CPU build on local disk. Unpinned, pip would pull a CUDA build of several GB.
 	$(PY) -m pip install --disable-pip-version-check -q torch==2.13.0
-	$(PY) -m pip install --disable-pip-version-check -q -e '.[test]'
+	$(PY) -m pip install --disable-pip-version-check -q -e '.[test,train]'
 	@touch $(STAMP)
 
 # Programs rsk drives: Java for HermiT and METEOR, Graphviz for pictures, Chromium for the viewer

@@ -10,7 +10,9 @@ stride-2 stage and the head (112 x 14 x 14 at 224 px: four times the cells, for 
 tall; the shipped checkpoint reads it, and it costs less than the whole network); `efficientnet-lite0-s8`
 the map after its 5th block (40 x 28 x 28 at 224 px). The network is frozen, so it is
 exported once to ONNX (cached under $RSK_CACHE_DIR or ~/.cache/rsk, keyed by the weights' hash) and
-run with onnxruntime, about 4x faster than eager PyTorch on two cores with the same features.
+run with onnxruntime, about 4x faster than eager PyTorch on two cores with the same features. The
+shipped checkpoint's backbone is also shipped exported (captioner/checkpoints/, made by
+tools/build_onnx.py), so an install without torch and without the weights package runs it.
 ResNet-50, the paper's backbone (2048 x 7 x 7), needs torchvision and a weights file.
 `frame_features` pairs each frame with its features so overlapping clips reuse them.
 """
@@ -249,6 +251,32 @@ def export_onnx(module, path: Path, size: int = 224) -> Path:
     return path
 
 
+def onnx_file_name(name: str, weights_sha256: str) -> str:
+    """The ONNX file of a backbone, named by the weights it was exported from."""
+    return f"{name}-{weights_sha256[:16]}-u8nhwc-opset{ONNX_OPSET}.onnx"
+
+
+def bundled_onnx(name: str, weights_sha256: str | None = None) -> Path | None:
+    """The backbone's ONNX file shipped in the package (captioner/checkpoints/), so an install without
+    torch and without the weights package runs it; None if none is shipped (for these weights)."""
+    from importlib.resources import files
+
+    suffix = f"-u8nhwc-opset{ONNX_OPSET}.onnx"
+    for entry in (files("rsk.captioner") / "checkpoints").iterdir():
+        stem = entry.name[: -len(suffix)] if entry.name.endswith(suffix) else None
+        if stem is None or stem.rsplit("-", 1)[0] != name:
+            continue
+        if weights_sha256 is None or entry.name == onnx_file_name(name, weights_sha256):
+            return Path(str(entry))
+    return None
+
+
+def _torch_available() -> bool:
+    import importlib.util
+
+    return importlib.util.find_spec("torch") is not None
+
+
 def load_backbone(
     name: str = "efficientnet-lite0",
     runtime: str = "onnx",
@@ -259,7 +287,9 @@ def load_backbone(
     (`onnx`, `torch`).
 
     `weights` defaults to the packaged EfficientNet-Lite0 ImageNet weights; ResNet-50 requires one.
-    The ONNX file is exported on first use and reused while the weights' hash is the same.
+    The ONNX file is looked up in the cache, then among the files shipped in the package (keyed by
+    the weights' hash both), and exported from PyTorch on first use if neither has it. Without
+    torch and the weights package (an install without the `train` extra) only shipped files run.
     """
     if name not in BACKBONES:
         raise UsageError(f"unknown backbone {name!r}; choose one of {', '.join(BACKBONES)}")
@@ -267,17 +297,35 @@ def load_backbone(
         raise UsageError(f"unknown runtime {runtime!r}; choose one of {', '.join(RUNTIMES)}")
     if name == "resnet50" and weights is None:
         raise UsageError("the resnet50 backbone needs --backbone-weights FILE (torchvision ResNet-50 ImageNet weights)")
-    path = Path(weights) if weights is not None else efficientnet_weights()
-    if not path.is_file():
+    if weights is not None:
+        path: Path | None = Path(weights)
+    elif runtime == "torch" or bundled_onnx(name) is None:
+        path = efficientnet_weights()
+    else:  # the weights package is optional when the package ships this backbone's ONNX file
+        try:
+            path = efficientnet_weights()
+        except CheckpointError:
+            path = None
+    if path is not None and not path.is_file():
         raise CheckpointError(f"{path}: backbone weights file not found")
-    sha = file_sha256(path)
+    sha = file_sha256(path) if path is not None else None
     build = _resnet50_module if name == "resnet50" else partial(_efficientnet_module, name=name)
     if runtime == "torch":
+        if not _torch_available():
+            raise UsageError("--runtime torch needs PyTorch: pip install 'rsk[train]', or use --runtime onnx")
         module, shape = build(path)
         return TorchBackbone(module, name, sha, shape, threads=threads)
-    onnx_path = cache_dir() / f"{name}-{sha[:16]}-u8nhwc-opset{ONNX_OPSET}.onnx"
     shape = FEATURE_SHAPES[name]
+    if sha is None:  # no weights to hash: the shipped file is the one
+        onnx_path = bundled_onnx(name)
+        return OnnxBackbone(onnx_path, name, onnx_path.name[len(name) + 1 :].split("-")[0], shape, threads=threads)
+    onnx_path = cache_dir() / onnx_file_name(name, sha)
     if not onnx_path.is_file():
+        onnx_path = bundled_onnx(name, sha) or onnx_path
+    if not onnx_path.is_file():
+        if not _torch_available():
+            raise CheckpointError(f"backbone {name}: no ONNX file for these weights in the cache or the package, and "
+                                  "torch is not installed to export one; pip install 'rsk[train]' once")
         module, shape = build(path)
         try:
             export_onnx(module, onnx_path)
@@ -288,6 +336,8 @@ def load_backbone(
     try:
         return OnnxBackbone(onnx_path, name, sha, shape, threads=threads)
     except Exception:  # a damaged or foreign cache file: export again, once
+        if not _torch_available() or onnx_path.parent != cache_dir():
+            raise CheckpointError(f"{onnx_path}: onnxruntime cannot load it; delete it (it is made again)") from None
         module, shape = build(path)
         export_onnx(module, onnx_path)
         return OnnxBackbone(onnx_path, name, sha, shape, threads=threads)

@@ -11,12 +11,12 @@ A checkpoint is a plain dict of tensors and JSON-like values, read with `torch.l
 """
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import hashlib
 import math
 import os
 from dataclasses import dataclass, field
-from importlib.resources import as_file, files
 from pathlib import Path
 from typing import Any
 
@@ -25,34 +25,12 @@ import torch
 from torch import nn
 
 from rsk.captioner.config import ModelConfig, TrainConfig
+from rsk.captioner.runtime import SHIPPED, Caption, Captioner, default_checkpoint  # noqa: F401 (re-exported)
 from rsk.captioner.vocab import BOS_ID, EOS_ID, PAD_ID, Vocabulary
 from rsk.errors import CheckpointError
 
 CHECKPOINT_KIND = "rsk.captioner.seq2seq"
 CHECKPOINT_FORMAT = 1
-SHIPPED = "rsk-seq2seq-concat-att.pt"
-
-
-@dataclass
-class Caption:
-    """One clip's caption: words, each word's probability, attention per frame and the frame range."""
-
-    tokens: list[str]
-    probs: list[float]
-    attention: np.ndarray | None  # (T, H, W), each map sums to 1; None for models without attention
-    start_frame: int
-    end_frame: int  # inclusive
-
-    @property
-    def text(self) -> str:
-        return " ".join(self.tokens)
-
-    @property
-    def confidence(self) -> float:
-        """Geometric mean of the word probabilities (0.0 for an empty caption)."""
-        if not self.probs:
-            return 0.0
-        return float(math.exp(sum(math.log(max(p, 1e-12)) for p in self.probs) / len(self.probs)))
 
 
 class SpatialAttention(nn.Module):
@@ -211,8 +189,9 @@ class Seq2Seq(nn.Module):
 
 
 @dataclass
-class CaptionModel:
-    """A trained captioner with everything needed to use it: network, vocabulary, configs, backbone."""
+class CaptionModel(Captioner):
+    """A trained captioner in PyTorch: network, vocabulary, configs, backbone (the reference runtime;
+    `rsk.captioner.runtime.OnnxCaptioner` is the same model on onnxruntime)."""
 
     net: Seq2Seq
     vocab: Vocabulary
@@ -221,52 +200,33 @@ class CaptionModel:
     backbone: dict[str, Any]  # {"name": ..., "feature_shape": [C, H, W]} as the features were made
     info: dict[str, Any] = field(default_factory=dict)  # epoch, validation loss, history, ...
     path: Path | None = None
+    sha256_12: str | None = None  # first 12 hex digits of the file's SHA-256, names the model in RDF
+    sha256: str | None = None  # the whole SHA-256 of the file it was loaded from
+    runtime: str = field(default="torch", init=False)
 
     @property
-    def clip_len(self) -> int:
-        return self.train_config.clip_len
+    def n_parameters(self) -> int:
+        return sum(p.numel() for p in self.net.parameters())
 
-    sha256_12: str | None = None  # first 12 hex digits of the file's SHA-256, names the model in RDF
+    @contextlib.contextmanager
+    def use_threads(self, threads: int):
+        # Under contention torch's own thread pool made an LSTM step of hidden 16 cost 5 ms instead of 0.1.
+        before = torch.get_num_threads()
+        torch.set_num_threads(threads)
+        try:
+            yield
+        finally:
+            torch.set_num_threads(before)
 
     @torch.inference_mode()
-    def caption_batch(self, features: np.ndarray | torch.Tensor, frame_ranges: list[tuple[int, int]],
-                      beam_size: int = 1, max_len: int | None = None, sampled: bool = False) -> list[Caption]:
-        """features (B, L, C, H, W), one (start, end) frame range per clip -> one Caption per clip.
-
-        With `sampled`, features are already every frame_stride-th frame of the clip, (B, T, C, H, W).
-        """
+    def _decode(self, x: np.ndarray, max_len: int, beam_size: int):
         self.net.eval()
-        if isinstance(features, np.ndarray):
-            features = np.array(features, dtype=np.float32)  # a copy: memory maps are read-only
-        x = torch.as_tensor(features, dtype=torch.float32)
-        if x.dim() != 5:
-            raise ValueError(f"features must be (B, L, C, H, W), got shape {tuple(x.shape)}")
-        if list(x.shape[2:]) != list(self.backbone.get("feature_shape", x.shape[2:])):
-            raise CheckpointError(
-                f"features of shape {tuple(x.shape[2:])} do not match the checkpoint's backbone "
-                f"{self.backbone.get('name')} {tuple(self.backbone['feature_shape'])}; use the same backbone")
-        stride = self.train_config.frame_stride
-        length = frame_ranges[0][1] - frame_ranges[0][0] + 1 if frame_ranges else x.size(1)
-        if not sampled:
-            x = x[:, ::stride]  # (B, T, C, H, W), T = ceil(L / stride)
-        limit = max_len or self.model_config.max_len
+        feats = torch.from_numpy(x)  # (B, T, C, H, W)
         if beam_size <= 1:
-            ids, probs, attention = self.net.greedy(x, limit)
+            ids, probs, attention = self.net.greedy(feats, max_len)
         else:
-            ids, probs, attention = self.net.beam(x, limit, beam_size)
-        maps = None
-        if attention is not None:
-            maps = np.repeat(attention.float().cpu().numpy(), stride, axis=1)[:, :length]  # (B, L, H, W)
-        return [
-            Caption(tokens=self.vocab.decode(ids[i] + [EOS_ID]), probs=[float(p) for p in probs[i]],
-                    attention=None if maps is None else maps[i], start_frame=int(s), end_frame=int(e))
-            for i, (s, e) in enumerate(frame_ranges)
-        ]
-
-    def caption(self, features: np.ndarray | torch.Tensor, start_frame: int, end_frame: int,
-                beam_size: int = 1) -> Caption:
-        """features (L, C, H, W) of one clip -> its Caption."""
-        return self.caption_batch(features[None], [(start_frame, end_frame)], beam_size)[0]
+            ids, probs, attention = self.net.beam(feats, max_len, beam_size)
+        return ids, probs, None if attention is None else attention.float().cpu().numpy()
 
 
 def checkpoint_dict(net: Seq2Seq, vocab: Vocabulary, train_config: TrainConfig, backbone: dict[str, Any],
@@ -296,13 +256,6 @@ def save_checkpoint(path: Path, ckpt: dict[str, Any]) -> None:
     tmp = path.with_name(f".{path.name}.tmp")
     torch.save(ckpt, tmp)
     os.replace(tmp, path)
-
-
-def default_checkpoint() -> Path:
-    """The checkpoint shipped in the package (captioner/checkpoints/)."""
-    resource = files("rsk.captioner") / "checkpoints" / SHIPPED
-    with as_file(resource) as path:
-        return Path(path)
 
 
 def read_checkpoint(path: Path) -> dict[str, Any]:
@@ -348,5 +301,6 @@ def load_checkpoint(path: str | Path | None = None) -> CaptionModel:
     """Rebuild a CaptionModel from a checkpoint file alone (the shipped one when path is None)."""
     path = Path(path) if path is not None else default_checkpoint()
     model = model_from_checkpoint(read_checkpoint(path), path)
-    model.sha256_12 = hashlib.sha256(path.read_bytes()).hexdigest()[:12]
+    model.sha256 = hashlib.sha256(path.read_bytes()).hexdigest()
+    model.sha256_12 = model.sha256[:12]
     return model

@@ -1,6 +1,6 @@
 """Streaming inference: frames -> backbone once per frame -> overlapping clips -> captions, as they come.
 
-    model = load_checkpoint()
+    model = load_captioner()                        # onnxruntime; load_captioner(runtime="torch") for PyTorch
     for clip in caption_stream(open_source("examples/pour.mp4"), model, tail=True):
         print(clip.start_seconds, clip.end_seconds, clip.caption.text)
 
@@ -10,16 +10,16 @@ the next, so a clip's latency is its own, never the stream's.
 """
 from __future__ import annotations
 
+import contextlib
 import time
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 from datetime import datetime
 
 import numpy as np
-import torch
 
 from rsk.captioner.backbone import Backbone, FeatureFrame, frame_features, load_backbone
-from rsk.captioner.model import Caption, CaptionModel
+from rsk.captioner.runtime import Caption, Captioner
 from rsk.captioner.stream import Frame, clips
 from rsk.errors import CheckpointError, VideoError
 
@@ -49,7 +49,7 @@ class CaptionedClip:
         return self.caption.end_frame
 
 
-def check_backbone(model: CaptionModel, backbone: Backbone) -> None:
+def check_backbone(model: Captioner, backbone: Backbone) -> None:
     """CheckpointError when the model was trained on features of another backbone or shape."""
     want_name = model.backbone.get("name")
     want_shape = model.backbone.get("feature_shape")
@@ -65,7 +65,7 @@ def check_backbone(model: CaptionModel, backbone: Backbone) -> None:
 
 def caption_stream(
     source: Iterable[Frame],
-    model: CaptionModel,
+    model: Captioner,
     backbone: Backbone | None = None,
     window: int | None = None,
     tail: bool = False,
@@ -98,10 +98,8 @@ def caption_stream(
             yield item
 
     # The backbone owns the cores (onnxruntime's threads); the small recurrent model runs on one thread.
-    # Under contention torch's own thread pool made an LSTM step of hidden 16 cost 5 ms instead of 0.1.
-    threads = torch.get_num_threads()
-    if backbone.runtime == "onnx":
-        torch.set_num_threads(1)
+    threads = model.use_threads(1) if backbone.runtime == "onnx" else contextlib.nullcontext()
+    threads.__enter__()
     # A model that reads every k-th frame of a clip (frame_stride k) never sees the other frames when
     # every clip starts on a multiple of k (the clip stride floor(L/2) is one): skip them in the CNN.
     k_stride = max(1, int(getattr(model.train_config, "frame_stride", 1) or 1))
@@ -137,7 +135,7 @@ def caption_stream(
             prev_end = last.index
             k += 1
     finally:
-        torch.set_num_threads(threads)
+        threads.__exit__(None, None, None)
         close = getattr(source, "close", None)
         if close is not None:
             close()

@@ -38,7 +38,14 @@ SUFFIX_EMIT = {
     ".ttl": CaptionEmit.ttl, ".trig": CaptionEmit.trig, ".nq": CaptionEmit.nquads, ".nquads": CaptionEmit.nquads,
     ".nt": CaptionEmit.nt, ".jsonld": CaptionEmit.json_ld, ".json": CaptionEmit.json_ld, ".jsonl": CaptionEmit.jsonl,
 }
-STREAMED = (CaptionEmit.nquads, CaptionEmit.jsonl)  # written clip by clip; the rest once at the end
+STREAMED = (CaptionEmit.nquads, CaptionEmit.jsonl)
+
+
+class Runtime(str, Enum):
+    """What runs the backbone and the captioner."""
+
+    onnx = "onnx"
+    torch = "torch"  # written clip by clip; the rest once at the end
 
 
 @dataclass
@@ -217,20 +224,20 @@ def run_caption(
     if window is not None and window < 1:
         raise UsageError(f"--window {window}: must be at least 1 frame")
 
-    src = open_source(source, realtime=realtime, topic=topic)  # first: a bad source fails before torch loads
+    src = open_source(source, realtime=realtime, topic=topic)  # first: a bad source fails before the model loads
 
     try:
         from tqdm import tqdm
 
         from rsk.captioner.attention_video import AttentionVideo
         from rsk.captioner.backbone import load_backbone
-        from rsk.captioner.model import load_checkpoint
         from rsk.captioner.pipeline import caption_stream
+        from rsk.captioner.runtime import load_captioner
         from rsk.kb.graph.dynamic_graph import DynamicGraph
         from rsk.kb.graph.sources import serialize
         from rsk.kb.graph.store import open_store
 
-        model = load_checkpoint(checkpoint)
+        model = load_captioner(checkpoint, runtime=runtime)
         backbone = load_backbone(model.backbone.get("name") or "efficientnet-lite0", runtime=runtime,
                                  weights=backbone_weights)
     except BaseException:  # release a camera or file opened above
@@ -315,7 +322,7 @@ def run_caption(
 def caption(
     source: str = typer.Argument(..., help="A video file (mp4, avi, GIF, ...), an image glob, a camera index, "
                                  "an RS-RGBD frame folder (<video>/<i>_rgb.png) or a ROS/RealSense bag."),
-    checkpoint: Optional[Path] = typer.Option(None, "--checkpoint", help="A checkpoint from `rsk train`; the shipped one if absent."),
+    checkpoint: Optional[Path] = typer.Option(None, "--checkpoint", help="A checkpoint from `rsk train` (best.pt, or its ONNX form best.onnx.zip); the shipped one if absent."),
     emit: Optional[CaptionEmit] = typer.Option(None, "--emit", help="ttl, trig, nquads, nt, json-ld or jsonl (one JSON object per clip); from --out's suffix, else ttl."),
     out: Optional[Path] = typer.Option(None, "--out", "-o", help="Write the graph to FILE (atomically; nquads/jsonl clip by clip) instead of stdout."),
     store: Optional[str] = typer.Option(None, "--store", help="Write into a store directory or SPARQL endpoint URL, one transaction per clip."),
@@ -328,13 +335,14 @@ def caption(
     topic: Optional[str] = typer.Option(None, "--topic", help="Image topic of a ROS bag (the only one if absent)."),
     backbone_weights: Optional[Path] = typer.Option(None, "--backbone-weights", help="Weights file for a resnet50 checkpoint (torchvision format)."),
     progress: bool = typer.Option(True, "--progress/--no-progress", help="Show a progress bar with frames/s on stderr (when it is a terminal)."),
+    runtime: Runtime = typer.Option(Runtime.onnx, "--runtime", help="onnx: backbone and model on onnxruntime, no torch needed (a .pt is exported once, cached); torch: both in PyTorch, the reference."),
 ) -> None:
     """Caption a video stream into the time-stamped dynamic knowledge graph, clip by clip.
 
     Ctrl-C stops cleanly: every clip captioned so far is in the output (exit 130).
     """
     run = run_caption(source, checkpoint, emit, out, store, attention_video, validate, realtime, base, window,
-                      tail, topic, backbone_weights, progress=progress and sys.stderr.isatty())
+                      tail, topic, backbone_weights, runtime=runtime.value, progress=progress and sys.stderr.isatty())
     typer.echo(("interrupted: " if run.interrupted else "") + run.summary(), err=True)
     if run.interrupted:
         raise typer.Exit(130)

@@ -152,5 +152,9 @@ def test_early_maps_are_the_networks_own_block_outputs(tmp_path: Path, monkeypat
             taps.append(x)
     np.testing.assert_allclose(b, taps[tap].numpy(), rtol=0, atol=1e-4)
     assert taps[tap + 1].shape[-1] == shape[-1] // 2  # the next block halves the map: the finest map of its width
-    (cached,) = (tmp_path / "cache").glob("*.onnx")
-    assert cached.name.startswith(f"{name}-")  # its own ONNX file beside the full network's
+    shipped = bb.bundled_onnx(name, fast.weights_sha256)
+    if shipped is not None:  # the shipped checkpoint's backbone ships exported: nothing goes to the cache
+        assert fast.onnx_path == shipped and not (tmp_path / "cache").exists()
+    else:
+        (cached,) = (tmp_path / "cache").glob("*.onnx")
+        assert cached.name.startswith(f"{name}-")  # its own ONNX file beside the full network's
