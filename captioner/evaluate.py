@@ -175,16 +175,18 @@ def group_scores(split_of: Mapping[str, str], references: Mapping[str, Sequence[
 
 def evaluate_dataset(data: Path, checkpoints: Sequence[Path] = (), variants_dir: Path | None = None,
                      splits: Sequence[str] = (), beam_size: int = 1, meteor: bool = True,
-                     features_dir: Path | None = None, progress: bool = False, batch: int = 64) -> list[EvaluationReport]:
+                     features_dir: Path | None = None, progress: bool = False, batch: int = 64,
+                     runtime: str = "onnx") -> list[EvaluationReport]:
     """Caption every evaluation clip of a dataset (the authors' sampler: L frames, a clip every floor(L/2))
-    with each checkpoint, then score per split; the pointing game uses the generator's target boxes."""
+    with each checkpoint, then score per split; the pointing game uses the generator's target boxes.
+    `runtime` "onnx" (no torch; a .pt is exported once) or "torch" runs the captioner."""
     import sys
 
     from tqdm import tqdm
 
     from rsk.captioner.config import VARIANTS
     from rsk.captioner.features import clip_box, dataset_features, load_labelled, sample_clips
-    from rsk.captioner.model import load_checkpoint
+    from rsk.captioner.runtime import default_checkpoint, load_captioner
     from rsk.errors import CheckpointError, DatasetError, UsageError
 
     paths = [Path(p) for p in checkpoints]
@@ -194,12 +196,10 @@ def evaluate_dataset(data: Path, checkpoints: Sequence[Path] = (), variants_dir:
             raise CheckpointError(f"{variants_dir}: no <variant>/best.pt inside (train them with `rsk train --all-variants`)")
         paths += found
     if not paths:
-        from rsk.captioner.model import default_checkpoint
-
         paths = [default_checkpoint()]
     if beam_size < 1:
         raise UsageError(f"--beam {beam_size}: must be at least 1")
-    models = [load_checkpoint(p) for p in paths]
+    models = [load_captioner(p, runtime=runtime, threads=None) for p in paths]
     videos = [v for v in load_labelled(Path(data)) if v.split != "train"]
     unknown = set(splits) - {v.split for v in videos}
     if unknown:
@@ -246,7 +246,7 @@ def evaluate_dataset(data: Path, checkpoints: Sequence[Path] = (), variants_dir:
                 g.pointing_chance = float(np.mean([chance[k] for k in keys])) if keys else None
             info = {k: model.info.get(k) for k in ("best_epoch", "epoch", "train_clips", "val_clips")}
             info.update(train_videos=len(model.info.get("train_videos", [])), val_videos=len(model.info.get("val_videos", [])),
-                        hidden=model.model_config.hidden, parameters=sum(p.numel() for p in model.net.parameters()),
+                        hidden=model.model_config.hidden, parameters=model.n_parameters,
                         sha256_12=model.sha256_12)
             reports.append(EvaluationReport(model.model_config.variant, str(model.path), groups, preds, info))
     finally:

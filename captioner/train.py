@@ -23,6 +23,7 @@ from torch import nn
 from tqdm import tqdm
 
 from rsk.captioner.config import ModelConfig, TrainConfig, check_extra
+from rsk.captioner.distributed import World, autocast
 from rsk.captioner.features import FeatureStore, parent_key
 from rsk.captioner.model import Seq2Seq, checkpoint_dict, read_checkpoint, save_checkpoint
 from rsk.captioner.vocab import BOS_ID, PAD_ID, Vocabulary
@@ -154,12 +155,20 @@ class _Batches:
             return list(range(first, last + 1, m))
         return [last - int((count - 1 - j) * m / slow + 0.5) for j in range(count)]
 
-    def batch(self, idx: list[int], rng: random.Random | None = None) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    def tokens(self, idx: list[int]) -> int:
+        """Target tokens (words + EOS) of clips idx: what the masked loss of a batch is averaged over."""
+        return sum(len(self.targets[i]) for i in idx)
+
+    def batch(self, idx: list[int], rng: random.Random | None = None, keep: list[int] | None = None
+              ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """Features, input words and targets of clips idx. With rng and extra.slow_motion = F, each clip
-        is played f times slower with probability 1/2, f uniform in [1, F] (training only)."""
+        is played f times slower with probability 1/2, f uniform in [1, F] (training only). `keep`:
+        positions in idx to return (a process's share of a global batch; the draws are those of all idx)."""
         s = self.tcfg.frame_stride
         slow_max = float(self.tcfg.extra.get("slow_motion", 1.0)) if rng is not None else 1.0
         slows = [rng.uniform(1.0, slow_max) if slow_max > 1.0 and rng.random() < 0.5 else 1.0 for _ in idx]
+        if keep is not None:
+            idx, slows = [idx[j] for j in keep], [slows[j] for j in keep]
         if self.projected is not None:
             feats = torch.stack([self.projected[self.clips[i].video][self.frame_rows(i, f)] for i, f in zip(idx, slows)])
         elif slow_max > 1.0:
@@ -176,13 +185,16 @@ class _Batches:
         return feats, words_in, target
 
 
-def attention_box_loss(attention: torch.Tensor, masks: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
-    """-log of the time-averaged attention mass on the target box's cells, over the clips that have a box.
+def attention_box_loss(attention: torch.Tensor, masks: torch.Tensor, valid: torch.Tensor,
+                       count: int | None = None) -> torch.Tensor:
+    """-log of the time-averaged attention mass on the target box's cells, averaged over the clips that
+    have a box (or summed and divided by `count`, the boxed clips of the whole global batch).
     attention (B, T, h, w) sums to 1 over (h, w) at each step; masks (B, h, w); valid (B,)."""
     if not bool(valid.any()):
         return attention.sum() * 0.0
-    mass = (attention.mean(dim=1) * masks).sum(dim=(1, 2))  # (B,)
-    return -torch.log(mass[valid].clamp_min(1e-6)).mean()
+    mass = (attention.float().mean(dim=1) * masks).sum(dim=(1, 2))  # (B,)
+    loss = -torch.log(mass[valid].clamp_min(1e-6))
+    return loss.mean() if count is None else loss.sum() / count
 
 
 def _check_clips(store: FeatureStore, clips: list[ClipRecord], length: int) -> None:
@@ -195,18 +207,23 @@ def _check_clips(store: FeatureStore, clips: list[ClipRecord], length: int) -> N
             raise DatasetError(f"clip {c.video}:{c.start}-{c.end} runs past the video's {store.index['videos'][c.video]['frames']} frames")
 
 
-def _evaluate_loss(net: Seq2Seq, data: _Batches, batch_size: int) -> tuple[float, float, float | None]:
+def _evaluate_loss(net: Seq2Seq, data: _Batches, batch_size: int, world: World | None = None
+                   ) -> tuple[float, float, float | None]:
     """Mean token loss, exact-caption accuracy (teacher forced, argmax) and, for clips with a target
-    box and a model with attention, the pointing game (as `rsk evaluate` plays it) on a set of clips."""
+    box and a model with attention, the pointing game (as `rsk evaluate` plays it) on a set of clips.
+    Under torchrun each process scores its share of the clips and the sums are added up."""
     from rsk.captioner.evaluate import attention_peak, point_hits
 
+    world = world or World(device=torch.device("cpu"))
     net.eval()
     total, tokens, exact, hits, boxed = 0.0, 0, 0, 0, 0
-    with torch.inference_mode():
-        for b in range(0, len(data), batch_size):
-            idx = list(range(b, min(b + batch_size, len(data))))
-            feats, words_in, target = data.batch(idx)
+    mine = world.share(range(len(data)))
+    with torch.inference_mode(), autocast(world.device):
+        for b in range(0, len(mine), batch_size):
+            idx = mine[b : b + batch_size]
+            feats, words_in, target = (t.to(world.device) for t in data.batch(idx))
             logits, attention = net(feats, words_in)  # (B, K, V), (B, T, h, w) or None
+            logits = logits.float()
             mask = target != PAD_ID
             total += float(nn.functional.cross_entropy(logits[mask], target[mask], reduction="sum"))
             tokens += int(mask.sum())
@@ -217,14 +234,23 @@ def _evaluate_loss(net: Seq2Seq, data: _Batches, batch_size: int) -> tuple[float
                 clip = data.clips[i]
                 if clip.box is not None and clip.frame_size is not None:
                     boxed += 1
-                    hits += point_hits(attention_peak(attention[row].numpy(), clip.frame_size), clip.box)
+                    hits += point_hits(attention_peak(attention[row].float().cpu().numpy(), clip.frame_size), clip.box)
+    total, tokens, exact, hits, boxed = world.sum([total, tokens, exact, hits, boxed])
     return total / max(1, tokens), exact / max(1, len(data)), (hits / boxed if boxed else None)
 
 
 def train(store: FeatureStore, clips: list[ClipRecord], model_cfg: ModelConfig, train_cfg: TrainConfig,
-          out_dir: Path, resume: bool = False, progress: bool = False) -> TrainResult:
-    """Train one model; writes out_dir/best.pt and out_dir/last.pt after every epoch."""
+          out_dir: Path, resume: bool = False, progress: bool = False, world: World | None = None) -> TrainResult:
+    """Train one model; writes out_dir/best.pt and out_dir/last.pt after every epoch, and at the end
+    best.onnx.zip, the ONNX form of best.pt (rsk.captioner.runtime), so inference needs no torch.
+
+    `world` places the run: its device (the CPU by default) and, under torchrun, this process's rank;
+    only rank 0 writes files and shows progress, and every process trains the same model.
+    """
     started = time.perf_counter()
+    world = world or World(device=torch.device("cpu"))
+    device = world.device
+    progress = progress and world.primary
     out_dir = Path(out_dir)
     best_path, last_path = out_dir / BEST, out_dir / LAST
     if not resume and (best_path.exists() or last_path.exists()):
@@ -262,7 +288,7 @@ def train(store: FeatureStore, clips: list[ClipRecord], model_cfg: ModelConfig, 
     else:
         vocab = Vocabulary.build(c.caption for c in tr)
         model_cfg = dataclasses.replace(model_cfg, vocab_size=len(vocab), feature_dim=store.shape[0])
-    net = Seq2Seq(model_cfg)
+    net = Seq2Seq(model_cfg)  # the same initial weights in every process (same seed)
     frozen_proj = model_cfg.feature_proj > 0 and bool(train_cfg.extra.get("pca_projection", True))
     if state is not None:
         net.load_state_dict(state["state_dict"])
@@ -282,6 +308,12 @@ def train(store: FeatureStore, clips: list[ClipRecord], model_cfg: ModelConfig, 
                 projected[key] = (torch.einsum("nchw,dc->ndhw", frames, net.proj.weight) + net.proj.bias[:, None, None]).half()
         net_forward_proj = net.proj
         net.proj = None  # the batches already hold projected features
+    net.to(device)
+    model = net
+    if world.size > 1:  # gradients averaged over the processes after every backward
+        from torch.nn.parallel import DistributedDataParallel
+
+        model = DistributedDataParallel(net, device_ids=[device.index] if device.type == "cuda" else None)
     # Regularisers without a field of their own live in TrainConfig.extra (kept in the checkpoint):
     # weight_decay (Adam's L2), label_smoothing (of the masked loss), feature_dropout (dropout on the
     # input features of every training clip, before attention; the model itself is unchanged).
@@ -299,7 +331,10 @@ def train(store: FeatureStore, clips: list[ClipRecord], model_cfg: ModelConfig, 
 
     data_tr = _Batches(store, tr, vocab, model_cfg, train_cfg, projected)
     data_va = _Batches(store, va, vocab, model_cfg, train_cfg, projected)
-    loss_fn = nn.CrossEntropyLoss(ignore_index=PAD_ID,  # the masked loss: PAD positions count for nothing
+    # The masked loss: PAD positions count for nothing. One process averages over its batch's tokens as
+    # it always has (bit for bit the same models); several sum their part and divide by the global
+    # batch's tokens, the same average in another order of additions.
+    loss_fn = nn.CrossEntropyLoss(ignore_index=PAD_ID, reduction="mean" if world.size == 1 else "sum",
                                   label_smoothing=float(extra.get("label_smoothing", 0.0)))
     feature_dropout = float(extra.get("feature_dropout", 0.0))
     # attention_supervision: weight of -log(attention mass on the target's box), from the generator's
@@ -336,48 +371,75 @@ def train(store: FeatureStore, clips: list[ClipRecord], model_cfg: ModelConfig, 
                    disable=not progress, leave=False)
         augment = random.Random(train_cfg.seed * 1000 + epoch + 500_000)  # slow_motion draws, resumable by epoch
         for idx in bar:
-            feats, words_in, target = data_tr.batch(idx, augment)
+            # This process's share of the global batch; its loss is its part of the global batch's mean,
+            # times the world size because DistributedDataParallel averages the gradients of the parts.
+            keep, weight = world.share(idx), float(world.size)
+            if not keep:  # fewer clips than processes: run one, count nothing, still join the all-reduce
+                keep, weight = [0], 0.0
+            mine = [idx[j] for j in keep]
+            feats, words_in, target = (t.to(device, non_blocking=True) for t in data_tr.batch(idx, augment, keep))
             if feature_dropout:
                 feats = nn.functional.dropout(feats, feature_dropout)  # (B, T, C, H, W)
-            logits, attention = net(feats, words_in)  # (B, K, V), (B, T, h, w) or None
-            loss = loss_fn(logits.reshape(-1, logits.size(-1)), target.reshape(-1))
-            if att_weight and attention is not None:
-                masks, valid = data_tr.box_masks(idx, attention.size(2), attention.size(3))
-                loss = loss + att_weight * attention_box_loss(attention, masks, valid)
+            with autocast(device):
+                logits, attention = model(feats, words_in)  # (B, K, V), (B, T, h, w) or None
+                loss = loss_fn(logits.float().reshape(-1, logits.size(-1)), target.reshape(-1))
+                if world.size > 1:
+                    loss = loss / data_tr.tokens(idx)
+                if att_weight and attention is not None:
+                    masks, valid = (t.to(device) for t in data_tr.box_masks(mine, attention.size(2), attention.size(3)))
+                    boxed = int(data_tr.box_masks(idx, 1, 1)[1].sum()) if world.size > 1 else None
+                    loss = loss + att_weight * attention_box_loss(attention, masks, valid, count=boxed and max(1, boxed))
+                if world.size > 1:
+                    loss = loss * weight
             optimizer.zero_grad(set_to_none=True)
             loss.backward()
             if train_cfg.grad_clip:
                 nn.utils.clip_grad_norm_(net.parameters(), train_cfg.grad_clip)
             optimizer.step()
-            total += float(loss.detach()) * len(idx)
+            total += float(loss.detach()) / world.size * len(idx)  # this process's part of the batch mean
             count += len(idx)
             bar.set_postfix(loss=f"{total / count:.3f}")
-        val_loss, val_exact, val_pointing = _evaluate_loss(net, data_va, 64) if va else (total / count, math.nan, None)
+        total = world.sum([total])[0]
+        val_loss, val_exact, val_pointing = (_evaluate_loss(net, data_va, 64, world) if va
+                                             else (total / count, math.nan, None))
         history.append({"epoch": epoch, "train_loss": round(total / count, 5), "val_loss": round(val_loss, 5),
                         "val_exact": round(val_exact, 4) if va else None,
                         "val_pointing": round(val_pointing, 4) if val_pointing is not None else None})
         if val_loss < best_val:
             best_val, best_epoch, since_best = val_loss, epoch, 0
-            save_checkpoint(best_path, snapshot(epoch, fp16=True, with_optimizer=False))
+            if world.primary:
+                save_checkpoint(best_path, snapshot(epoch, fp16=True, with_optimizer=False))
         else:
             since_best += 1
-        ckpt = snapshot(epoch, fp16=False, with_optimizer=True)
-        ckpt["info"]["since_best"] = since_best
-        save_checkpoint(last_path, ckpt)
+        if world.primary:
+            ckpt = snapshot(epoch, fp16=False, with_optimizer=True)
+            ckpt["info"]["since_best"] = since_best
+            save_checkpoint(last_path, ckpt)
         if progress:
             pointing = f", val pointing {val_pointing:.3f}" if val_pointing is not None else ""
             tqdm.write(f"epoch {epoch}: train loss {total / count:.4f}, val loss {val_loss:.4f}, "
                        f"val exact {val_exact:.3f}{pointing}", file=sys.stderr)
+    if world.primary and best_path.is_file():
+        from rsk.captioner.export import export_captioner
+        from rsk.captioner.model import load_checkpoint
+        from rsk.captioner.runtime import export_path
+
+        export_captioner(load_checkpoint(best_path), export_path(best_path))
     return TrainResult(best_path, last_path, epoch, best_epoch, best_val, len(tr), len(va), val_keys, history,
                        time.perf_counter() - started)
 
 
 def train_dataset(data: Path, out: Path, preset: str | Path = "shipped", variants: list[str] | None = None,
                   all_variants: bool = False, overrides: dict | None = None, features_dir: Path | None = None,
-                  resume: bool = False, progress: bool = False) -> dict[str, TrainResult]:
-    """Train on the training videos of a dataset root; one model in `out`, or each variant in out/<variant>."""
+                  resume: bool = False, progress: bool = False, device: str = "auto") -> dict[str, TrainResult]:
+    """Train on the training videos of a dataset root; one model in `out`, or each variant in out/<variant>.
+
+    `device`: auto (a GPU when torch sees one, else the CPU), cpu or cuda. Launched by torchrun, the
+    processes train one model together (see rsk.captioner.distributed); rank 0 computes missing features.
+    """
     from rsk.captioner.config import VARIANTS, load_preset, variant_config
-    from rsk.captioner.features import clip_box, dataset_features, load_labelled, recoloured, sample_clips
+    from rsk.captioner.distributed import select_device, training_world
+    from rsk.captioner.features import load_labelled, recoloured
 
     model_cfg, train_cfg = load_preset(preset)
     overrides = dict(overrides or {})
@@ -404,10 +466,27 @@ def train_dataset(data: Path, out: Path, preset: str | Path = "shipped", variant
         chosen = set(random.Random(train_cfg.seed).sample(fit, round(share * len(fit))))
         copies = [dataclasses.replace(v, key=f.key, frames=f) for v in videos if v.key in chosen
                   for f in [recoloured(v.frames, 1, train_cfg.seed)]]
-    store = dataset_features(videos + copies, train_cfg.backbone, train_cfg.frame_stride, Path(data), features_dir,
-                             threads=train_cfg.threads, progress=progress)
+    select_device(device)  # a UsageError for --device cuda without a GPU, before any work
+    with training_world(device) as world:
+        return _train_videos(videos + copies, data, out, model_cfg, train_cfg, names, step, features_dir, resume,
+                             progress, world)
+
+
+def _train_videos(videos, data, out, model_cfg, train_cfg, names, step, features_dir, resume, progress,
+                  world: World) -> dict[str, TrainResult]:
+    """Features (computed by rank 0 where missing), clips, then one model per variant name."""
+    from rsk.captioner.config import variant_config
+    from rsk.captioner.features import clip_box, dataset_features, sample_clips
+
+    def features():
+        return dataset_features(videos, train_cfg.backbone, train_cfg.frame_stride, Path(data), features_dir,
+                                threads=train_cfg.threads, progress=progress and world.primary)
+
+    store = features() if world.primary else None  # one process computes what is missing
+    world.barrier()
+    store = store or features()  # the others find it complete
     clips = []
-    for v in videos + copies:
+    for v in videos:
         boxes = v.target_boxes()
         for s, e, text in sample_clips(v, train_cfg.clip_len, step):
             box = clip_box(boxes, s, e, train_cfg.frame_stride)
@@ -415,6 +494,6 @@ def train_dataset(data: Path, out: Path, preset: str | Path = "shipped", variant
     if not clips:
         raise DatasetError(f"{data}: no annotated clip of {train_cfg.clip_len} frames in the training videos")
     if not names:
-        return {model_cfg.variant: train(store, clips, model_cfg, train_cfg, Path(out), resume, progress)}
-    return {name: train(store, clips, variant_config(name, model_cfg), train_cfg, Path(out) / name, resume, progress)
-            for name in names}
+        return {model_cfg.variant: train(store, clips, model_cfg, train_cfg, Path(out), resume, progress, world)}
+    return {name: train(store, clips, variant_config(name, model_cfg), train_cfg, Path(out) / name, resume, progress,
+                        world) for name in names}

@@ -19,7 +19,7 @@ from typing import IO, Any, Optional
 
 import typer
 
-from rsk.cli.common import EXIT_CODES_HELP, command, write_output
+from rsk.cli.common import EXIT_CODES_HELP, Runtime, command, write_output
 from rsk.errors import UsageError
 
 
@@ -38,14 +38,7 @@ SUFFIX_EMIT = {
     ".ttl": CaptionEmit.ttl, ".trig": CaptionEmit.trig, ".nq": CaptionEmit.nquads, ".nquads": CaptionEmit.nquads,
     ".nt": CaptionEmit.nt, ".jsonld": CaptionEmit.json_ld, ".json": CaptionEmit.json_ld, ".jsonl": CaptionEmit.jsonl,
 }
-STREAMED = (CaptionEmit.nquads, CaptionEmit.jsonl)
-
-
-class Runtime(str, Enum):
-    """What runs the backbone and the captioner."""
-
-    onnx = "onnx"
-    torch = "torch"  # written clip by clip; the rest once at the end
+STREAMED = (CaptionEmit.nquads, CaptionEmit.jsonl)  # written clip by clip; the rest once at the end
 
 
 @dataclass

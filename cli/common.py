@@ -57,6 +57,13 @@ class Emit(str, Enum):
     json_ld = "json-ld"
 
 
+class Runtime(str, Enum):
+    """What runs the networks: onnxruntime (no torch needed) or PyTorch (the reference)."""
+
+    onnx = "onnx"
+    torch = "torch"
+
+
 def write_output(data: str | bytes, out: Path | None) -> None:
     """Write to a file atomically (a failed run never leaves half a file), or to stdout."""
     if out is None:

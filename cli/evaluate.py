@@ -11,7 +11,7 @@ from typing import List, Optional
 
 import typer
 
-from rsk.cli.common import EXIT_CODES_HELP, command, write_output
+from rsk.cli.common import EXIT_CODES_HELP, Runtime, command, write_output
 
 
 @command
@@ -26,6 +26,7 @@ def evaluate(
     markdown: Optional[Path] = typer.Option(None, "--markdown", help="Write the results page (table, setup, command) to FILE."),
     predictions: Optional[Path] = typer.Option(None, "--predictions", help="Write every clip's reference and prediction as JSON lines."),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress bars."),
+    runtime: Runtime = typer.Option(Runtime.onnx, "--runtime", help="onnx: the captioner on onnxruntime, no torch needed (a .pt is exported once, cached); torch: in PyTorch."),
 ) -> None:
     """Score captions against the ground truth per split, and the attention pointing game against the boxes.
 
@@ -34,7 +35,7 @@ def evaluate(
 
     reports = evaluate_dataset(data, checkpoints=list(checkpoint or []), variants_dir=all_variants,
                                splits=list(split or []), beam_size=beam, meteor=meteor, features_dir=features,
-                               progress=not quiet)
+                               progress=not quiet, runtime=runtime.value)
     typer.echo(markdown_table(reports), nl=False)
     if markdown is not None:
         write_output(results_page(reports, data, beam, command=" ".join(["rsk", *sys.argv[1:]])), markdown)

@@ -1,6 +1,7 @@
 """`rsk train`: train the captioner (or every variant of Table I) on an RS-RGBD-layout dataset.
 
     rsk train data/ --out build/model --preset shipped
+    torchrun --nproc-per-node 4 -m rsk.cli train data/ --out build/model --device cuda   # 4 GPUs, one model
 """
 from __future__ import annotations
 
@@ -28,16 +29,24 @@ def train(
     features: Optional[Path] = typer.Option(None, "--features", help="Folder of cached backbone features (default: under ~/.cache/rsk)."),
     resume: bool = typer.Option(False, "--resume", help="Continue from OUT/last.pt."),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress bars."),
+    device: str = typer.Option("auto", "--device", help="auto (a GPU when torch sees one, else the CPU), cpu, or cuda / cuda:N; bf16 autocast on a GPU. Under torchrun every process takes its own GPU."),
 ) -> None:
     """Train the seq2seq captioner: features once per frame, model selection on held-out training videos.
 
+    Writes OUT/best.pt, OUT/best.onnx.zip (the same model for onnxruntime, no torch needed) and
+    OUT/last.pt. Several processes train one model when launched with
+    `torchrun --nproc-per-node N -m rsk.cli train ...`: the batch size stays the global one, rank 0
+    writes the files and the progress.
     """
+    from rsk.captioner.distributed import world_from_env
     from rsk.captioner.train import train_dataset
 
     overrides = {"epochs": epochs, "lr": lr, "batch_size": batch_size, "hidden": hidden, "seed": seed, "threads": threads}
     results = train_dataset(data, out, preset, variants=list(variant or []), all_variants=all_variants,
                             overrides={k: v for k, v in overrides.items() if v is not None},
-                            features_dir=features, resume=resume, progress=not quiet)
+                            features_dir=features, resume=resume, progress=not quiet, device=device)
+    if world_from_env()[0] != 0:
+        return  # rank 0 reports for all
     for name, r in results.items():
         typer.echo(f"{name}: {r.best} (epoch {r.best_epoch} of {r.epochs_run}, validation loss {r.best_val_loss:.4f}, "
                    f"{r.train_clips} training / {r.val_clips} validation clips, {r.seconds:.0f} s)")
