@@ -109,13 +109,15 @@ class TorchBackbone(Backbone):
 
     runtime = "torch"
 
-    def __init__(self, module, name: str, weights_sha256: str, feature_shape: tuple[int, int, int], threads: int | None = None):
+    def __init__(self, module, name: str, weights_sha256: str, feature_shape: tuple[int, int, int], threads: int | None = None,
+                 device: str = "cpu"):
         super().__init__()
         import torch
 
         if threads:
             torch.set_num_threads(threads)
-        self.module = module.eval()
+        self.device = torch.device(device)
+        self.module = module.eval().to(self.device)
         for p in self.module.parameters():
             p.requires_grad_(False)
         self.name, self.weights_sha256, self.feature_shape = name, weights_sha256, feature_shape
@@ -123,8 +125,8 @@ class TorchBackbone(Backbone):
     def _run(self, batch: np.ndarray) -> np.ndarray:
         import torch
 
-        with torch.inference_mode():
-            return self.module(torch.from_numpy(batch)).contiguous().numpy()  # (B, S, S, 3) -> (B, C, H, W)
+        with torch.inference_mode():  # (B, S, S, 3) -> (B, C, H, W)
+            return self.module(torch.from_numpy(batch).to(self.device)).float().cpu().contiguous().numpy()
 
 
 class OnnxBackbone(Backbone):
@@ -282,6 +284,7 @@ def load_backbone(
     runtime: str = "onnx",
     weights: str | Path | None = None,
     threads: int | None = None,
+    device: str = "cpu",
 ) -> Backbone:
     """A frozen backbone by name (`efficientnet-lite0`, `-s16`, `-s8`, `resnet50`) on a runtime
     (`onnx`, `torch`).
@@ -290,6 +293,7 @@ def load_backbone(
     The ONNX file is looked up in the cache, then among the files shipped in the package (keyed by
     the weights' hash both), and exported from PyTorch on first use if neither has it. Without
     torch and the weights package (an install without the `train` extra) only shipped files run.
+    `device` places the torch runtime (cuda for GPU batches); onnxruntime runs on the CPU.
     """
     if name not in BACKBONES:
         raise UsageError(f"unknown backbone {name!r}; choose one of {', '.join(BACKBONES)}")
@@ -314,7 +318,7 @@ def load_backbone(
         if not _torch_available():
             raise UsageError("--runtime torch needs PyTorch: pip install 'rsk[train]', or use --runtime onnx")
         module, shape = build(path)
-        return TorchBackbone(module, name, sha, shape, threads=threads)
+        return TorchBackbone(module, name, sha, shape, threads=threads, device=device)
     shape = FEATURE_SHAPES[name]
     if sha is None:  # no weights to hash: the shipped file is the one
         onnx_path = bundled_onnx(name)

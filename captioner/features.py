@@ -1,25 +1,33 @@
-"""Offline backbone features on disk: one fp16 memory-mapped file per video, every frame computed once.
+"""Offline backbone features on disk: fp16 memory-mapped shards and a manifest, every frame computed once.
 
     store = FeatureStore.build(videos, backbone, Path("build/features"))   # skips videos already done
     clip = store.clip("wam_grasp_pour/v01", start=15, end=44)          # (30, C, H, W) float16 view
 
 Overlapping clips share frames, so features are stored per frame, not per clip (the authors re-ran the
-CNN on all 30 frames of every clip: half of that work was repeated).
+CNN on all 30 frames of every clip: half of that work was repeated). A folder holds `index.json`, the
+manifest (backbone, frame step, feature shape, and per video its shard file, byte offset, rows and a
+stamp of the video), and shard files `shard-*.f16`: the rows of whole videos back to back, raw
+float16 (N, C, H, W) each. A writer appends a video to its shard, syncs it, and only then records it
+in the manifest, so a killed run leaves at most a torn tail that no entry points to; the next run
+cuts such tails off and computes only the videos the manifest lacks. `rsk features` fills a folder
+with several worker processes (rsk.captioner.extraction); stores of one file per video (rsk before
+the shards) read the same way.
 """
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import sys
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass
-from typing import Any
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from tqdm import tqdm
 
-from rsk.errors import DatasetError
+from rsk.errors import DatasetError, UsageError
 
 INDEX = "index.json"
 
@@ -73,8 +81,109 @@ def recoloured(frames: VideoFrames, copy: int, seed: int) -> VideoFrames:
                        f"{frames.stamp}|{LOOK}{copy}:{seed}")
 
 
-def _file_name(key: str) -> str:
-    return key.replace("/", "__").replace(os.sep, "__") + ".f16"
+SHARD_BYTES = 1 << 30  # a shard takes videos until it holds about this much
+
+
+class ShardWriter:
+    """Appends whole videos to shard files `<root>/shard-<prefix>-<n>.f16`, one at a time."""
+
+    def __init__(self, root: Path, prefix: str, limit: int = SHARD_BYTES):
+        self.root, self.prefix, self.limit = Path(root), prefix, limit
+        self._n, self._fh = 0, None
+
+    def _shard(self):
+        if self._fh is None or self._fh.tell() >= self.limit:
+            self.close()
+            self._n += 1
+            self._fh = open(self.root / f"shard-{self.prefix}-{self._n:03d}.f16", "ab")
+        return self._fh
+
+    def write(self, batches: Iterable[np.ndarray]) -> dict[str, Any] | None:
+        """Write one video's feature batches ((n, C, H, W) each) -> its manifest entry (file, offset,
+        rows, shape), once its bytes are on disk; None for a video without rows."""
+        fh = self._shard()
+        offset, rows, shape = fh.tell(), 0, None
+        for feats in batches:
+            feats = np.ascontiguousarray(feats, dtype=np.float16)
+            if shape is None:
+                shape = [int(d) for d in feats.shape[1:]]
+            elif list(feats.shape[1:]) != shape:
+                raise DatasetError(f"the backbone gave features of shape {list(feats.shape[1:])} after {shape}")
+            fh.write(feats.tobytes())
+            rows += len(feats)
+        if shape is None:
+            return None
+        fh.flush()
+        os.fsync(fh.fileno())
+        return {"file": Path(fh.name).name, "offset": offset, "rows": rows, "shape": shape}
+
+    def close(self) -> None:
+        if self._fh is not None:
+            self._fh.close()
+            self._fh = None
+
+
+class Manifest:
+    """The index.json of a feature folder: what is stored where, rewritten atomically per video."""
+
+    def __init__(self, root: Path, backbone: str, frame_step: int):
+        self.root = Path(root)
+        self.root.mkdir(parents=True, exist_ok=True)
+        self.path = self.root / INDEX
+        self.index = (json.loads(self.path.read_text()) if self.path.is_file()
+                      else {"backbone": backbone, "frame_step": frame_step, "videos": {}})
+        if self.index.get("backbone") != backbone or self.index.get("frame_step", 1) != frame_step:
+            raise DatasetError(f"{self.root}: features of backbone {self.index.get('backbone')!r} every "
+                               f"{self.index.get('frame_step', 1)} frames, not {backbone!r} every {frame_step}; "
+                               "use another --features folder")
+
+    def needs(self, video: VideoFrames) -> bool:
+        entry = self.index["videos"].get(video.key)
+        return entry is None or (entry["frames"], entry.get("stamp", "")) != (video.n_frames, video.stamp)
+
+    def record(self, key: str, n_frames: int, stamp: str, entry: dict[str, Any]) -> None:
+        shape = entry.pop("shape")
+        if "feature_shape" in self.index and list(self.index["feature_shape"]) != list(shape):
+            raise DatasetError(f"{self.root}: features of shape {self.index['feature_shape']}, new ones {shape}; "
+                               "use another --features folder")
+        self.index["feature_shape"] = list(shape)
+        self.index["videos"][key] = {**entry, "frames": n_frames, "stamp": stamp}
+        self.save()
+
+    def save(self) -> None:
+        tmp = self.path.with_name(f".{INDEX}.{os.getpid()}.tmp")
+        tmp.write_text(json.dumps(self.index, indent=1))
+        os.replace(tmp, self.path)
+
+    def tidy(self) -> None:
+        """Cut what a killed writer left: shard bytes after the last recorded video, shards and
+        temporary files nothing points to."""
+        extent: dict[str, int] = {}
+        row_bytes = 2 * int(np.prod(self.index.get("feature_shape", [0])))
+        for entry in self.index["videos"].values():
+            end = entry.get("offset", 0) + entry["rows"] * row_bytes
+            extent[entry["file"]] = max(extent.get(entry["file"], 0), end)
+        for path in self.root.glob("shard-*.f16"):
+            if path.name not in extent:
+                path.unlink()
+            elif path.stat().st_size > extent[path.name]:
+                os.truncate(path, extent[path.name])
+        for path in self.root.glob(".*.tmp"):
+            path.unlink()
+
+
+@contextlib.contextmanager
+def writing(root: Path):
+    """Hold the folder's write lock for the block: one writer at a time (a second one fails at once)."""
+    import fcntl
+
+    Path(root).mkdir(parents=True, exist_ok=True)
+    with open(Path(root) / ".lock", "w") as fh:
+        try:
+            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise UsageError(f"{root}: another process is writing features here; wait for it or use another folder") from None
+        yield
 
 
 class FeatureStore:
@@ -104,6 +213,7 @@ class FeatureStore:
             if entry is None:
                 raise DatasetError(f"{self.root}: no features for video {key!r}; recompute the features")
             self._maps[key] = np.memmap(self.root / entry["file"], dtype=np.float16, mode="r",
+                                        offset=entry.get("offset", 0),
                                         shape=(entry.get("rows", entry["frames"]), *self.shape))
         return self._maps[key]
 
@@ -124,51 +234,46 @@ class FeatureStore:
     def build(cls, videos: Sequence[VideoFrames], extract: Callable[[np.ndarray], np.ndarray], backbone: str,
               root: Path, batch: int = 16, frame_step: int = 1, progress: bool = False) -> FeatureStore:
         """Compute features of frames 0, k, 2k, ... (k = frame_step) of every video with `extract`
-        (uint8 (n, H, W, 3) -> (n, C, h, w)); a complete video is kept, so an interrupted run resumes."""
+        (uint8 (n, H, W, 3) -> (n, C, h, w)) in this process; a complete video is kept, so an
+        interrupted run resumes. `rsk features` does the same with several processes."""
         root = Path(root)
-        root.mkdir(parents=True, exist_ok=True)
-        index_path = root / INDEX
-        index = (json.loads(index_path.read_text()) if index_path.is_file()
-                 else {"backbone": backbone, "frame_step": frame_step, "videos": {}})
-        if index.get("backbone") != backbone or index.get("frame_step", 1) != frame_step:
-            raise DatasetError(f"{root}: features of backbone {index.get('backbone')!r} every "
-                               f"{index.get('frame_step', 1)} frames, not {backbone!r} every {frame_step}; "
-                               "use another --features folder")
-        todo = [v for v in videos if v.key not in index["videos"]
-                or (index["videos"][v.key]["frames"], index["videos"][v.key].get("stamp", "")) != (v.n_frames, v.stamp)]
-        total = sum(len(range(0, v.n_frames, frame_step)) for v in todo)
-        bar = tqdm(total=total, desc="features", unit="frame", file=sys.stderr, disable=not progress or not total)
-        for video in todo:
-            path = root / _file_name(video.key)
-            tmp = path.with_name(f".{path.name}.tmp")
-            out = None
-            wanted = list(range(0, video.n_frames, frame_step))
-            for start in range(0, len(wanted), batch):
-                stop = min(start + batch, len(wanted))
-                feats = np.asarray(extract(video.read(wanted[start:stop])), dtype=np.float16)  # (n, C, h, w)
-                if out is None:
-                    shape = tuple(int(d) for d in feats.shape[1:])
-                    if "feature_shape" in index and tuple(index["feature_shape"]) != shape:
-                        raise DatasetError(f"{root}: features of shape {index['feature_shape']}, new ones {list(shape)}; "
-                                           "use another --features folder")
-                    index["feature_shape"] = list(shape)
-                    out = np.memmap(tmp, dtype=np.float16, mode="w+", shape=(len(wanted), *shape))
-                out[start:stop] = feats
-                bar.update(stop - start)
-            if out is None:
-                continue
-            out.flush()
-            del out
-            os.replace(tmp, path)
-            index["videos"][video.key] = {"file": path.name, "frames": video.n_frames, "rows": len(wanted),
-                                          "stamp": video.stamp}
-            tmp_index = index_path.with_name(f".{INDEX}.tmp")
-            tmp_index.write_text(json.dumps(index, indent=1))
-            os.replace(tmp_index, index_path)
-        bar.close()
-        if not index_path.is_file():
-            index_path.write_text(json.dumps(index, indent=1))
+        with writing(root):
+            manifest = Manifest(root, backbone, frame_step)
+            manifest.tidy()
+            todo = [v for v in videos if manifest.needs(v)]
+            total = sum(len(range(0, v.n_frames, frame_step)) for v in todo)
+            bar = tqdm(total=total, desc="features", unit="frame", file=sys.stderr, disable=not progress or not total)
+            writer = ShardWriter(root, shard_prefix())
+            try:
+                for video in todo:
+                    entry = writer.write(video_batches(video, extract, frame_step, batch, bar.update))
+                    if entry is not None:
+                        manifest.record(video.key, video.n_frames, video.stamp, entry)
+            finally:
+                writer.close()
+                bar.close()
+            if not manifest.path.is_file():
+                manifest.save()
         return cls(root)
+
+
+def shard_prefix() -> str:
+    """A name part no other run of a folder has used: shards are never appended to by a later run."""
+    import secrets
+    import time
+
+    return f"{time.strftime('%Y%m%dT%H%M%S')}-{secrets.token_hex(3)}"
+
+
+def video_batches(video: VideoFrames, extract: Callable[[np.ndarray], np.ndarray], frame_step: int, batch: int,
+                  on_frames: Callable[[int], Any] | None = None) -> Iterator[np.ndarray]:
+    """Features of frames 0, k, 2k, ... of a video, `batch` frames at a time, (n, C, h, w) fp16 each."""
+    wanted = list(range(0, video.n_frames, frame_step))
+    for start in range(0, len(wanted), batch):
+        chunk = wanted[start : start + batch]
+        yield np.asarray(extract(video.read(chunk)), dtype=np.float16)
+        if on_frames is not None:
+            on_frames(len(chunk))
 
 
 @dataclass(frozen=True)

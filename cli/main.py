@@ -34,6 +34,7 @@ COMMANDS = [
     ("validate", "validate", "validate"),
     ("synth", "synth", "synth"),
     ("caption", "caption", "caption"),
+    ("features", "features", "features"),
     ("train", "train", "train"),
     ("evaluate", "evaluate", "evaluate"),
     ("draw", "draw", "draw"),
