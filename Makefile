@@ -1,10 +1,12 @@
 # rsk: `make demo` runs the main job on the embedded defaults, `make test` the whole suite.
-# Both install everything first (a .venv, torch 2.13.0 CPU, the project, Java, Graphviz, ...).
+# Both install everything first (a .venv, torch 2.13.0 CPU, the project with its train and test
+# extras, Java, Graphviz, ...). `pip install .` alone gives the torch-free install that captions.
 
 VENV    ?= .venv
 PY      := $(VENV)/bin/python
 RSK     := $(VENV)/bin/rsk
 STAMP   := $(VENV)/.rsk-installed
+WHEELS  := $(VENV)/wheelhouse
 DEMO    ?= build/demo
 SUDO    := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 
@@ -19,6 +21,9 @@ $(STAMP): pyproject.toml Makefile
 	# torch first, pinned: the CPU build on local disk. Unpinned, pip would pull a CUDA build of several GB.
 	$(PY) -m pip install --disable-pip-version-check -q torch==2.13.0
 	$(PY) -m pip install --disable-pip-version-check -q -e '.[test,train]'
+	# Wheels of what `pip install rsk` needs (no torch: it is the train extra), so the test of a
+	# torch-free install (tests/test_install.py) builds its own virtualenv offline.
+	$(PY) -m pip wheel --disable-pip-version-check -q --wheel-dir $(WHEELS) . setuptools
 	@touch $(STAMP)
 
 # Programs rsk drives: Java for HermiT and METEOR, Graphviz for pictures, Chromium for the viewer

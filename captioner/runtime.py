@@ -340,6 +340,13 @@ def _torch_available() -> bool:
     return importlib.util.find_spec("torch") is not None
 
 
+def require_torch(what: str) -> None:
+    """A UsageError naming the install that has torch, where this one has not (`pip install rsk`
+    without the train extra)."""
+    if not _torch_available():
+        raise UsageError(f"{what} needs PyTorch: pip install 'rsk[train]' (captioning and evaluation run without it)")
+
+
 def find_export(checkpoint: Path, sha256: str) -> Path | None:
     """The export of the `.pt` with this hash: beside it, else in the cache; None if neither holds it."""
     for candidate in (export_path(checkpoint), cached_export_path(sha256)):
@@ -391,8 +398,7 @@ def load_captioner(path: str | Path | None = None, runtime: str = "onnx", thread
     if runtime == "torch":
         if is_export:
             raise UsageError(f"{path}: an ONNX export runs on --runtime onnx only; pass the .pt for torch")
-        if not _torch_available():
-            raise UsageError("--runtime torch needs PyTorch: pip install 'rsk[train]', or use --runtime onnx")
+        require_torch("--runtime torch")
         from rsk.captioner.model import load_checkpoint
 
         return load_checkpoint(path)

@@ -38,6 +38,9 @@ def train(
     `torchrun --nproc-per-node N -m rsk.cli train ...`: the batch size stays the global one, rank 0
     writes the files and the progress.
     """
+    from rsk.captioner.runtime import require_torch
+
+    require_torch("rsk train")
     from rsk.captioner.distributed import world_from_env
     from rsk.captioner.train import train_dataset
 
