@@ -10,6 +10,10 @@ torchvision absent the CNN is EfficientNet-Lite0, not their ResNet-50, which nee
 FLOPs: 4.1 vs 0.4 GFLOPs a frame).
 Latency: a clip's last frame decoded -> its triples stored, with the file read at its own rate
 (`--realtime`), so frames arrive as from a camera and nothing waits in a queue.
+Runtimes side by side: the same loop (`caption_stream` -> `DynamicGraph.add_clip`, embedded store)
+with the captioner and the backbone each on onnxruntime or PyTorch: onnx + onnx is `rsk caption` now,
+torch captioner + onnx backbone is what it ran before the captioner had an ONNX form, torch + torch
+is `--runtime torch`.
 """
 from __future__ import annotations
 
@@ -123,6 +127,34 @@ def authors_way(video: Path, checkpoint: Path, store: Path, L: int = 30) -> tupl
     return time.perf_counter() - start, frames, cnn.frames_seen
 
 
+def runtime_run(video: Path, checkpoint: Path, store: Path, model_runtime: str, backbone_runtime: str) -> tuple[float, int]:
+    """Seconds and frames of one stream with the captioner and the backbone on the given runtimes."""
+    from rsk.captioner.backbone import load_backbone
+    from rsk.captioner.pipeline import caption_stream
+    from rsk.captioner.runtime import load_captioner
+    from rsk.captioner.stream import open_source
+    from rsk.kb.graph.dynamic_graph import DynamicGraph
+
+    model = load_captioner(checkpoint, runtime=model_runtime)
+    backbone = load_backbone(model.backbone.get("name") or "efficientnet-lite0", runtime=backbone_runtime)
+    source = open_source(str(video))
+    dg = DynamicGraph(str(store), source=str(video), model=f"urn:rsk:model:{model.sha256_12}", fps=source.fps)
+    frames = 0
+
+    def seen(_frame) -> None:
+        nonlocal frames
+        frames += 1
+
+    start = time.perf_counter()
+    try:
+        for clip in caption_stream(source, model, backbone=backbone, on_frame=seen):
+            c = clip.caption
+            dg.add_clip(c.text, c.start_frame, c.end_frame, clip.fps, confidence=c.confidence, token_probs=c.probs)
+    finally:
+        dg.close()
+    return time.perf_counter() - start, frames
+
+
 def backbone_ms(n_batches: int = 4, batch: int = 15) -> dict[str, float]:
     from rsk.captioner.backbone import load_backbone, resize_frames
 
@@ -176,6 +208,9 @@ def main(argv: list[str] | None = None) -> None:
     runs = {name: ours(video, path, work / f"ours-{name}") for name, (path, _) in models.items()}
     seconds, a_frames, a_cnn = authors_way(short, models["paper"][0], work / "authors")
     rt = ours(lat_video, models["shipped"][0], work / "latency", realtime=True)
+    combos = (("onnx", "onnx"), ("torch", "onnx"), ("torch", "torch"))
+    side = {(name, m, b): runtime_run(short, path, work / f"rt-{name}-{m}-{b}", m, b)
+            for name, (path, _) in models.items() for m, b in combos}
     micro = backbone_ms()
     load_after = os.getloadavg()
     peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
@@ -193,6 +228,14 @@ def main(argv: list[str] | None = None) -> None:
               f"{models[name][1]} | {run.frames} | {cnn} | {run.seconds:.1f} | {run.fps:.1f} | {run.fps / a_fps:.1f}x |")
     print(f"| authors' way: same decode and model, eager CNN (EfficientNet-Lite0) over all 30 frames of every clip, embedded store | "
           f"{models['paper'][1]} | {a_frames} | {a_cnn} | {seconds:.1f} | {a_fps:.1f} | 1.0x |")
+    print()
+    print(f"| runtimes side by side ({a_frames} frames): captioner + backbone | model | seconds | frames/s |")
+    print("| --- | --- | ---: | ---: |")
+    labels = {("onnx", "onnx"): "onnxruntime + onnxruntime (`rsk caption` now)",
+              ("torch", "onnx"): "PyTorch + onnxruntime (`rsk caption` before)",
+              ("torch", "torch"): "PyTorch + PyTorch (`--runtime torch`)"}
+    for (name, m, b), (secs, frames) in side.items():
+        print(f"| {labels[(m, b)]} | {models[name][1]} | {secs:.2f} | {frames / secs:.1f} |")
     print()
     print("| latency, last frame decoded -> triples stored (file read at 30 fps, --realtime) | p50 ms | p95 ms | max ms | clips | dropped frames |")
     print("| --- | ---: | ---: | ---: | ---: | ---: |")

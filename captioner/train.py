@@ -363,6 +363,7 @@ def train(store: FeatureStore, clips: list[ClipRecord], model_cfg: ModelConfig, 
             epoch -= 1
             break
         net.train()
+        epoch_started = time.perf_counter()
         order = list(range(len(data_tr)))
         random.Random(train_cfg.seed * 1000 + epoch).shuffle(order)
         batches = [order[i : i + train_cfg.batch_size] for i in range(0, len(order), train_cfg.batch_size)]
@@ -400,11 +401,13 @@ def train(store: FeatureStore, clips: list[ClipRecord], model_cfg: ModelConfig, 
             count += len(idx)
             bar.set_postfix(loss=f"{total / count:.3f}")
         total = world.sum([total])[0]
+        epoch_seconds = time.perf_counter() - epoch_started  # the training steps, not the validation
         val_loss, val_exact, val_pointing = (_evaluate_loss(net, data_va, 64, world) if va
                                              else (total / count, math.nan, None))
         history.append({"epoch": epoch, "train_loss": round(total / count, 5), "val_loss": round(val_loss, 5),
                         "val_exact": round(val_exact, 4) if va else None,
-                        "val_pointing": round(val_pointing, 4) if val_pointing is not None else None})
+                        "val_pointing": round(val_pointing, 4) if val_pointing is not None else None,
+                        "seconds": round(epoch_seconds, 3)})
         if val_loss < best_val:
             best_val, best_epoch, since_best = val_loss, epoch, 0
             if world.primary:
