@@ -365,7 +365,10 @@ def _read_video(path: Path) -> Callable[[Sequence[int]], np.ndarray]:
 
 
 def load_labelled(root: Path) -> list[LabelledVideo]:
-    """Every annotated video under an RS-RGBD-layout root (rsk.captioner.datasets reads and checks it)."""
+    """Every annotated video under a dataset root: the RS-RGBD layout (rsk.captioner.datasets reads and
+    checks it), or IIT-V2C (a root holding train.txt / test.txt, see load_iit_v2c_labelled)."""
+    if (Path(root) / "train.txt").is_file() or (Path(root) / "test.txt").is_file():
+        return load_iit_v2c_labelled(Path(root))
     from rsk.captioner.datasets import load_rsrgbd
 
     records = load_rsrgbd(Path(root))
@@ -385,6 +388,49 @@ def load_labelled(root: Path) -> list[LabelledVideo]:
         videos.append(LabelledVideo(key, rec.split, rec.n_frames, size, tuple(rec.segments),
                                     VideoFrames(key, rec.n_frames, read, stamp), rec))
     return videos
+
+
+V2C_FRAMES = 30  # frames of each IIT-V2C clip as the model sees them (the authors' 30)
+
+
+def load_iit_v2c_labelled(root: Path) -> list[LabelledVideo]:
+    """IIT-V2C as training and evaluation read it: each clip of train.txt (split "train") and test.txt
+    (split "test") is a video of V2C_FRAMES frames drawn evenly from its frames folder, a longer clip
+    subsampled and a shorter one holding some frames twice (the authors padded those with a mean frame
+    instead), one segment with its command."""
+    from rsk.captioner.datasets import load_iit_v2c
+
+    videos = []
+    for split, name in (("train", "train.txt"), ("test", "test.txt")):
+        if not (root / name).is_file():
+            continue
+        stamp = str((root / name).stat().st_mtime_ns)
+        for rec in load_iit_v2c(root, split):
+            picks = np.linspace(0, len(rec.frames) - 1, V2C_FRAMES).round().astype(int)
+            paths = [rec.frames[i] for i in picks]
+            read = _read_files(paths)
+            size = tuple(read([0]).shape[1:3])
+            segments = ((0, V2C_FRAMES - 1, rec.command),)
+            videos.append(LabelledVideo(rec.clip_id, split, V2C_FRAMES, size, segments,
+                                        VideoFrames(rec.clip_id, V2C_FRAMES, read, f"{stamp}:{len(rec.frames)}")))
+    if not videos:
+        raise DatasetError(f"{root}: no IIT-V2C clips in train.txt / test.txt")
+    return videos
+
+
+def _read_files(paths: Sequence[Path]) -> Callable[[Sequence[int]], np.ndarray]:
+    def read(indices: Sequence[int]) -> np.ndarray:
+        import cv2
+
+        images = []
+        for i in indices:
+            image = cv2.imread(str(paths[i]), cv2.IMREAD_COLOR)
+            if image is None:
+                raise DatasetError(f"{paths[i]}: cannot read the frame (missing or not an image)")
+            images.append(cv2.cvtColor(image, cv2.COLOR_BGR2RGB))
+        return np.stack(images)
+
+    return read
 
 
 def default_features_dir(data_root: Path, backbone: str, frame_step: int) -> Path:

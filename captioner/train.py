@@ -101,7 +101,11 @@ def pca_projection(store: FeatureStore, videos: list[str], dim: int, seed: int, 
     x = torch.from_numpy(np.concatenate(rows))
     mean = x.mean(0)
     cov = torch.cov((x - mean).T)  # (C, C)
-    evals, evecs = torch.linalg.eigh(cov)  # ascending
+    try:
+        evals, evecs = torch.linalg.eigh(cov)  # ascending
+    except torch.linalg.LinAlgError:  # a few near-identical frames (a tiny dataset): LAPACK needs a ridge
+        ridge = 1e-6 * max(float(cov.diagonal().mean()), 1e-12)
+        evals, evecs = torch.linalg.eigh(cov + ridge * torch.eye(c))
     evals, evecs = evals.flip(0)[:dim], evecs.flip(1)[:, :dim]  # (D,), (C, D)
     if whiten:
         weight = (evecs / torch.sqrt(evals.clamp_min(1e-6))).T  # (D, C), unit variance per component

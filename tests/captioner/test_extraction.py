@@ -146,3 +146,32 @@ def test_training_reads_the_folder_without_recomputing(dataset: Path, tmp_path: 
                                  "--features", str(out), "--no-meteor", "-q"])
     assert scored.exit_code == 0, scored.output
     assert (out / "index.json").stat().st_mtime_ns == stamp
+
+
+@pytest.mark.slow
+def test_iit_v2c_features_train_and_evaluate(tmp_path: Path):
+    """The IIT-V2C layout (train.txt / test.txt and a frames folder per clip, the real format of the
+    fixture): each clip becomes a 30-frame video, then the same features / train / evaluate path."""
+    from typer.testing import CliRunner
+
+    from rsk.cli.main import app
+
+    root = Path(__file__).parent / "fixtures" / "iit_v2c"
+    videos = load_labelled(root)
+    assert [(v.key, v.split, v.n_frames) for v in videos][:1] == [("P28_cam02_P28_sandwich_12", "train", 30)]
+    assert [v.split for v in videos].count("test") == 1
+    first = videos[0]
+    assert first.segments == ((0, 29, "righthand scoop butter"),)
+    assert first.frames.read([0, 29]).shape == (2, 6, 8, 3)  # 4 frames drawn evenly to 30: the first and last
+    runner = CliRunner()
+    out = tmp_path / "features"
+    made = runner.invoke(app, ["features", str(root), "--out", str(out), "--preset", "tiny", "--workers", "1", "-q"])
+    assert made.exit_code == 0, made.output
+    assert "features of 4 videos" in made.output
+    trained = runner.invoke(app, ["train", str(root), "--preset", "tiny", "--features", str(out), "--out",
+                                  str(tmp_path / "model"), "-q"])
+    assert trained.exit_code == 0, trained.output
+    scored = runner.invoke(app, ["evaluate", str(root), "--checkpoint", str(tmp_path / "model" / "best.pt"),
+                                 "--features", str(out), "--no-meteor", "-q"])
+    assert scored.exit_code == 0, scored.output
+    assert "| test |" in scored.output
