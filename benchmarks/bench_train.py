@@ -9,7 +9,8 @@ onnxruntime, fp16 shards written). Training: `rsk train --preset shipped` on tho
 --epochs epochs, as one process (1 torch thread, the preset's), one process with 2 threads, and
 `torchrun --nproc-per-node 2` (gloo, 1 thread each); clips/s is training clips per second of the
 training steps (validation and start-up not counted; each epoch's time is in the checkpoint's history).
-No GPU is lent to this project's machine; on one, the same script measures `--device cuda`.
+No GPU is lent to this project's machine; on one, `--device cuda` measures the same rows there
+(training on the GPU, the backbone in PyTorch on it).
 """
 from __future__ import annotations
 
@@ -27,7 +28,7 @@ os.environ.setdefault("RSK_CACHE_DIR", str(ROOT / ".rsk-cache"))
 BACKBONE, STEP = "efficientnet-lite0-s16", 1
 
 
-def features_rows(data: Path, work: Path) -> list[tuple[str, int, float]]:
+def features_rows(data: Path, work: Path, device: str) -> list[tuple[str, int, float]]:
     from rsk.captioner.backbone import load_backbone
     from rsk.captioner.extraction import extract_dataset
     from rsk.captioner.features import FeatureStore, load_labelled
@@ -35,23 +36,24 @@ def features_rows(data: Path, work: Path) -> list[tuple[str, int, float]]:
     rows = []
     videos = [v.frames for v in load_labelled(data)]
     start = time.perf_counter()
-    FeatureStore.build(videos, load_backbone(BACKBONE), BACKBONE, work / "inprocess", frame_step=STEP)
+    net = load_backbone(BACKBONE, runtime="torch", device="cuda") if device == "cuda" else load_backbone(BACKBONE)
+    FeatureStore.build(videos, net, BACKBONE, work / "inprocess", frame_step=STEP)
     frames = sum(v.n_frames for v in videos)
     rows.append(("in-process (FeatureStore.build, what `rsk train` did alone)", frames, time.perf_counter() - start))
     for workers in (1, 2):
-        run = extract_dataset(data, work / f"workers{workers}", BACKBONE, frame_step=STEP, workers=workers, device="cpu")
+        run = extract_dataset(data, work / f"workers{workers}", BACKBONE, frame_step=STEP, workers=workers, device=device)
         rows.append((f"`rsk features --workers {workers}`", run.frames, run.seconds))
     # what the shipped preset reads (every 3rd frame), for the training rows
-    run = extract_dataset(data, work / "every3", BACKBONE, frame_step=3, workers=2, device="cpu")
+    run = extract_dataset(data, work / "every3", BACKBONE, frame_step=3, workers=2, device=device)
     rows.append(("`rsk features --workers 2 --frame-step 3` (the shipped preset's frames)", run.frames, run.seconds))
     return rows
 
 
-def train_rows(data: Path, features: Path, work: Path, epochs: int) -> list[tuple[str, int, float, float]]:
+def train_rows(data: Path, features: Path, work: Path, epochs: int, device: str) -> list[tuple[str, int, float, float]]:
     import torch
 
     rsk_args = ["train", str(data), "--preset", "shipped", "--features", str(features), "--epochs", str(epochs),
-                "--device", "cpu", "-q"]
+                "--device", device, "-q"]
     torchrun = shutil.which("torchrun", path=str(Path(sys.executable).parent))
     runs = {"1 process, 1 thread": ([sys.executable, "-m", "rsk.cli"], []),
             "1 process, 2 threads": ([sys.executable, "-m", "rsk.cli"], ["--threads", "2"]),
@@ -76,6 +78,7 @@ def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--videos", type=int, default=12)
     parser.add_argument("--epochs", type=int, default=2)
+    parser.add_argument("--device", choices=("cpu", "cuda"), default="cpu")
     args = parser.parse_args(argv)
     from rsk.captioner.synth import write_dataset
 
@@ -84,9 +87,14 @@ def main(argv: list[str] | None = None) -> None:
         write_dataset(data, videos=args.videos, split="train", width=320, height=240, workers=2)
     work = Path(tempfile.mkdtemp(prefix="rsk-bench-train-"))
     load = os.getloadavg()[0]
-    feats = features_rows(data, work)
-    trains = train_rows(data, work / "every3", work, args.epochs)
-    print(f"{os.cpu_count()} CPU cores, no GPU; load average (1 min) {load:.2f} before, {os.getloadavg()[0]:.2f} after; "
+    feats = features_rows(data, work, args.device)
+    trains = train_rows(data, work / "every3", work, args.epochs, args.device)
+    gpu = "no GPU"
+    if args.device == "cuda":
+        import torch
+
+        gpu = f"GPU {torch.cuda.get_device_name(0)}"
+    print(f"{os.cpu_count()} CPU cores, {gpu}, --device {args.device}; load average (1 min) {load:.2f} before, {os.getloadavg()[0]:.2f} after; "
           f"{args.videos} synthetic videos at 320x240 (PNG frame folders)")
     print()
     print(f"| feature extraction ({BACKBONE}, every frame) | frames | seconds | frames/s |")

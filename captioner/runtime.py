@@ -187,14 +187,14 @@ class OnnxCaptioner(Captioner):
                 maps.append(out[2])  # (B, H, W)
         return h, c, (np.stack(maps, 1) if maps else None)
 
+    def __post_init__(self) -> None:
+        # a model without concat has no context input (the exporter drops unused inputs)
+        self._decode_inputs = {i.name for i in self.decode_step.get_inputs()}
+
     def _step(self, words: np.ndarray, context: np.ndarray, h: np.ndarray, c: np.ndarray):
         feeds = {"word": words.astype(np.int64), "context": context, "h": h, "c": c}
         logp, h, c = self.decode_step.run(None, {k: v for k, v in feeds.items() if k in self._decode_inputs})
         return logp, h, c  # (B, V) log-probabilities with PAD and BOS at -inf, next state
-
-    @property
-    def _decode_inputs(self) -> set[str]:
-        return {i.name for i in self.decode_step.get_inputs()}
 
     def _decode(self, x, max_len, beam_size):
         h, c, attention = self._encode(x)
