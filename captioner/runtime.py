@@ -23,7 +23,6 @@ rsk`, no `train` extra) a `.pt` without its export cannot be read: pass the `.on
 from __future__ import annotations
 
 import contextlib
-import hashlib
 import json
 import math
 import zipfile
@@ -34,6 +33,7 @@ from typing import Any
 
 import numpy as np
 
+from rsk.captioner.backbone import cache_dir, file_sha256
 from rsk.captioner.config import ModelConfig, TrainConfig
 from rsk.captioner.vocab import BOS_ID, EOS_ID, Vocabulary
 from rsk.errors import CheckpointError, UsageError
@@ -269,14 +269,6 @@ class OnnxCaptioner(Captioner):
         return results_ids, results_probs
 
 
-def file_sha256(path: Path) -> str:
-    digest = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for block in iter(lambda: fh.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
-
-
 def default_checkpoint() -> Path:
     """The checkpoint shipped in the package (captioner/checkpoints/)."""
     resource = files("rsk.captioner") / "checkpoints" / SHIPPED
@@ -292,8 +284,6 @@ def export_path(checkpoint: Path) -> Path:
 
 def cached_export_path(sha256: str) -> Path:
     """The cache file of the export of a `.pt` with this SHA-256."""
-    from rsk.captioner.backbone import cache_dir
-
     return cache_dir() / f"captioner-{sha256[:16]}-opset{ONNX_OPSET}{EXPORT_SUFFIX}"
 
 
