@@ -20,7 +20,7 @@ import torch
 from torch import nn
 
 from rsk.captioner.model import CaptionModel, Seq2Seq
-from rsk.captioner.runtime import EXPORT_FORMAT, EXPORT_KIND, ONNX_OPSET
+from rsk.captioner.captions import EXPORT_FORMAT, EXPORT_KIND, ONNX_OPSET
 from rsk.captioner.vocab import BOS_ID, PAD_ID
 
 

@@ -25,7 +25,7 @@ import torch
 from torch import nn
 
 from rsk.captioner.config import ModelConfig, TrainConfig
-from rsk.captioner.runtime import SHIPPED, Caption, Captioner, default_checkpoint  # noqa: F401 (re-exported)
+from rsk.captioner.captions import SHIPPED, Caption, Captioner, default_checkpoint  # noqa: F401 (re-exported)
 from rsk.captioner.vocab import BOS_ID, EOS_ID, PAD_ID, Vocabulary
 from rsk.errors import CheckpointError
 

@@ -22,117 +22,27 @@ rsk`, no `train` extra) a `.pt` without its export cannot be read: pass the `.on
 """
 from __future__ import annotations
 
-import contextlib
 import json
 import math
 import zipfile
 from dataclasses import dataclass, field
-from importlib.resources import as_file, files
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from rsk.captioner.backbone import cache_dir, file_sha256
+from rsk.captioner.captions import (EXPORT_FORMAT, EXPORT_KIND, EXPORT_SUFFIX, ONNX_OPSET, SHIPPED,  # noqa: F401
+                                    Caption, Captioner, default_checkpoint)
 from rsk.captioner.config import ModelConfig, TrainConfig
 from rsk.captioner.vocab import BOS_ID, EOS_ID, Vocabulary
 from rsk.errors import CheckpointError, UsageError
 
-SHIPPED = "rsk-seq2seq-concat-att.pt"
-EXPORT_KIND = "rsk.captioner.seq2seq.onnx"
-EXPORT_FORMAT = 1
-EXPORT_SUFFIX = ".onnx.zip"
-ONNX_OPSET = 17
 RUNTIMES = ("onnx", "torch")
 # ONNX and torch agree to float32 rounding (measured on the shipped checkpoint over 200 random clips:
 # word probabilities within 2e-6, attention within 1e-6); the tests hold them to these bounds
 PROB_TOLERANCE = 1e-4
 ATTENTION_TOLERANCE = 1e-4
-
-
-@dataclass
-class Caption:
-    """One clip's caption: words, each word's probability, attention per frame and the frame range."""
-
-    tokens: list[str]
-    probs: list[float]
-    attention: np.ndarray | None  # (T, H, W), each map sums to 1; None for models without attention
-    start_frame: int
-    end_frame: int  # inclusive
-
-    @property
-    def text(self) -> str:
-        return " ".join(self.tokens)
-
-    @property
-    def confidence(self) -> float:
-        """Geometric mean of the word probabilities (0.0 for an empty caption)."""
-        if not self.probs:
-            return 0.0
-        return float(math.exp(sum(math.log(max(p, 1e-12)) for p in self.probs) / len(self.probs)))
-
-
-class Captioner:
-    """What a captioner is at inference, whatever runs it: configs, vocabulary, backbone, and
-    `caption_batch`. Subclasses (`CaptionModel` in torch, `OnnxCaptioner`) hold the same fields and
-    implement `_decode`, the network's greedy or beam decoding of already subsampled features."""
-
-    runtime: str
-    vocab: Vocabulary
-    model_config: ModelConfig
-    train_config: TrainConfig
-    backbone: dict[str, Any]  # {"name": ..., "feature_shape": [C, H, W]} as the features were made
-    info: dict[str, Any]
-    path: Path | None
-    sha256_12: str | None  # first 12 hex digits of the .pt's SHA-256, names the model in RDF
-
-    @property
-    def clip_len(self) -> int:
-        return self.train_config.clip_len
-
-    @property
-    def n_parameters(self) -> int:  # pragma: no cover - abstract
-        raise NotImplementedError
-
-    def use_threads(self, threads: int) -> contextlib.AbstractContextManager:
-        """Run the network on `threads` CPU threads inside the block (a no-op where fixed at load)."""
-        return contextlib.nullcontext()
-
-    def _decode(self, x: np.ndarray, max_len: int, beam_size: int
-                ) -> tuple[list[list[int]], list[list[float]], np.ndarray | None]:  # pragma: no cover - abstract
-        """x (B, T, C, H, W) float32 -> word ids, their probabilities, attention (B, T, H, W) or None."""
-        raise NotImplementedError
-
-    def caption_batch(self, features: Any, frame_ranges: list[tuple[int, int]], beam_size: int = 1,
-                      max_len: int | None = None, sampled: bool = False) -> list[Caption]:
-        """features (B, L, C, H, W), one (start, end) frame range per clip -> one Caption per clip.
-
-        With `sampled`, features are already every frame_stride-th frame of the clip, (B, T, C, H, W).
-        """
-        x = np.array(features, dtype=np.float32)  # a copy: memory maps are read-only; torch tensors convert
-        if x.ndim != 5:
-            raise ValueError(f"features must be (B, L, C, H, W), got shape {tuple(x.shape)}")
-        if list(x.shape[2:]) != list(self.backbone.get("feature_shape", x.shape[2:])):
-            raise CheckpointError(
-                f"features of shape {tuple(x.shape[2:])} do not match the checkpoint's backbone "
-                f"{self.backbone.get('name')} {tuple(self.backbone['feature_shape'])}; use the same backbone")
-        stride = self.train_config.frame_stride
-        length = frame_ranges[0][1] - frame_ranges[0][0] + 1 if frame_ranges else x.shape[1]
-        if not sampled:
-            x = x[:, ::stride]  # (B, T, C, H, W), T = ceil(L / stride)
-        ids, probs, attention = self._decode(np.ascontiguousarray(x), max_len or self.model_config.max_len, beam_size)
-        maps = None
-        if attention is not None:
-            maps = np.repeat(attention.astype(np.float32), stride, axis=1)[:, :length]  # (B, L, H, W)
-        return [
-            Caption(tokens=self.vocab.decode(ids[i] + [EOS_ID]), probs=[float(p) for p in probs[i]],
-                    attention=None if maps is None else maps[i], start_frame=int(s), end_frame=int(e))
-            for i, (s, e) in enumerate(frame_ranges)
-        ]
-
-    def caption(self, features: Any, start_frame: int, end_frame: int, beam_size: int = 1) -> Caption:
-        """features (L, C, H, W) of one clip -> its Caption."""
-        return self.caption_batch(np.asarray(features)[None], [(start_frame, end_frame)], beam_size)[0]
 
 
 def _session(model: bytes, threads: int | None):
@@ -267,13 +177,6 @@ class OnnxCaptioner(Captioner):
             results_ids.append(best[1])
             results_probs.append(best[2])
         return results_ids, results_probs
-
-
-def default_checkpoint() -> Path:
-    """The checkpoint shipped in the package (captioner/checkpoints/)."""
-    resource = files("rsk.captioner") / "checkpoints" / SHIPPED
-    with as_file(resource) as path:
-        return Path(path)
 
 
 def export_path(checkpoint: Path) -> Path:

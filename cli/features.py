@@ -10,7 +10,9 @@ from typing import List, Optional
 
 import typer
 
-from rsk.cli.common import EXIT_CODES_HELP, command
+from rsk.cli.common import EXIT_CODES_HELP, command, emit_choices, write_output
+
+FeaturesEmit = emit_choices("FeaturesEmit", "text", "json")
 
 
 @command
@@ -25,6 +27,7 @@ def features(
     batch: Optional[int] = typer.Option(None, "--batch", help="Frames per backbone call (16 on the CPU, 64 on a GPU)."),
     split: Optional[List[str]] = typer.Option(None, "--split", help="Only videos of these splits (train, stream, unknown, complex); repeatable."),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress bar."),
+    emit: FeaturesEmit = typer.Option(FeaturesEmit.text, "--emit", help="The summary on stdout: text, or json (videos computed and already there, frames, frames/s)."),
 ) -> None:
     """Compute backbone features of every annotated video once, into fp16 memory-mapped shards.
 
@@ -53,7 +56,15 @@ def features(
         run = extract_dataset(data, out, name, step, workers, device, batch, splits=list(split or []), on_progress=tick)
     finally:
         bar.close()
-    typer.echo(run.summary(), err=True)
+    if emit.value == "json":
+        import json
+
+        write_output(json.dumps({"folder": str(run.root), "videos": run.videos, "computed": run.computed,
+                                 "already_there": run.skipped, "frames": run.frames, "seconds": round(run.seconds, 3),
+                                 "frames_per_second": round(run.frames_per_second, 1), "workers": run.workers,
+                                 "device": run.device, "interrupted": run.interrupted}, indent=2) + "\n", None)
+    else:
+        typer.echo(run.summary())
     if run.interrupted:
         raise typer.Exit(130)
 

@@ -1,4 +1,4 @@
-"""`rsk train`: train the captioner (or every variant of Table I) on an RS-RGBD-layout dataset.
+"""`rsk train`: train the captioner (or every variant of Table I) on an RS-RGBD-layout or IIT-V2C dataset.
 
     rsk train data/ --out build/model --preset shipped
     torchrun --nproc-per-node 4 -m rsk.cli train data/ --out build/model --device cuda   # 4 GPUs, one model
@@ -10,12 +10,14 @@ from typing import List, Optional
 
 import typer
 
-from rsk.cli.common import EXIT_CODES_HELP, command
+from rsk.cli.common import EXIT_CODES_HELP, command, emit_choices, write_output
+
+TrainEmit = emit_choices("TrainEmit", "text", "json")
 
 
 @command
 def train(
-    data: Path = typer.Argument(..., help="Dataset root in the RS-RGBD layout (e.g. made by `rsk synth`); its training videos are used."),
+    data: Path = typer.Argument(..., help="Dataset root: the RS-RGBD layout (e.g. made by `rsk synth`) or IIT-V2C (train.txt, test.txt); its training videos are used."),
     out: Path = typer.Option(Path("build/model"), "--out", "-o", help="Folder for best.pt (the model to use) and last.pt (to resume)."),
     preset: str = typer.Option("shipped", "--preset", help="Bundled preset (paper, shipped, shipped-synth, tiny) or a .toml file; docs/training.md says what each holds."),
     variant: Optional[List[str]] = typer.Option(None, "--variant", help="Model variant (seq2seq-concat-att, seq2seq-concat, seq2seq-att, seq2seq, ednet); repeat for several, each in OUT/<variant>/."),
@@ -29,6 +31,7 @@ def train(
     features: Optional[Path] = typer.Option(None, "--features", help="Folder of cached backbone features (default: under ~/.cache/rsk)."),
     resume: bool = typer.Option(False, "--resume", help="Continue from OUT/last.pt."),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress bars."),
+    emit: TrainEmit = typer.Option(TrainEmit.text, "--emit", help="The summary on stdout: text, or json (per variant: checkpoints, epochs, losses)."),
     device: str = typer.Option("auto", "--device", help="auto (a GPU when torch sees one, else the CPU), cpu, or cuda / cuda:N; bf16 autocast on a GPU. Under torchrun every process takes its own GPU."),
 ) -> None:
     """Train the seq2seq captioner: features once per frame, model selection on held-out training videos.
@@ -50,6 +53,14 @@ def train(
                             features_dir=features, resume=resume, progress=not quiet, device=device)
     if world_from_env()[0] != 0:
         return  # rank 0 reports for all
+    if emit.value == "json":
+        import json
+
+        summary = {name: {"best": str(r.best), "last": str(r.last), "best_epoch": r.best_epoch, "epochs_run": r.epochs_run,
+                          "best_val_loss": r.best_val_loss, "train_clips": r.train_clips, "val_clips": r.val_clips,
+                          "seconds": r.seconds} for name, r in results.items()}
+        write_output(json.dumps(summary, indent=2) + "\n", None)
+        return
     for name, r in results.items():
         typer.echo(f"{name}: {r.best} (epoch {r.best_epoch} of {r.epochs_run}, validation loss {r.best_val_loss:.4f}, "
                    f"{r.train_clips} training / {r.val_clips} validation clips, {r.seconds:.0f} s)")

@@ -120,7 +120,7 @@ def test_a_killed_run_resumes_where_it_stopped(dataset: Path, tmp_path: Path):
     result = subprocess.run(features_command(dataset, out, "--workers", "2"), cwd=ROOT, capture_output=True,
                             text=True, timeout=900)
     assert result.returncode == 0, result.stderr
-    assert f"{6 - len(kept)} computed" in result.stderr and f"{len(kept)} already there" in result.stderr
+    assert f"{6 - len(kept)} computed" in result.stdout and f"{len(kept)} already there" in result.stdout
     store = FeatureStore(out)
     assert all(store.index["videos"][k] == e for k, e in kept.items())  # finished videos untouched
     assert_same_store(store, reference(dataset, tmp_path, 1))

@@ -35,11 +35,11 @@ def test_clips_captions_and_times(tmp_path: Path, backbone, model):
     # each frame through the CNN once: 75 frames, not 4 clips x 30
     assert backbone.frames_seen - before == 75
     c = out[1]
-    assert (c.start_seconds, c.end_seconds, c.fps) == (pytest.approx(15 / 25), pytest.approx(44 / 25), 25.0)
-    assert c.caption.attention.shape == (30, 7, 7)
-    np.testing.assert_allclose(c.caption.attention.sum(axis=(1, 2)), 1.0, atol=1e-5)
-    assert all(w in model.vocab for w in c.caption.tokens)
-    assert len(c.caption.probs) == len(c.caption.tokens)
+    assert (c.start, c.end, c.fps) == (pytest.approx(15 / 25), pytest.approx(44 / 25), 25.0)
+    assert c.maps.shape == (30, 7, 7)
+    np.testing.assert_allclose(c.maps.sum(axis=(1, 2)), 1.0, atol=1e-5)
+    assert all(w in model.vocab for w in c.tokens)
+    assert len(c.probs) == len(c.tokens)
     assert c.captioned >= c.captured
     assert c.frames == ()  # nothing but the caption is kept unless asked
 
@@ -49,8 +49,8 @@ def test_reused_features_give_the_same_caption_as_a_fresh_clip(tmp_path: Path, b
     streamed = list(caption_stream(open_source(video), model, backbone=backbone))[1]  # frames 15..44
     frames = [f.image for f in open_source(video)][15:45]
     direct = model.caption(backbone(frames), 15, 44)
-    assert streamed.caption.tokens == direct.tokens
-    np.testing.assert_allclose(streamed.caption.probs, direct.probs, atol=1e-5)
+    assert list(streamed.tokens) == direct.tokens
+    np.testing.assert_allclose(streamed.probs, direct.probs, atol=1e-5)
 
 
 def test_frames_a_strided_model_never_reads_skip_the_cnn(tmp_path: Path, backbone):
@@ -64,9 +64,9 @@ def test_frames_a_strided_model_never_reads_skip_the_cnn(tmp_path: Path, backbon
     for clip in (out[1], out[-1]):
         every_frame = backbone(images[clip.start_frame : clip.end_frame + 1])  # all frames, computed
         direct = model.caption(every_frame, clip.start_frame, clip.end_frame)
-        assert clip.caption.tokens == direct.tokens
-        np.testing.assert_allclose(clip.caption.probs, direct.probs, atol=1e-5)
-        np.testing.assert_allclose(clip.caption.attention, direct.attention, atol=1e-5)
+        assert list(clip.tokens) == direct.tokens
+        np.testing.assert_allclose(clip.probs, direct.probs, atol=1e-5)
+        np.testing.assert_allclose(clip.maps, direct.attention, atol=1e-5)
 
 
 def test_short_video_needs_tail(tmp_path: Path, backbone, model):
@@ -75,7 +75,7 @@ def test_short_video_needs_tail(tmp_path: Path, backbone, model):
         list(caption_stream(open_source(video), model, backbone=backbone))
     (only,) = caption_stream(open_source(video), model, backbone=backbone, tail=True)
     assert (only.start_frame, only.end_frame) == (0, 19)
-    assert only.caption.attention.shape == (20, 7, 7)
+    assert only.maps.shape == (20, 7, 7)
 
 
 def test_tail_clip_after_the_last_full_one(tmp_path: Path, backbone, model):
@@ -94,8 +94,18 @@ def test_window_is_the_checkpoint_clip_length_unless_given(tmp_path: Path, backb
 
 def test_checkpoint_of_another_backbone(tmp_path: Path, backbone):
     video = write_video(tmp_path / "v.mp4", n=30)
-    with pytest.raises(CheckpointError, match="trained on resnet50 features"):
+    with pytest.raises(CheckpointError, match="trained on resnet50 features") as err:
         list(caption_stream(open_source(video), tiny_model(backbone="resnet50"), backbone=backbone))
+    # the advice names only options `rsk caption` has (it once advised a --backbone no command took)
+    import re
+
+    import typer.main
+
+    from rsk.cli.main import app
+
+    caption_opts = {o for p in typer.main.get_command(app).commands["caption"].params for o in p.opts}
+    advised = set(re.findall(r"--[a-z][a-z-]+", str(err.value)))
+    assert advised and advised <= caption_opts, advised
 
 
 def test_attention_video_writes_each_frame_once(tmp_path: Path, backbone, model):
@@ -127,9 +137,29 @@ def test_overlay_marks_the_attention_peak():
 def test_model_without_attention_streams_too(tmp_path: Path, backbone):
     video = write_video(tmp_path / "v.mp4", n=30)
     (clip,) = caption_stream(open_source(video), tiny_model(attention=False), backbone=backbone)
-    assert clip.caption.attention is None
+    assert clip.maps is None
 
 
 def test_frame_images_are_resized_from_any_size(backbone):
     feats = backbone([frame_image(0, (640, 480)), frame_image(0, (1280, 720))])
     assert feats.shape == (2, 1280, 7, 7)
+
+
+def test_inference_settings_come_from_the_checkpoint_and_the_caller():
+    from rsk.captioner.config import InferenceConfig
+    from rsk.errors import UsageError
+
+    model = tiny_model(clip_len=10, backbone="efficientnet-lite0-s16")
+    assert model.inference() == InferenceConfig(window=10, backbone="efficientnet-lite0-s16")
+    assert model.inference(window=20, tail=True, beam_size=None).window == 20  # None keeps the default
+    with pytest.raises(UsageError, match="--window 0"):
+        model.inference(window=0)
+
+
+def test_caption_source_opens_the_source_before_the_checkpoint(tmp_path: Path):
+    from rsk.captioner.pipeline import caption_source
+
+    with pytest.raises(VideoError, match="no such file"):  # a bad source fails first, whatever the checkpoint
+        caption_source(str(tmp_path / "nope.mp4"), tmp_path / "no-checkpoint.pt")
+    with pytest.raises(CheckpointError, match="checkpoint not found"):
+        caption_source(str(write_video(tmp_path / "v.mp4", n=30)), tmp_path / "no-checkpoint.pt")
