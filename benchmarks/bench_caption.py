@@ -149,8 +149,8 @@ def runtime_run(video: Path, checkpoint: Path, store: Path, model_runtime: str, 
     start = time.perf_counter()
     try:
         for clip in caption_stream(source, model, backbone=backbone, on_frame=seen):
-            c = clip.caption
-            dg.add_clip(c.text, c.start_frame, c.end_frame, clip.fps, confidence=c.confidence, token_probs=c.probs)
+            dg.add_clip(clip.text, clip.start_frame, clip.end_frame, clip.fps, confidence=clip.confidence,
+                        token_probs=clip.probs, start=clip.start, end=clip.end)
     finally:
         dg.close()
     return time.perf_counter() - start, frames
