@@ -148,11 +148,20 @@ class OnnxBackbone(Backbone):
             options.inter_op_num_threads = 1
         self.session = ort.InferenceSession(str(onnx_path), options, providers=["CPUExecutionProvider"])
         self.input_name = self.session.get_inputs()[0].name
+        # one file per backbone name, with named outputs: "features" (the map captioning reads) and
+        # whatever else the export adds beside it
+        self.output_names = [o.name for o in self.session.get_outputs()]
         self.onnx_path = onnx_path
         self.name, self.weights_sha256, self.feature_shape = name, weights_sha256, feature_shape
 
     def _run(self, batch: np.ndarray) -> np.ndarray:
-        return self.session.run(None, {self.input_name: batch})[0]
+        return self.session.run(["features"], {self.input_name: batch})[0]
+
+    def outputs(self, images: Sequence[np.ndarray]) -> dict[str, np.ndarray]:
+        """Every named output of the graph for these RGB images (one backbone run)."""
+        self.frames_seen += len(images)
+        values = self.session.run(None, {self.input_name: resize_frames(images, self.input_size)})
+        return dict(zip(self.output_names, values))
 
 
 def _feature_module(net, extract):
@@ -231,8 +240,9 @@ def _resnet50_module(weights: Path):
     return _feature_module(body, lambda inner, x: inner(x)), FEATURE_SHAPES["resnet50"]
 
 
-def export_onnx(module, path: Path, size: int = 224) -> Path:
-    """Export a frozen feature module to ONNX with a dynamic batch axis, atomically."""
+def export_onnx(module, path: Path, size: int = 224, outputs: Sequence[str] = ("features",)) -> Path:
+    """Export a frozen feature module to ONNX with a dynamic batch axis, atomically. The module returns
+    one tensor per name in `outputs` (a tuple when several); "features" must be one of them."""
     import torch
 
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -244,8 +254,8 @@ def export_onnx(module, path: Path, size: int = 224) -> Path:
             (torch.zeros(1, size, size, 3, dtype=torch.uint8),),
             str(tmp),
             input_names=["images"],
-            output_names=["features"],
-            dynamic_axes={"images": {0: "batch"}, "features": {0: "batch"}},
+            output_names=list(outputs),
+            dynamic_axes={"images": {0: "batch"}, **{name: {0: "batch"} for name in outputs}},
             opset_version=ONNX_OPSET,
             dynamo=False,
         )

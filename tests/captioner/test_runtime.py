@@ -175,6 +175,8 @@ def test_shipped_onnx_files_are_those_the_build_script_writes_now():
     eager = bb.load_backbone(name, runtime="torch")
     a, b = onnx(images), eager(images)
     assert np.abs(a - b).max() < 2e-4 * max(1.0, float(np.abs(b).max()))
+    named = onnx.outputs(images)  # one file per backbone, outputs by name: "features" among them
+    assert "features" in onnx.output_names and np.array_equal(named["features"], a)
 
 
 TORCH_FREE = """
