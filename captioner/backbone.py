@@ -10,7 +10,9 @@ stride-2 stage and the head (112 x 14 x 14 at 224 px: four times the cells, for 
 tall; the shipped checkpoint reads it, and it costs less than the whole network); `efficientnet-lite0-s8`
 the map after its 5th block (40 x 28 x 28 at 224 px). The network is frozen, so it is
 exported once to ONNX (cached under $RSK_CACHE_DIR or ~/.cache/rsk, keyed by the weights' hash) and
-run with onnxruntime, about 4x faster than eager PyTorch on two cores with the same features.
+run with onnxruntime, about 4x faster than eager PyTorch on two cores with the same features. The
+shipped checkpoint's backbone is also shipped exported (captioner/checkpoints/, made by
+tools/build_onnx.py), so an install without torch and without the weights package runs it.
 ResNet-50, the paper's backbone (2048 x 7 x 7), needs torchvision and a weights file.
 `frame_features` pairs each frame with its features so overlapping clips reuse them.
 """
@@ -107,13 +109,15 @@ class TorchBackbone(Backbone):
 
     runtime = "torch"
 
-    def __init__(self, module, name: str, weights_sha256: str, feature_shape: tuple[int, int, int], threads: int | None = None):
+    def __init__(self, module, name: str, weights_sha256: str, feature_shape: tuple[int, int, int], threads: int | None = None,
+                 device: str = "cpu"):
         super().__init__()
         import torch
 
         if threads:
             torch.set_num_threads(threads)
-        self.module = module.eval()
+        self.device = torch.device(device)
+        self.module = module.eval().to(self.device)
         for p in self.module.parameters():
             p.requires_grad_(False)
         self.name, self.weights_sha256, self.feature_shape = name, weights_sha256, feature_shape
@@ -121,8 +125,8 @@ class TorchBackbone(Backbone):
     def _run(self, batch: np.ndarray) -> np.ndarray:
         import torch
 
-        with torch.inference_mode():
-            return self.module(torch.from_numpy(batch)).contiguous().numpy()  # (B, S, S, 3) -> (B, C, H, W)
+        with torch.inference_mode():  # (B, S, S, 3) -> (B, C, H, W)
+            return self.module(torch.from_numpy(batch).to(self.device)).float().cpu().contiguous().numpy()
 
 
 class OnnxBackbone(Backbone):
@@ -144,11 +148,20 @@ class OnnxBackbone(Backbone):
             options.inter_op_num_threads = 1
         self.session = ort.InferenceSession(str(onnx_path), options, providers=["CPUExecutionProvider"])
         self.input_name = self.session.get_inputs()[0].name
+        # one file per backbone name, with named outputs: "features" (the map captioning reads) and
+        # whatever else the export adds beside it
+        self.output_names = [o.name for o in self.session.get_outputs()]
         self.onnx_path = onnx_path
         self.name, self.weights_sha256, self.feature_shape = name, weights_sha256, feature_shape
 
     def _run(self, batch: np.ndarray) -> np.ndarray:
-        return self.session.run(None, {self.input_name: batch})[0]
+        return self.session.run(["features"], {self.input_name: batch})[0]
+
+    def outputs(self, images: Sequence[np.ndarray]) -> dict[str, np.ndarray]:
+        """Every named output of the graph for these RGB images (one backbone run)."""
+        self.frames_seen += len(images)
+        values = self.session.run(None, {self.input_name: resize_frames(images, self.input_size)})
+        return dict(zip(self.output_names, values))
 
 
 def _feature_module(net, extract):
@@ -227,8 +240,9 @@ def _resnet50_module(weights: Path):
     return _feature_module(body, lambda inner, x: inner(x)), FEATURE_SHAPES["resnet50"]
 
 
-def export_onnx(module, path: Path, size: int = 224) -> Path:
-    """Export a frozen feature module to ONNX with a dynamic batch axis, atomically."""
+def export_onnx(module, path: Path, size: int = 224, outputs: Sequence[str] = ("features",)) -> Path:
+    """Export a frozen feature module to ONNX with a dynamic batch axis, atomically. The module returns
+    one tensor per name in `outputs` (a tuple when several); "features" must be one of them."""
     import torch
 
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -240,8 +254,8 @@ def export_onnx(module, path: Path, size: int = 224) -> Path:
             (torch.zeros(1, size, size, 3, dtype=torch.uint8),),
             str(tmp),
             input_names=["images"],
-            output_names=["features"],
-            dynamic_axes={"images": {0: "batch"}, "features": {0: "batch"}},
+            output_names=list(outputs),
+            dynamic_axes={"images": {0: "batch"}, **{name: {0: "batch"} for name in outputs}},
             opset_version=ONNX_OPSET,
             dynamo=False,
         )
@@ -249,17 +263,47 @@ def export_onnx(module, path: Path, size: int = 224) -> Path:
     return path
 
 
+def onnx_file_name(name: str, weights_sha256: str) -> str:
+    """The ONNX file of a backbone, named by the weights it was exported from."""
+    return f"{name}-{weights_sha256[:16]}-u8nhwc-opset{ONNX_OPSET}.onnx"
+
+
+def bundled_onnx(name: str, weights_sha256: str | None = None) -> Path | None:
+    """The backbone's ONNX file shipped in the package (captioner/checkpoints/), so an install without
+    torch and without the weights package runs it; None if none is shipped (for these weights)."""
+    from importlib.resources import files
+
+    suffix = f"-u8nhwc-opset{ONNX_OPSET}.onnx"
+    for entry in (files("rsk.captioner") / "checkpoints").iterdir():
+        stem = entry.name[: -len(suffix)] if entry.name.endswith(suffix) else None
+        if stem is None or stem.rsplit("-", 1)[0] != name:
+            continue
+        if weights_sha256 is None or entry.name == onnx_file_name(name, weights_sha256):
+            return Path(str(entry))
+    return None
+
+
+def _torch_available() -> bool:
+    import importlib.util
+
+    return importlib.util.find_spec("torch") is not None
+
+
 def load_backbone(
     name: str = "efficientnet-lite0",
     runtime: str = "onnx",
     weights: str | Path | None = None,
     threads: int | None = None,
+    device: str = "cpu",
 ) -> Backbone:
     """A frozen backbone by name (`efficientnet-lite0`, `-s16`, `-s8`, `resnet50`) on a runtime
     (`onnx`, `torch`).
 
     `weights` defaults to the packaged EfficientNet-Lite0 ImageNet weights; ResNet-50 requires one.
-    The ONNX file is exported on first use and reused while the weights' hash is the same.
+    The ONNX file is looked up in the cache, then among the files shipped in the package (keyed by
+    the weights' hash both), and exported from PyTorch on first use if neither has it. Without
+    torch and the weights package (an install without the `train` extra) only shipped files run.
+    `device` places the torch runtime (cuda for GPU batches); onnxruntime runs on the CPU.
     """
     if name not in BACKBONES:
         raise UsageError(f"unknown backbone {name!r}; choose one of {', '.join(BACKBONES)}")
@@ -267,17 +311,35 @@ def load_backbone(
         raise UsageError(f"unknown runtime {runtime!r}; choose one of {', '.join(RUNTIMES)}")
     if name == "resnet50" and weights is None:
         raise UsageError("the resnet50 backbone needs --backbone-weights FILE (torchvision ResNet-50 ImageNet weights)")
-    path = Path(weights) if weights is not None else efficientnet_weights()
-    if not path.is_file():
+    if weights is not None:
+        path: Path | None = Path(weights)
+    elif runtime == "torch" or bundled_onnx(name) is None:
+        path = efficientnet_weights()
+    else:  # the weights package is optional when the package ships this backbone's ONNX file
+        try:
+            path = efficientnet_weights()
+        except CheckpointError:
+            path = None
+    if path is not None and not path.is_file():
         raise CheckpointError(f"{path}: backbone weights file not found")
-    sha = file_sha256(path)
+    sha = file_sha256(path) if path is not None else None
     build = _resnet50_module if name == "resnet50" else partial(_efficientnet_module, name=name)
     if runtime == "torch":
+        if not _torch_available():
+            raise UsageError("--runtime torch needs PyTorch: pip install 'rsk[train]', or use --runtime onnx")
         module, shape = build(path)
-        return TorchBackbone(module, name, sha, shape, threads=threads)
-    onnx_path = cache_dir() / f"{name}-{sha[:16]}-u8nhwc-opset{ONNX_OPSET}.onnx"
+        return TorchBackbone(module, name, sha, shape, threads=threads, device=device)
     shape = FEATURE_SHAPES[name]
+    if sha is None:  # no weights to hash: the shipped file is the one
+        onnx_path = bundled_onnx(name)
+        return OnnxBackbone(onnx_path, name, onnx_path.name[len(name) + 1 :].split("-")[0], shape, threads=threads)
+    onnx_path = cache_dir() / onnx_file_name(name, sha)
     if not onnx_path.is_file():
+        onnx_path = bundled_onnx(name, sha) or onnx_path
+    if not onnx_path.is_file():
+        if not _torch_available():
+            raise CheckpointError(f"backbone {name}: no ONNX file for these weights in the cache or the package, and "
+                                  "torch is not installed to export one; pip install 'rsk[train]' once")
         module, shape = build(path)
         try:
             export_onnx(module, onnx_path)
@@ -288,6 +350,8 @@ def load_backbone(
     try:
         return OnnxBackbone(onnx_path, name, sha, shape, threads=threads)
     except Exception:  # a damaged or foreign cache file: export again, once
+        if not _torch_available() or onnx_path.parent != cache_dir():
+            raise CheckpointError(f"{onnx_path}: onnxruntime cannot load it; delete it (it is made again)") from None
         module, shape = build(path)
         export_onnx(module, onnx_path)
         return OnnxBackbone(onnx_path, name, sha, shape, threads=threads)

@@ -1,6 +1,6 @@
 """Streaming inference: frames -> backbone once per frame -> overlapping clips -> clip observations.
 
-    model = load_checkpoint()
+    model = load_captioner()                          # onnxruntime; load_captioner(runtime="torch") for PyTorch
     for clip in caption_stream(open_source("examples/pour.mp4"), model, tail=True):
         print(clip.start, clip.end, clip.text)        # an rsk.clip.ClipObservation
 
@@ -13,6 +13,7 @@ the next, so a clip's latency is its own, never the stream's.
 """
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import time
 from collections.abc import Callable, Iterable, Iterator
@@ -20,19 +21,18 @@ from pathlib import Path
 from typing import IO, Any
 
 import numpy as np
-import torch
 
 from rsk.captioner.attention_video import AttentionVideo
 from rsk.captioner.backbone import Backbone, FeatureFrame, frame_features, load_backbone
 from rsk.captioner.config import InferenceConfig
-from rsk.captioner.model import CaptionModel
+from rsk.captioner.runtime import Captioner
 from rsk.captioner.stream import Frame, clips
 from rsk.clip import ClipObservation
 from rsk.errors import CheckpointError, UsageError, VideoError
 from rsk.outputs import check_writable
 
 
-def check_backbone(model: CaptionModel, backbone: Backbone) -> None:
+def check_backbone(model: Captioner, backbone: Backbone) -> None:
     """CheckpointError when the model was trained on features of another backbone or shape."""
     want_name = model.backbone.get("name")
     want_shape = model.backbone.get("feature_shape")
@@ -50,7 +50,7 @@ def check_backbone(model: CaptionModel, backbone: Backbone) -> None:
 
 def caption_stream(
     source: Iterable[Frame],
-    model: CaptionModel,
+    model: Captioner,
     backbone: Backbone | None = None,
     window: int | None = None,
     tail: bool = False,
@@ -82,10 +82,8 @@ def caption_stream(
             yield item
 
     # The backbone owns the cores (onnxruntime's threads); the small recurrent model runs on one thread.
-    # Under contention torch's own thread pool made an LSTM step of hidden 16 cost 5 ms instead of 0.1.
-    threads = torch.get_num_threads()
-    if backbone.runtime == "onnx":
-        torch.set_num_threads(1)
+    threads = model.use_threads(1) if backbone.runtime == "onnx" else contextlib.nullcontext()
+    threads.__enter__()
     # A model that reads every k-th frame of a clip (frame_stride k) never sees the other frames when
     # every clip starts on a multiple of k (the clip stride floor(L/2) is one): skip them in the CNN.
     k_stride = model.frame_stride
@@ -125,7 +123,7 @@ def caption_stream(
             prev_end = last.index
             k += 1
     finally:
-        torch.set_num_threads(threads)
+        threads.__exit__(None, None, None)
         close = getattr(source, "close", None)
         if close is not None:
             close()
@@ -148,7 +146,7 @@ class CaptionedStream:
     caption), or None.
     """
 
-    def __init__(self, source: Any, model: CaptionModel, backbone: Backbone, settings: InferenceConfig, *,
+    def __init__(self, source: Any, model: Captioner, backbone: Backbone, settings: InferenceConfig, *,
                  spec: str, attention_video: Path | None = None, progress: IO[str] | None = None):
         self.spec = spec
         self.source = str(spec)
@@ -212,10 +210,11 @@ def caption_source(
     progress: IO[str] | None = None,
 ) -> CaptionedStream:
     """Open SOURCE (a video, camera index, frame folder, image glob or bag) for captioning with a
-    checkpoint (the shipped one if None): the source first, so a bad one fails before torch work,
-    then the model and its backbone. The inference settings are the checkpoint's (its window and
-    backbone) unless given."""
-    from rsk.captioner.model import load_checkpoint
+    checkpoint (the shipped one if None; a .pt or its .onnx.zip): the source first, so a bad one
+    fails before the model loads, then the model and its backbone. The inference settings are the
+    checkpoint's (its window and backbone) unless given; `runtime` ("onnx", the default, or "torch")
+    runs both the captioner and the backbone."""
+    from rsk.captioner.runtime import load_captioner
     from rsk.captioner.stream import open_source
 
     if window is not None and not 1 <= window <= MAX_WINDOW:  # before a camera is opened
@@ -223,7 +222,7 @@ def caption_source(
     check_writable(attention_video, "--attention-video")  # before anything is captioned
     src = open_source(source, realtime=realtime, topic=topic)
     try:
-        model = load_checkpoint(checkpoint)
+        model = load_captioner(checkpoint, runtime=runtime or "onnx")
         settings = model.inference(window=window, tail=tail, runtime=runtime, beam_size=beam_size,
                                    backbone_weights=str(backbone_weights) if backbone_weights else None)
         backbone = load_backbone(settings.backbone, runtime=settings.runtime, weights=settings.backbone_weights)

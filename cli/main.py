@@ -41,6 +41,7 @@ COMMANDS = [
     ("ask", "ask", "ask"),
     ("synth", "synth", "synth"),
     ("caption", "caption", "caption"),
+    ("features", "features", "features"),
     ("train", "train", "train"),
     ("evaluate", "evaluate", "evaluate"),
     ("draw", "draw", "draw"),

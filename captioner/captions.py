@@ -1,0 +1,140 @@
+"""What a captioner is and says, whatever runs it: `Caption`, the `Captioner` interface both runtimes
+implement (PyTorch's `CaptionModel` in rsk.captioner.model, `OnnxCaptioner` in rsk.captioner.runtime),
+the shipped checkpoint, and the names of a checkpoint's ONNX form. Needs neither torch nor onnxruntime.
+
+    caption = model.caption(features, start_frame=15, end_frame=44)    # any Captioner
+    caption.text, caption.confidence, caption.attention.shape
+"""
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import math
+from dataclasses import dataclass
+from importlib.resources import as_file, files
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from rsk.captioner.config import InferenceConfig, ModelConfig, TrainConfig
+from rsk.captioner.vocab import EOS_ID, Vocabulary
+from rsk.errors import CheckpointError
+
+SHIPPED = "rsk-seq2seq-concat-att.pt"  # the shipped checkpoint, in captioner/checkpoints/
+# the ONNX form of a checkpoint (rsk.captioner.runtime reads it, rsk.captioner.export writes it)
+EXPORT_KIND = "rsk.captioner.seq2seq.onnx"
+EXPORT_FORMAT = 1
+EXPORT_SUFFIX = ".onnx.zip"
+ONNX_OPSET = 17
+
+
+@dataclass
+class Caption:
+    """One clip's caption: words, each word's probability, attention per frame and the frame range."""
+
+    tokens: list[str]
+    probs: list[float]
+    attention: np.ndarray | None  # (T, H, W), each map sums to 1; None for models without attention
+    start_frame: int
+    end_frame: int  # inclusive
+
+    @property
+    def text(self) -> str:
+        return " ".join(self.tokens)
+
+    @property
+    def confidence(self) -> float:
+        """Geometric mean of the word probabilities (0.0 for an empty caption)."""
+        if not self.probs:
+            return 0.0
+        return float(math.exp(sum(math.log(max(p, 1e-12)) for p in self.probs) / len(self.probs)))
+
+
+class Captioner:
+    """What a captioner is at inference, whatever runs it: configs, vocabulary, backbone, and
+    `caption_batch`. Subclasses (`CaptionModel` in torch, `OnnxCaptioner`) hold the same fields and
+    implement `_decode`, the network's greedy or beam decoding of already subsampled features."""
+
+    runtime: str
+    vocab: Vocabulary
+    model_config: ModelConfig
+    train_config: TrainConfig
+    backbone: dict[str, Any]  # {"name": ..., "feature_shape": [C, H, W]} as the features were made
+    info: dict[str, Any]
+    path: Path | None
+    sha256_12: str | None  # first 12 hex digits of the .pt's SHA-256, names the model in RDF
+
+    @property
+    def clip_len(self) -> int:
+        """L, the clip length the model was trained on (the default window at inference)."""
+        return self.train_config.clip_len
+
+    @property
+    def frame_stride(self) -> int:
+        """The model reads every k-th frame of a clip (as it was trained)."""
+        return max(1, int(self.train_config.frame_stride or 1))
+
+    def inference(self, **overrides: Any) -> InferenceConfig:
+        """The settings to run this model with: its training clip length and backbone, unless
+        overridden (None leaves a field at the model's default)."""
+        settings = InferenceConfig(window=self.clip_len, backbone=self.backbone.get("name") or "efficientnet-lite0")
+        given = {k: v for k, v in overrides.items() if v is not None}
+        return dataclasses.replace(settings, **given).check()
+
+    @property
+    def iri(self) -> str | None:
+        """`urn:rsk:model:<first 12 hex of the .pt's sha256>`, the model's name in the graph (the same
+        on both runtimes)."""
+        return f"urn:rsk:model:{self.sha256_12}" if self.sha256_12 else None
+
+    @property
+    def n_parameters(self) -> int:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def use_threads(self, threads: int) -> contextlib.AbstractContextManager:
+        """Run the network on `threads` CPU threads inside the block (a no-op where fixed at load)."""
+        return contextlib.nullcontext()
+
+    def _decode(self, x: np.ndarray, max_len: int, beam_size: int
+                ) -> tuple[list[list[int]], list[list[float]], np.ndarray | None]:  # pragma: no cover - abstract
+        """x (B, T, C, H, W) float32 -> word ids, their probabilities, attention (B, T, H, W) or None."""
+        raise NotImplementedError
+
+    def caption_batch(self, features: Any, frame_ranges: list[tuple[int, int]], beam_size: int = 1,
+                      max_len: int | None = None, sampled: bool = False) -> list[Caption]:
+        """features (B, L, C, H, W), one (start, end) frame range per clip -> one Caption per clip.
+
+        With `sampled`, features are already every frame_stride-th frame of the clip, (B, T, C, H, W).
+        """
+        x = np.array(features, dtype=np.float32)  # a copy: memory maps are read-only; torch tensors convert
+        if x.ndim != 5:
+            raise ValueError(f"features must be (B, L, C, H, W), got shape {tuple(x.shape)}")
+        if list(x.shape[2:]) != list(self.backbone.get("feature_shape", x.shape[2:])):
+            raise CheckpointError(
+                f"features of shape {tuple(x.shape[2:])} do not match the checkpoint's backbone "
+                f"{self.backbone.get('name')} {tuple(self.backbone['feature_shape'])}; use the same backbone")
+        stride = self.train_config.frame_stride
+        length = frame_ranges[0][1] - frame_ranges[0][0] + 1 if frame_ranges else x.shape[1]
+        if not sampled:
+            x = x[:, ::stride]  # (B, T, C, H, W), T = ceil(L / stride)
+        ids, probs, attention = self._decode(np.ascontiguousarray(x), max_len or self.model_config.max_len, beam_size)
+        maps = None
+        if attention is not None:
+            maps = np.repeat(attention.astype(np.float32), stride, axis=1)[:, :length]  # (B, L, H, W)
+        return [
+            Caption(tokens=self.vocab.decode(ids[i] + [EOS_ID]), probs=[float(p) for p in probs[i]],
+                    attention=None if maps is None else maps[i], start_frame=int(s), end_frame=int(e))
+            for i, (s, e) in enumerate(frame_ranges)
+        ]
+
+    def caption(self, features: Any, start_frame: int, end_frame: int, beam_size: int = 1) -> Caption:
+        """features (L, C, H, W) of one clip -> its Caption."""
+        return self.caption_batch(np.asarray(features)[None], [(start_frame, end_frame)], beam_size)[0]
+
+
+def default_checkpoint() -> Path:
+    """The checkpoint shipped in the package (captioner/checkpoints/)."""
+    resource = files("rsk.captioner") / "checkpoints" / SHIPPED
+    with as_file(resource) as path:
+        return Path(path)
