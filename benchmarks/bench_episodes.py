@@ -7,7 +7,10 @@
 Each video is captioned with the shipped model by `rsk caption VIDEO --emit jsonl` (cached in
 --captions), recorded into an in-memory dynamic graph, smoothed by `rsk.kb.episodes` and compared with
 the video's ground truth (RS-RGBD `semantics/command.txt`). A clip's truth is the segment holding its
-last frame, as in `rsk evaluate`; clips ending in unannotated frames are not scored. Prints markdown.
+last frame, as in `rsk evaluate`; clips ending in unannotated frames are not scored. Prints markdown, and
+the captioner's lag at segment starts (how rsk.kb.episodes.decoder.LAG was measured, on a development
+render: `rsk synth build/dev --videos 8 --split stream --seed 1 --format mp4`, the same for complex, then
+this script on build/dev --captions build/captions-dev).
 """
 from __future__ import annotations
 
@@ -110,12 +113,21 @@ def main() -> int:
                     step_of[k] = s
             truth_steps = gt_steps(segs, grammar)
             agents = list(dict.fromkeys(s.key.agent for s in truth_steps))
+            previous = None
             for k, (o, r) in enumerate(zip(smooth.observations, recs)):
                 frame = r["end_frame"]
                 g = next((i for i, (s, e, _) in enumerate(v.segments) if s <= frame <= e), None)
                 if g is None:
+                    previous = None
                     continue
                 text = v.segments[g][2]
+                # the captioner's lag (decoder.LAG): what the first clip of a segment says
+                first = previous is not None and g == previous + 1
+                totals["lag_first" if first else "lag_later"] += 1
+                if g > 0:
+                    totals["lag_first_prev" if first else "lag_later_prev"] += r["caption"] == v.segments[g - 1][2]
+                totals["lag_first_own" if first else "lag_later_own"] += r["caption"] == text
+                previous = g
                 totals["clips"] += 1
                 totals["clip_ok"] += r["caption"] == text
                 totals["step_ok"] += step_of[k].key.sentence == text
@@ -167,6 +179,10 @@ def main() -> int:
               f"({t['next']}) | {t['next_base_ok'] / max(t['next'], 1):.3f} | {t['oracle_ok'] / max(t['oracle'], 1):.3f} "
               f"({t['oracle']}) | {t['oracle_base_ok'] / max(t['oracle'], 1):.3f} | {t['shacl_clips']} → {t['shacl_steps']} "
               f"({t['shacl_truth']}) |")
+    f, later = max(all_t["lag_first"], 1), max(all_t["lag_later"], 1)
+    print(f"\nCaptioner lag: the first clip of a segment says the segment before in {all_t['lag_first_prev'] / f:.0%} "
+          f"of {all_t['lag_first']} and its own in {all_t['lag_first_own'] / f:.0%}; later clips say the one before "
+          f"in {all_t['lag_later_prev'] / later:.0%} of {all_t['lag_later']} and their own in {all_t['lag_later_own'] / later:.0%}.")
     return 0
 
 

@@ -2,6 +2,7 @@
 
     obs = [observation("human grasp glass_cup", 0.5, 1.5, probs=[1.0, 0.9, 0.8]), ...]
     steps = decode(obs, TaskGrammar.load())     # [Step(key=StepKey(...), first=0, last=3, ...), ...]
+    now = filtered(obs, TaskGrammar.load())     # [(StepKey(...), poured, probability), ...] at the last clip
 
 An observation is what one clip says (agent, action, object, substance, destination) with a probability
 per word; it may come from a captioner, from per-clip action evidence of any recogniser, or from
@@ -14,6 +15,12 @@ same from the grasp to the release, and what a step says the object contains (it
 substance) stays until a pour. A transition the grammar forbids is not impossible, only very unlikely
 (GRAMMAR_PENALTY), so what many confident clips say survives even when it breaks a rule: smoothing
 removes flicker, not evidence. Emission: each word the clip said counts with its own probability.
+
+Online (what a robot knows at a clip), `filtered` gives the probability of each step state at the last clip
+given the clips so far: the forward algorithm over the same states, words and successors, with two things
+Viterbi over a whole run does not need: how long the current step has lasted (the learned step lengths: a
+step past its usual length is probably over) and the captioner's lag (the first clip of a step often still
+reports the step before, since its window mostly shows that one).
 """
 from __future__ import annotations
 
@@ -30,6 +37,14 @@ SLOTS = ("agent", "action", "obj", "substance", "destination")
 _ALTERNATIVES = 4.0  # how many other words a wrong word is spread over
 _MISSING = math.log(0.05)  # a word the step has and the clip did not say (or the other way round)
 _FLOOR, _CEIL = 0.02, 0.995
+# The captioner's lag: P(a clip says what it says | the step changed from b to c at it) is the mixture
+# LAG P(says | b) + (1 - LAG) P(says | c). Measured on a development render (seed 1 of the stream and
+# complex splits, never the evaluation videos; benchmarks/bench_episodes.py prints it): the first clip of a
+# step said the step before in 26 % of 146 cases and its own in 44 %, later clips their own in 69 % and the
+# one before in 2 %; so LAG = (0.26 - 0.02) / (0.69 - 0.02) = 1 - 0.44 / 0.69 = 0.36.
+LAG = 0.36
+LONG_TAIL = 0.1  # share of steps whose length has no typical value (a pause, a slow reach)
+MAX_DWELL = 16  # clips of a step the filter counts; longer stays end at a constant rate
 MAX_CHUNK = 160  # clips decoded together; longer streams are cut at confident free-hand clips
 
 
@@ -244,18 +259,41 @@ def candidates(observations: Sequence[Observation], grammar: TaskGrammar) -> lis
     return states
 
 
-def _viterbi(observations: Sequence[Observation], grammar: TaskGrammar, hop: float) -> list[_State]:
+def _model(observations: Sequence[Observation], grammar: TaskGrammar, hop: float):
+    """(states, log transition matrix (S, S), log emissions (T, S), log start (S,)) of these clips."""
     states = candidates(observations, grammar)
     if not states:
-        return []
-    n = len(states)
-    trans = np.empty((n, n))
-    for i, a in enumerate(states):
-        for j, b in enumerate(states):
-            trans[i, j] = transition(grammar, a, b, hop)
+        return states, None, None, None
+    trans = _transitions(tuple(states), grammar, hop)
     emit = np.array([[emission(o, s.key) for s in states] for o in observations])  # (T, S)
     start = np.array([0.0 if grammar.hand_before.get(s.key.action) != HOLDING and not s.poured else GRAMMAR_PENALTY
                       for s in states])
+    return states, trans, emit, start
+
+
+def _transitions(states: tuple, grammar: TaskGrammar, hop: float) -> np.ndarray:
+    """The log transition matrix of these states, kept on the grammar: online, the same states recur
+    clip after clip, and the matrix costs S² calls of `transition`."""
+    cache = grammar.cache
+    key = ("transitions", states, round(hop, 4))
+    trans = cache.get(key)
+    if trans is None:
+        n = len(states)
+        trans = np.empty((n, n))
+        for i, a in enumerate(states):
+            for j, b in enumerate(states):
+                trans[i, j] = transition(grammar, a, b, hop)
+        if len(cache) >= 256:
+            cache.pop(next(iter(cache)))
+        cache[key] = trans
+    return trans
+
+
+def _viterbi(observations: Sequence[Observation], grammar: TaskGrammar, hop: float) -> list[_State]:
+    states, trans, emit, start = _model(observations, grammar, hop)
+    if not states:
+        return []
+    n = len(states)
     delta = start + emit[0]
     back = np.zeros((len(observations), n), dtype=np.int64)
     for t in range(1, len(observations)):
@@ -266,6 +304,80 @@ def _viterbi(observations: Sequence[Observation], grammar: TaskGrammar, hop: flo
     for t in range(len(observations) - 1, 0, -1):
         path.append(int(back[t, path[-1]]))
     return [states[i] for i in reversed(path)]
+
+
+def _lagged(emit_t: np.ndarray, lag: float) -> np.ndarray:
+    """log P(clip t says what it says | step b at clip t-1, step c at clip t), (S, S): a clip that opens a
+    new step may still report the step before (the captioner sees a window that mostly shows it)."""
+    if lag <= 0:
+        return np.broadcast_to(emit_t[None, :], (len(emit_t), len(emit_t)))
+    mixed = np.logaddexp(math.log(lag) + emit_t[:, None], math.log(1.0 - lag) + emit_t[None, :])
+    np.fill_diagonal(mixed, emit_t)
+    return mixed
+
+
+def _hazards(states: Sequence[_State], grammar: TaskGrammar, hop: float, dwell: int) -> np.ndarray:
+    """(S, dwell): P(a step ends after its d-th clip | it lasted d clips), d = 1..dwell (the last row
+    stands for every longer stay). Step lengths are normal with the learned mean and spread of their
+    phase, mixed with a share (LONG_TAIL) of lengths without a typical value (geometric, same mean)."""
+    out = np.empty((len(states), dwell))
+    d = np.arange(1, dwell + 1)
+    cache: dict[str, np.ndarray] = {}
+    for i, st in enumerate(states):
+        phase = grammar.phase(st.key.action, st.poured)
+        h = cache.get(phase)
+        if h is None:
+            mean = grammar.durations.get(phase, 1.5)
+            sd = math.hypot(grammar.spreads.get(phase, mean / 2), hop / 2)  # + the clips' quantisation
+            cdf = lambda x: 0.5 * (1 + np.vectorize(math.erf)((x - mean) / (sd * math.sqrt(2))))  # noqa: E731
+            normal = cdf((d + 0.5) * hop) - np.where(d == 1, 0.0, cdf((d - 0.5) * hop))
+            normal = normal / max(normal.sum(), 1e-12)
+            q = min(0.95, hop / max(mean, hop))
+            geometric = q * (1 - q) ** (d - 1)
+            pmf = (1 - LONG_TAIL) * normal + LONG_TAIL * geometric
+            survive = np.concatenate([[1.0], 1.0 - np.cumsum(pmf)[:-1]])
+            h = np.clip(pmf / np.maximum(survive, 1e-12), 0.01, 0.99)
+            h[-1] = q  # a step that has lasted this long ends at the geometric rate
+            cache[phase] = h
+        out[i] = h
+    return out
+
+
+def filtered(observations: Sequence[Observation], grammar: TaskGrammar,
+             lag: float | None = None) -> list[tuple[StepKey, bool, float]]:
+    """P(the last clip's step | the clips so far): a forward filter over the decoder's step states and
+    words, which also counts how long the current step has lasted (learned step lengths, so a step past
+    its usual length is likely over) and lets the clip that opens a step still report the one before
+    (LAG). Sums over every way the clips could have gone. (key, poured, probability), most probable first."""
+    observations = list(observations)
+    if not observations:
+        return []
+    lag = LAG if lag is None else lag
+    hop = _hop(observations)
+    states, trans, emit, start = _model(observations, grammar, hop)
+    if not states:
+        return []
+    haz = _hazards(states, grammar, hop, MAX_DWELL)  # (S, D)
+    move = np.exp(trans)  # P(next step | this one ends): the transitions without the stay
+    np.fill_diagonal(move, 0.0)
+    move /= np.maximum(move.sum(axis=1, keepdims=True), 1e-300)
+    alpha = np.zeros((len(states), MAX_DWELL))  # (S, D): step and clips it has lasted
+    alpha[:, 0] = np.exp(start + emit[0] - (start + emit[0]).max())
+    alpha /= alpha.sum()
+    for t in range(1, len(observations)):
+        e = emit[t]
+        top = e.max()
+        leave = (alpha * haz).sum(axis=1)  # (S,)
+        stay = alpha * (1.0 - haz)
+        new = np.zeros_like(alpha)
+        new[:, 1:] = stay[:, :-1]
+        new[:, -1] += stay[:, -1]
+        new *= np.exp(e - top)[:, None]
+        new[:, 0] = leave @ (move * np.exp(_lagged(e, lag) - top))
+        alpha = new / new.sum()
+    p = alpha.sum(axis=1)
+    order = np.argsort(-p)
+    return [(states[i].key, states[i].poured, float(p[i])) for i in order]
 
 
 def _hop(observations: Sequence[Observation]) -> float:
@@ -354,13 +466,23 @@ class Expected:
 
 def expect_next(history: Sequence[Step], grammar: TaskGrammar, agents: Iterable[str] = ()) -> Expected | None:
     """The most probable next step after the last of `history` (time-ordered steps so far)."""
-    if not history:
+    options = next_steps(history, grammar, agents)
+    if not options:
         return None
+    key, p = max(options.items(), key=lambda kv: kv[1])
+    return Expected(key, round(p, 4))
+
+
+def next_steps(history: Sequence[Step], grammar: TaskGrammar, agents: Iterable[str] = ()) -> dict[StepKey, float]:
+    """P(next step | the steps so far): the learned successors of the last step's phase that the grammar
+    allows, the same agent or the other one, with the objects they will act on where the history tells."""
+    if not history:
+        return {}
     current = history[-1]
     key = current.key
     phase = grammar.phase(key.action, current.poured)
     known_agents = list(dict.fromkeys([*(s.key.agent for s in history if s.key.agent), *agents]))
-    best: tuple[float, StepKey] | None = None
+    out: dict[StepKey, float] = {}
     for same_agent in (True, False):
         others = [a for a in reversed(known_agents) if a != key.agent]
         if not same_agent and not others:
@@ -369,12 +491,9 @@ def expect_next(history: Sequence[Step], grammar: TaskGrammar, agents: Iterable[
         for nxt_phase, p in grammar.next_phases(phase, same_agent).items():
             action = grammar._action_of(nxt_phase)
             agent = key.agent if same_agent else others[0]
-            guess = _arguments(history, key, action, same_agent, grammar)
-            candidate = StepKey(agent, action, *guess)
-            score = share * p
-            if best is None or score > best[0]:
-                best = (score, candidate)
-    return Expected(best[1], round(best[0], 4)) if best else None
+            candidate = StepKey(agent, action, *_arguments(history, key, action, same_agent, grammar))
+            out[candidate] = out.get(candidate, 0.0) + share * p
+    return out
 
 
 def _agent_share(grammar: TaskGrammar, phase: str) -> dict[bool, float]:

@@ -19,7 +19,7 @@ engines check either layer.
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Sequence
 
 import pyoxigraph as ox
@@ -32,6 +32,8 @@ from rsk.kb.episodes.decoder import (
     StepKey,
     decode,
     expect_next,
+    filtered,
+    next_steps,
     observation,
     raw_steps,
 )
@@ -193,7 +195,12 @@ def build_episodes(store, grammar: TaskGrammar | None = None, smooth: bool = Tru
 
 
 class Tracker:
-    """Online: what the clips so far say is happening, and what is expected next (one call per clip)."""
+    """Online: what the clips so far say is happening, and what is expected next (one call per clip).
+
+    The current step is not the last hard step of a decoding but the filtered posterior over step states
+    (`decoder.filtered`: every way the clips so far could have gone, weighed); the expectation is the
+    next step of each possible current step, weighed by how probable that current step is.
+    """
 
     def __init__(self, grammar: TaskGrammar | None = None, lookback: int = LOOKBACK):
         self.grammar = grammar or TaskGrammar.load()
@@ -204,7 +211,30 @@ class Tracker:
         self.observations.append(obs)
         window = self.observations[-self.lookback:]
         steps = decode(window, self.grammar)
-        return expect_next(steps, self.grammar)
+        return expect_after(steps, filtered(window, self.grammar), self.grammar)
+
+
+def expect_after(steps: Sequence[Step], posterior, grammar: TaskGrammar, floor: float = 1e-3) -> Expected | None:
+    """The most probable next step when the current one is uncertain: sum over the current step's posterior
+    (key, poured, probability) of P(next | that step, the steps before it)."""
+    if not posterior:
+        return expect_next(steps, grammar)
+    scores: dict[StepKey, float] = {}
+    before = list(steps[:-1]) if steps else []
+    for key, poured, p in posterior:
+        if p < floor:
+            break
+        if steps and steps[-1].key == key:
+            history = [*before, replace(steps[-1], poured=poured)]
+        else:
+            history = [*steps, Step(key, 0, 0, 0.0, 0.0, p, poured)]
+        for nxt, q in next_steps(history, grammar).items():
+            if nxt != key:
+                scores[nxt] = scores.get(nxt, 0.0) + p * q
+    if not scores:
+        return expect_next(steps, grammar)
+    key, q = max(scores.items(), key=lambda kv: kv[1])
+    return Expected(key, round(q, 4))
 
 
 def clip_expectations(obs: Sequence[Observation], grammar: TaskGrammar) -> list[Expected | None]:

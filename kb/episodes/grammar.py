@@ -13,6 +13,7 @@ training annotations (`transitions.json`, made by tools/learn_transitions.py).
 from __future__ import annotations
 
 import json
+import statistics
 from dataclasses import dataclass, field
 from functools import lru_cache
 
@@ -51,7 +52,9 @@ class TaskGrammar:
     tasks: list[TaskType] = field(default_factory=list)
     counts: dict[str, dict[str, float]] = field(default_factory=dict)  # phase -> next phase -> count
     durations: dict[str, float] = field(default_factory=dict)  # phase -> mean length in seconds
+    spreads: dict[str, float] = field(default_factory=dict)  # phase -> standard deviation of the length, s
     source: str = ""
+    cache: dict = field(default_factory=dict, repr=False, compare=False)  # the decoder's matrices of this grammar
 
     @classmethod
     def load(cls, ontology: Graph | None = None, transitions: dict | None = None) -> "TaskGrammar":
@@ -160,6 +163,7 @@ def _grammar(ontology: Graph, transitions_json: str) -> TaskGrammar:
     tasks = _task_types(ontology, word_of)
     return TaskGrammar(classes, successors, before, after, via, tasks,
                        counts=transitions.get("counts", {}), durations=transitions.get("durations", {}),
+                       spreads=transitions.get("spreads", {}),
                        source=transitions.get("source", ""))
 
 
@@ -191,8 +195,8 @@ def _task_types(ontology: Graph, word_of: dict[URIRef, str]) -> list[TaskType]:
 def learn_transitions(videos, grammar: TaskGrammar | None = None, source: str = "") -> dict:
     """The transition table from annotated videos: each a time-ordered list of (start s, end s, sentence).
 
-    Counts how often each phase follows each phase (`other:` when the agent changes) and the mean length
-    of each phase in seconds; what the table holds is what TaskGrammar.load reads.
+    Counts how often each phase follows each phase (`other:` when the agent changes), and the mean length
+    of each phase in seconds with its standard deviation; what the table holds is what TaskGrammar.load reads.
     """
     from rsk.kb.episodes.decoder import Step, observation, with_poured
 
@@ -225,4 +229,5 @@ def learn_transitions(videos, grammar: TaskGrammar | None = None, source: str = 
         "videos": len(videos),
         "counts": {k: dict(sorted(v.items())) for k, v in sorted(counts.items())},
         "durations": {k: round(sum(v) / len(v), 3) for k, v in sorted(lengths.items())},
+        "spreads": {k: round(statistics.pstdev(v), 3) for k, v in sorted(lengths.items())},
     }

@@ -5,7 +5,7 @@ import pytest
 from rdflib import OWL, RDFS, Graph, URIRef
 
 from rsk.errors import OntologyLoadError
-from rsk.kb.episodes.decoder import decode, expect_next, observation, raw_steps
+from rsk.kb.episodes.decoder import decode, expect_next, filtered, observation, raw_steps
 from rsk.kb.episodes.grammar import TaskGrammar
 from rsk.kb.ontology.knowledge import load_graph
 
@@ -92,3 +92,40 @@ def test_expected_next_follows_the_grammar_and_the_pointed_target(grammar):
     obs = clips(("wam grasp glass_cup", 3, 0.95), ("wam hold glass_cup with cold_water", 3, 0.95))
     nxt = expect_next(decode(obs, grammar), grammar)
     assert (nxt.key.agent, nxt.key.action, nxt.key.obj) == ("wam", "move", "glass_cup")
+
+
+def _mass(posterior, action):
+    return sum(p for key, _, p in posterior if key.action == action)
+
+
+def test_the_filtered_posterior_is_a_distribution_that_agrees_with_viterbi(grammar):
+    obs = clips(("wam empty_move", 3, 0.95), ("wam grasp glass_cup", 1, 0.9))
+    posterior = filtered(obs, grammar)
+    assert abs(sum(p for _, _, p in posterior) - 1.0) < 1e-9
+    assert [p for _, _, p in posterior] == sorted((p for _, _, p in posterior), reverse=True)
+    assert posterior[0][0] == decode(obs, grammar)[-1].key
+    # online, a lone clip of a new step is not yet sure: the filter keeps what came before possible
+    assert 0.5 < posterior[0][2] < 1.0
+
+
+def test_a_step_past_its_usual_length_is_probably_over(grammar):
+    # a grasp lasts 0.78 ± 0.17 s in the training videos: after three clips (1.5 s) that still say grasp,
+    # the hand more probably holds already (the captioner lags); after one, it surely grasps
+    short = filtered(clips(("wam empty_move", 3, 0.95), ("wam grasp glass_cup", 1, 0.9)), grammar, lag=0.0)
+    long = filtered(clips(("wam empty_move", 3, 0.95), ("wam grasp glass_cup", 3, 0.9)), grammar, lag=0.0)
+    assert _mass(short, "hold") < 0.01 < 0.1 < _mass(long, "hold")
+
+
+def test_the_first_clip_of_a_step_may_still_report_the_one_before(grammar):
+    obs = clips(("wam empty_move", 3, 0.95), ("wam grasp glass_cup", 2, 0.9))
+    assert _mass(filtered(obs, grammar, lag=0.37), "hold") > 5 * _mass(filtered(obs, grammar, lag=0.0), "hold")
+
+
+def test_the_tracker_expects_the_step_after_the_probable_current_one(grammar):
+    from rsk.kb.episodes.episode import Tracker
+
+    tracker = Tracker(grammar)
+    said = [tracker.add(o) for o in clips(("wam empty_move", 3, 0.95), ("wam grasp glass_cup", 3, 0.9))]
+    assert (said[3].key.action, said[3].key.obj) == ("hold", "glass_cup")  # grasping: a hold comes next
+    assert (said[5].key.action, said[5].key.obj) == ("move", "glass_cup")  # the grasp is probably over
+    assert all(0 < e.probability <= 1 for e in said)
