@@ -45,7 +45,8 @@ _FLOOR, _CEIL = 0.02, 0.995
 LAG = 0.36
 LONG_TAIL = 0.1  # share of steps whose length has no typical value (a pause, a slow reach)
 MAX_DWELL = 16  # clips of a step the filter counts; longer stays end at a constant rate
-MAX_CHUNK = 160  # clips decoded together; longer streams are cut at confident free-hand clips
+MIN_CHUNK = 48  # clips decoded together before a stream is cut at a confident free-hand clip
+MAX_CHUNK = 160  # clips decoded together at most
 
 
 @dataclass(frozen=True)
@@ -133,20 +134,28 @@ def key_from_command(command) -> StepKey:
 
 
 def observation(text: str | None, start: float, end: float, probs: Sequence[float] | None = None,
-                confidence: float | None = None, ref: str | None = None, linker=None) -> Observation:
-    """An Observation from a caption sentence and its per-word probabilities (as the captioner gives)."""
+                confidence: float | None = None, ref: str | None = None, linker=None,
+                key: StepKey | None = None) -> Observation:
+    """An Observation from a caption sentence and its per-word probabilities (as the captioner gives).
+    `key`: the sentence's StepKey when already parsed (many clips say the same sentence)."""
     from rsk.errors import ParseError
     from rsk.kb.ontology.command import parse
 
     conf = 1.0 if confidence is None else float(confidence)
     if not text:
         return Observation(start, end, None, {}, conf, ref, text)
-    try:
-        key = key_from_command(parse(text, linker))
-    except ParseError:
-        return Observation(start, end, None, {}, conf, ref, text)
+    if key is None:
+        try:
+            key = key_from_command(parse(text, linker))
+        except ParseError:
+            return Observation(start, end, None, {}, conf, ref, text)
+    return Observation(start, end, key, slot_probabilities(key, text, probs, conf), conf, ref, text)
+
+
+def slot_probabilities(key: StepKey, text: str, probs: Sequence[float] | None, confidence: float) -> dict[str, float]:
+    """The probability of each slot's word: the captioner's probability of the token that says it."""
     words = text.lower().split()
-    p = list(probs) if probs is not None and len(probs) == len(words) else [conf] * len(words)
+    p = list(probs) if probs is not None and len(probs) == len(words) else [confidence] * len(words)
     slot_probs: dict[str, float] = {}
     for slot in SLOTS:
         word = getattr(key, slot)
@@ -159,8 +168,8 @@ def observation(text: str | None, start: float, end: float, probs: Sequence[floa
             positions = positions[:1]
         elif positions and slot != "action":
             positions = [i for i in positions if i >= 2] or positions
-        slot_probs[slot] = float(p[positions[0]]) if positions else conf
-    return Observation(start, end, key, slot_probs, conf, ref, text)
+        slot_probs[slot] = float(p[positions[0]]) if positions else confidence
+    return slot_probs
 
 
 # --- the model ---------------------------------------------------------------------------------------
@@ -265,28 +274,105 @@ def _model(observations: Sequence[Observation], grammar: TaskGrammar, hop: float
     if not states:
         return states, None, None, None
     trans = _transitions(tuple(states), grammar, hop)
-    emit = np.array([[emission(o, s.key) for s in states] for o in observations])  # (T, S)
+    emit = emissions(observations, states)  # (T, S)
     start = np.array([0.0 if grammar.hand_before.get(s.key.action) != HOLDING and not s.poured else GRAMMAR_PENALTY
                       for s in states])
     return states, trans, emit, start
 
 
+def _codes(values) -> np.ndarray:
+    """Equal values get equal integers (None is a value of its own)."""
+    seen: dict = {}
+    return np.array([seen.setdefault(v, len(seen)) for v in values], dtype=np.int64)
+
+
+def emissions(observations: Sequence[Observation], states: Sequence[_State]) -> np.ndarray:
+    """(T, S): `emission` of every clip under every state, a slot at a time over all states at once."""
+    out = np.zeros((len(observations), len(states)))
+    words = {slot: [getattr(st.key, slot) for st in states] for slot in SLOTS}
+    vocab = {slot: {w: i for i, w in enumerate(dict.fromkeys(w for w in ws if w is not None))} for slot, ws in words.items()}
+    meant = {slot: np.array([-1 if w is None else vocab[slot][w] for w in ws]) for slot, ws in words.items()}
+    for t, obs in enumerate(observations):
+        if obs.key is None:
+            continue
+        row = out[t]
+        for slot in SLOTS:
+            said = getattr(obs.key, slot)
+            m = meant[slot]
+            if said is None:
+                row += np.where(m < 0, 0.0, _MISSING)
+                continue
+            p = min(_CEIL, max(_FLOOR, obs.probs.get(slot, obs.confidence)))
+            code = vocab[slot].get(said, -2)
+            row += np.where(m < 0, _MISSING, np.where(m == code, math.log(p), math.log((1.0 - p) / _ALTERNATIVES)))
+    return out
+
+
 def _transitions(states: tuple, grammar: TaskGrammar, hop: float) -> np.ndarray:
-    """The log transition matrix of these states, kept on the grammar: online, the same states recur
-    clip after clip, and the matrix costs S² calls of `transition`."""
+    """The log transition matrix of these states (`transition` for every pair, computed on arrays), kept
+    on the grammar: online, the same states recur clip after clip."""
     cache = grammar.cache
     key = ("transitions", states, round(hop, 4))
     trans = cache.get(key)
     if trans is None:
-        n = len(states)
-        trans = np.empty((n, n))
-        for i, a in enumerate(states):
-            for j, b in enumerate(states):
-                trans[i, j] = transition(grammar, a, b, hop)
+        trans = transition_matrix(states, grammar, hop)
         if len(cache) >= 256:
             cache.pop(next(iter(cache)))
         cache[key] = trans
     return trans
+
+
+def transition_matrix(states: Sequence[_State], grammar: TaskGrammar, hop: float) -> np.ndarray:
+    """(S, S): `transition(grammar, a, b, hop)` for every pair of states, as array operations (a stream
+    of many objects has hundreds of candidate states)."""
+    n = len(states)
+    keys = [st.key for st in states]
+    phases = [grammar.phase(k.action, st.poured) for k, st in zip(keys, states)]
+    stay = np.array([grammar.stay(ph, hop) for ph in phases])
+    agent, action = _codes(k.agent for k in keys), [k.action for k in keys]
+    obj, key_code = _codes(k.obj for k in keys), _codes(keys)
+    sub_values = [k.substance for k in keys]
+    sub = _codes(sub_values)
+    no_sub = np.array([v is None for v in sub_values])
+    poured = np.array([st.poured for st in states])
+    is_pour = np.array([a == "pour" for a in action])
+    is_grasp = np.array([a == "grasp" for a in action])
+    is_release = np.array([a == "release" for a in action])
+    holds_after = np.array([_hand_after(grammar, st) == HOLDING for st in states])
+    holds_before = np.array([grammar.hand_before.get(a) == HOLDING for a in action])
+    words = sorted(set(action))
+    allowed_table = np.array([[grammar.allows(x, y) for y in words] for x in words])
+    act = np.array([words.index(a) for a in action])
+    allowed = allowed_table[act[:, None], act[None, :]]
+
+    same_agent = agent[:, None] == agent[None, :]
+    penalty = np.zeros((n, n))
+    penalty += np.where(same_agent & ~allowed, GRAMMAR_PENALTY, 0.0)
+    penalty += np.where(~same_agent & (holds_after[:, None] | holds_before[None, :]), GRAMMAR_PENALTY, 0.0)
+    holding = same_agent & holds_after[:, None]
+    penalty += np.where(holding & (obj[:, None] != obj[None, :]), GRAMMAR_PENALTY, 0.0)
+    other_sub = sub[:, None] != sub[None, :]
+    penalty += np.where(holding & is_pour[:, None] & other_sub & ~no_sub[None, :], GRAMMAR_PENALTY, 0.0)
+    penalty += np.where(holding & ~is_pour[:, None] & ~is_grasp[:, None] & ~is_release[None, :] & other_sub,
+                        GRAMMAR_PENALTY, 0.0)
+    expected_poured = holding & holds_before[None, :] & (poured[:, None] | is_pour[:, None])
+    penalty += np.where(poured[None, :] != expected_poured, GRAMMAR_PENALTY, 0.0)
+
+    names = sorted(set(phases))
+    ph = np.array([names.index(x) for x in phases])
+    table = {}
+    for same in (True, False):
+        t = np.full((len(names), len(names)), 1e-3)
+        for i, name in enumerate(names):
+            for nxt, q in grammar.next_phases(name, same).items():
+                if nxt in names:
+                    t[i, names.index(nxt)] = q
+        table[same] = t
+    p_phase = np.where(same_agent, table[True][ph[:, None], ph[None, :]], table[False][ph[:, None], ph[None, :]])
+    out = np.log(1.0 - stay)[:, None] + np.log(p_phase) + penalty
+    out[key_code[:, None] == key_code[None, :]] = GRAMMAR_PENALTY * 2
+    np.fill_diagonal(out, np.log(stay))
+    return out
 
 
 def _viterbi(observations: Sequence[Observation], grammar: TaskGrammar, hop: float) -> list[_State]:
@@ -387,16 +473,22 @@ def _hop(observations: Sequence[Observation]) -> float:
 
 
 def _chunks(observations: Sequence[Observation]) -> list[tuple[int, int]]:
-    """[lo, hi) ranges of at most MAX_CHUNK clips, cut after a confident free-hand clip."""
+    """[lo, hi) ranges decoded on their own: cut after a confident free-hand clip once a range has
+    MIN_CHUNK clips (nothing held crosses the cut, so little is lost, and a range holds the words of a
+    task or two, not the cross product of a whole day's), and at MAX_CHUNK clips regardless."""
     out, lo = [], 0
     n = len(observations)
-    while n - lo > MAX_CHUNK:
-        cut = lo + MAX_CHUNK
-        for i in range(lo + MAX_CHUNK - 1, lo + MAX_CHUNK // 2, -1):
+    while n - lo > MIN_CHUNK:
+        cut = None
+        for i in range(lo + MIN_CHUNK - 1, min(n - 1, lo + MAX_CHUNK)):
             o = observations[i]
             if o.key is not None and o.key.action in ("empty_move", "none") and o.confidence >= 0.9:
                 cut = i + 1
                 break
+        if cut is None:
+            if n - lo <= MAX_CHUNK:
+                break
+            cut = lo + MAX_CHUNK
         out.append((lo, cut))
         lo = cut
     if lo < n:

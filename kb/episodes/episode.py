@@ -46,6 +46,7 @@ RDF_TYPE = "http://www.w3.org/1999/02/22-rdf-syntax-ns#type"
 RDFS_LABEL = "http://www.w3.org/2000/01/rdf-schema#label"
 XSD = "http://www.w3.org/2001/XMLSchema#"
 LOOKBACK = 40  # clips the causal tracker re-decodes for each clip's expectation
+HISTORY = 24  # steps before a step that its expectation looks back on (a pointed object, a destination)
 
 
 @dataclass
@@ -94,7 +95,7 @@ def observations(store) -> dict[str, list[Observation]]:
     from rsk.kb.ontology.linking import Linker
 
     linker = Linker.default()
-    parsed: dict[str, Observation] = {}
+    parsed: dict[str | None, Observation] = {}
     runs: dict[str, list[tuple]] = {}
     for run, c, k, s, e, cap, conf, probs in store.query(CLIPS_QUERY).rows:
         runs.setdefault(run.value, []).append((int(k.value), float(s.value), float(e.value), c.value,
@@ -110,11 +111,13 @@ def observations(store) -> dict[str, list[Observation]]:
         rows.sort(key=lambda r: (r[2], r[0]))
         obs = []
         for k, s, e, clip, cap, conf, probs in rows:
-            token_probs = json.loads(probs) if probs else None
-            template = parsed.get((cap, probs))
+            template = parsed.get(cap)  # parsed once per sentence; the probabilities are the clip's own
             if template is None:
-                template = parsed[(cap, probs)] = observation(cap, 0.0, 0.0, token_probs, conf, linker=linker)
-            obs.append(Observation(s, e, template.key, template.probs, template.confidence, clip, cap))
+                template = parsed[cap] = observation(cap, 0.0, 0.0, None, conf, linker=linker)
+            if template.key is None:
+                obs.append(Observation(s, e, None, {}, 1.0 if conf is None else conf, clip, cap))
+                continue
+            obs.append(observation(cap, s, e, json.loads(probs) if probs else None, conf, clip, key=template.key))
         out[run] = obs
     return out
 
@@ -178,8 +181,8 @@ def build_episode(run: str, obs: Sequence[Observation], grammar: TaskGrammar, sm
     steps = decode(obs, grammar) if smooth else raw_steps(obs)
     episode = Episode(run, base, obs, steps, fps=fps)
     episode.tasks = group_tasks(steps, grammar)
-    agents = [s.key.agent for s in steps if s.key.agent]
-    episode.expected = [expect_next(steps[: i + 1], grammar, agents) for i in range(len(steps))]
+    agents = list(dict.fromkeys(s.key.agent for s in steps if s.key.agent))
+    episode.expected = [expect_next(steps[max(0, i + 1 - HISTORY): i + 1], grammar, agents) for i in range(len(steps))]
     episode.clip_expected = clip_expectations(obs, grammar) if causal else []
     return episode
 

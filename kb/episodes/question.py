@@ -67,6 +67,19 @@ class Question:
     at: float | None = None  # bind ?step to the steps at this time
     last_step: bool = False  # bind ?step to the last step of each run
     scalar: str | None = None  # "count" / "duration": a single number summarises the rows
+    match: "Match | None" = None  # what ?step's event must be: the role index binds ?step to the steps that are
+    latest: bool = False  # only the latest matching step answers (contents)
+    until: float | None = None  # ... the latest that starts by then
+
+
+@dataclass
+class Match:
+    """What the event of a step a question asks about must be: one of some classes (None: any), and for
+    some roles a filler of one of some classes. The step role index picks the steps that can match, so the
+    SPARQL, which states the same, reads only those."""
+
+    types: list[str] | None = None
+    roles: dict[str, list[str]] = field(default_factory=dict)  # role local name, or "any" -> classes
 
 
 @dataclass
@@ -203,22 +216,29 @@ def _values(var: str, iris: list[str]) -> str:
 def _class_filter(var: str, phrase: str | None, vocab: _Vocabulary) -> str:
     if not phrase:
         return ""
-    return f"?{var} a ?{var}Class . " + _values(f"{var}Class", vocab.below(vocab.term(phrase))) + " "
+    # FILTER IN, not VALUES: Oxigraph joins a VALUES block before the patterns that bind ?var, which reads
+    # every typed individual of the store (0.1 s an hour of steps); a FILTER tests the one ?var already bound
+    classes = ", ".join(f"<{c}>" for c in vocab.below(vocab.term(phrase)))
+    return f"?{var} a ?{var}Class . FILTER(?{var}Class IN ({classes})) "
 
 
 def _event(action: str | None, agent: str | None, obj: str | None, vocab: _Vocabulary, obj_role: str | None = None,
-           var: str = "ev") -> str:
-    """Triple patterns (inside GRAPH ?step) of an event of `action` by `agent` on `obj`."""
+           var: str = "ev", match: Match | None = None) -> str:
+    """Triple patterns (inside GRAPH ?step) of an event of `action` by `agent` on `obj` (recorded in `match`)."""
     parts = []
+    match = match if match is not None else Match()
     if action:
         parts.append(f"?{var} a rs:{ACTION_CLASS[action]} .")
+        match.types = [RS + ACTION_CLASS[action]]
     else:
         parts.append(f"?{var} rs:inStep ?step .")
     if agent:
         parts.append(f"?{var} rs:hasAgent ?agent . " + _class_filter("agent", agent, vocab))
+        match.roles["hasAgent"] = vocab.below(vocab.term(agent))
     if obj:
         role = obj_role or ("hasSource" if action == "pour" and _is_container(obj, vocab) else "hasPatient")
         parts.append(f"?{var} rs:{role} ?obj . " + _class_filter("obj", obj, vocab))
+        match.roles[role] = vocab.below(vocab.term(obj))
     return " ".join(parts)
 
 
@@ -279,34 +299,40 @@ def compile_question(text: str) -> Question:
     # what is in C [now | at T]
     if r := m(rf"what (?:is|was) in {ent}(?: now| at {_NUM})?"):
         container, t = r.group(1), (float(r.group(2)) if r.group(2) else None)
+        match = Match(None, {"any": vocab.below(vocab.term(container))})
         cflt = _class_filter("c", container, vocab)
         upto = f"FILTER(?start <= {t!r}) " if t is not None else ""
+        # the latest step that tells what is in C, and what it tells (a step tells one substance); the
+        # substance is ordered before the unbound one a hold without `with` leaves, to pick the row that says it
         sparql = (PREFIXES + "SELECT ?substanceName ?start ?end ?step WHERE { "
-                  "{ SELECT ?step ?start ?end WHERE { " + _STEP + " " + upto +
-                  f"GRAPH ?step {{ ?c a ?any . {cflt}{{ ?c rs:contains ?x }} UNION {{ ?x rs:pouredInto ?c }} UNION "
-                  "{ ?e rs:hasPatient ?c ; a ?k VALUES ?k { rs:Holding rs:Moving } } } } ORDER BY DESC(?start) LIMIT 1 } "
-                  f"OPTIONAL {{ GRAPH ?step {{ ?c2 a ?any2 . {_class_filter('c2', container, vocab)}"
-                  "{ ?c2 rs:contains ?substance } UNION { ?substance rs:pouredInto ?c2 } } } "
+                  "{ SELECT ?step ?start ?end ?substance WHERE { " + _STEP + " " + upto +
+                  f"GRAPH ?step {{ {cflt}{{ ?c rs:contains ?substance }} UNION {{ ?substance rs:pouredInto ?c }} UNION "
+                  "{ ?e rs:hasPatient ?c ; a ?k FILTER(?k IN (rs:Holding, rs:Moving)) } } } "
+                  "ORDER BY DESC(?start) DESC(?substance) LIMIT 1 } "
                   "BIND (REPLACE(STR(?substance), \"^.*[/#]\", \"\") AS ?substanceName) }")
-        return Question(text, "contents", sparql, ["substance", "from (s)", "to (s)", "step"])
+        return Question(text, "contents", sparql, ["substance", "from (s)", "to (s)", "step"], match=match,
+                        latest=True, until=t)
     # what happened before/after A verb X
     if r := m(rf"what happened (before|after) {ent} {verb}(?: at| to)?(?: {ent})?"):
         which, agent, action, obj = r.group(1), r.group(2), VERBS[r.group(3)], r.group(4)
-        ev = _event(action, agent, obj, vocab)
+        match = Match()
+        ev = _event(action, agent, obj, vocab, match=match)
         link = "?ev rs:directlyFollowedBy ?other" if which == "after" else "?other rs:directlyFollowedBy ?ev"
         graph_of_link = "?step" if which == "after" else "?ostep"
         sparql = (PREFIXES + "SELECT ?text ?ostart ?oend ?ostep WHERE { ?step a rs:Step . "
                   f"GRAPH ?step {{ {ev} }} GRAPH {graph_of_link} {{ {link} }} GRAPH ?ostep {{ ?other rs:inStep ?ostep }} "
                   "?ostep rs:captionText ?text ; rs:startSeconds ?ostart ; rs:endSeconds ?oend } ORDER BY ?ostart")
-        return Question(text, which, sparql, ["step", "from (s)", "to (s)", "iri"])
+        return Question(text, which, sparql, ["step", "from (s)", "to (s)", "iri"], match=match)
     # how many times / how long / when
     for prefix, form in (("how many times", "how many"), ("how often", "how many"), ("how long", "how long"),
                          ("when", "when")):
         if r := m(rf"{prefix} did {ent} {verb}(?: at| to)?(?: {ent})?"):
             agent, action, obj = r.group(1), VERBS[r.group(2)], r.group(3)
-            where = _event(action, agent, obj, vocab) + " ?ev rs:hasAgent ?who ."
+            match = Match()
+            where = _event(action, agent, obj, vocab, match=match) + " ?ev rs:hasAgent ?who ."
             scalar = {"how many": "count", "how long": "duration"}.get(form)
-            return step_select("who", where, form, ["agent", "from (s)", "to (s)", "step", "clips"], scalar=scalar)
+            return step_select("who", where, form, ["agent", "from (s)", "to (s)", "step", "clips"], scalar=scalar,
+                               match=match)
     # pour from / into
     if r := m(rf"(?:which container|what|where|which) did {ent} pour {ent} (from|into|to)(?: what| which container)?") or \
             (r := m(rf"(from|into|to) (?:what|which container) did {ent} pour {ent}")):
@@ -316,23 +342,29 @@ def compile_question(text: str) -> Question:
         else:
             agent, substance, way = g
         role = "hasSource" if way == "from" else "hasDestination"
-        where = (_event("pour", agent, substance, vocab, obj_role="hasPatient") + f" ?ev rs:{role} ?container .")
+        match = Match()
+        where = (_event("pour", agent, substance, vocab, obj_role="hasPatient", match=match)
+                 + f" ?ev rs:{role} ?container .")
         return step_select("container", where, "from" if way == "from" else "into",
-                           ["container", "from (s)", "to (s)", "step", "clips"])
+                           ["container", "from (s)", "to (s)", "step", "clips"], match=match)
     if r := m(rf"what did {ent} pour (into|to|from) {ent}"):
         agent, way, container = r.groups()
         role = "hasSource" if way == "from" else "hasDestination"
-        where = (_event("pour", agent, container, vocab, obj_role=role) + " ?ev rs:hasPatient ?substance .")
-        return step_select("substance", where, "what", ["substance", "from (s)", "to (s)", "step", "clips"])
+        match = Match()
+        where = (_event("pour", agent, container, vocab, obj_role=role, match=match) + " ?ev rs:hasPatient ?substance .")
+        return step_select("substance", where, "what", ["substance", "from (s)", "to (s)", "step", "clips"],
+                           match=match)
     # who / what / which
     if r := m(rf"who {verb}(?: at| to)?(?: {ent})?"):
         action, obj = VERBS[r.group(1)], r.group(2)
-        where = _event(action, None, obj, vocab) + " ?ev rs:hasAgent ?who ."
-        return step_select("who", where, "who", ["agent", "from (s)", "to (s)", "step", "clips"])
+        match = Match()
+        where = _event(action, None, obj, vocab, match=match) + " ?ev rs:hasAgent ?who ."
+        return step_select("who", where, "who", ["agent", "from (s)", "to (s)", "step", "clips"], match=match)
     if r := m(rf"(?:what|which \w+) did {ent} {verb}(?: at)?"):
         agent, action = r.group(1), VERBS[r.group(2)]
-        where = _event(action, agent, None, vocab) + " ?ev rs:hasPatient ?what ."
-        return step_select("what", where, "what", ["object", "from (s)", "to (s)", "step", "clips"])
+        match = Match()
+        where = _event(action, agent, None, vocab, match=match) + " ?ev rs:hasPatient ?what ."
+        return step_select("what", where, "what", ["object", "from (s)", "to (s)", "step", "clips"], match=match)
     # an unknown word, or an unknown form
     for word in q.split():
         if word in VERBS or word in _FILLER or word in {"who", "what", "when", "which", "how", "long", "many", "times",
@@ -388,6 +420,79 @@ def last_steps(store) -> list[str]:
     return rows
 
 
+ROLES = ("hasAgent", "hasPatient", "hasSource", "hasDestination")
+
+
+class StepRoles:
+    """The step role index of a store: for each step, the classes of what its graph types and the fillers
+    of its event's roles; for each filler, its classes. Built with two queries over the steps, once per
+    store object (as the step time index). A question's Match then names the steps that can answer it
+    (a superset: the SPARQL, bound to them, still checks every pattern)."""
+
+    def __init__(self, typed: list[tuple[str, str, str]], roles: list[tuple[str, str, str]]):
+        self.by_type: dict[str, set[str]] = {}
+        self.by_entity: dict[str, set[str]] = {}
+        self.classes: dict[str, set[str]] = {}
+        for step, x, klass in typed:
+            self.by_type.setdefault(klass, set()).add(step)
+            self.by_entity.setdefault(x, set()).add(step)
+            self.classes.setdefault(x, set()).add(klass)
+        self.by_role: dict[tuple[str, str], set[str]] = {}
+        for step, role, x in roles:
+            self.by_role.setdefault((role, x), set()).add(step)
+
+    @classmethod
+    def from_store(cls, store) -> "StepRoles":
+        typed = store.query(f"""SELECT ?step ?x ?c WHERE {{ ?step a <{RS}Step> GRAPH ?step {{ ?x a ?c }} }}""").rows
+        values = " ".join(f"<{RS}{r}>" for r in ROLES)
+        roles = store.query(f"""SELECT ?step ?role ?x WHERE {{ ?step a <{RS}Step>
+          GRAPH ?step {{ ?ev <{RS}inStep> ?step ; ?role ?x }} VALUES ?role {{ {values} }} }}""").rows
+        return cls([(a.value, b.value, c.value) for a, b, c in typed],
+                   [(a.value, b.value.rsplit("#", 1)[-1], c.value) for a, b, c in roles])
+
+    def steps(self, match: Match) -> set[str] | None:
+        """The steps whose event can be what `match` asks for (None: the match asks nothing)."""
+        out: set[str] | None = None
+        if match.types is not None:
+            out = set().union(*(self.by_type.get(t, ()) for t in match.types))
+        for role, classes in match.roles.items():
+            wanted = set(classes)
+            fillers = [x for x, cs in self.classes.items() if cs & wanted]
+            if role == "any":
+                found = set().union(*(self.by_entity.get(x, ()) for x in fillers))
+            else:
+                found = set().union(*(self.by_role.get((role, x), ()) for x in fillers))
+            out = found if out is None else out & found
+        return out
+
+
+def step_roles(store) -> StepRoles:
+    """The step role index of the store (built once per store object)."""
+    index = getattr(store, "_rsk_step_roles", None)
+    if index is None:
+        index = StepRoles.from_store(store)
+        store._rsk_step_roles = index  # type: ignore[attr-defined]
+    return index
+
+
+LATEST = 32  # a contents question reads the latest steps about its container first
+
+
+def _latest_first(store, steps: set[str], until: float | None = None) -> list[str]:
+    index = step_index(store)
+    starts = dict(zip(index.clips, index.starts))
+    if until is not None:
+        steps = {s for s in steps if starts.get(s, float("-inf")) <= until}
+    return sorted(steps, key=lambda s: (-starts.get(s, float("inf")), s))
+
+
+def _bind_inner(sparql: str, steps: list[str]) -> str:
+    """VALUES ?step inside the subquery that picks the latest step (outside it would bind too late)."""
+    head = "{ SELECT ?step ?start ?end ?substance WHERE { "
+    i = sparql.index(head) + len(head)
+    return sparql[:i] + "VALUES ?step { " + " ".join(f"<{s}>" for s in steps) + " } " + sparql[i:]
+
+
 def ask(store, text: str) -> Answer:
     """Answer one question over a store that holds steps (see rsk.kb.episodes.episode.with_episodes)."""
     from rsk.kb.graph.timeindex import bind_graphs
@@ -401,6 +506,17 @@ def ask(store, text: str) -> Answer:
     elif question.last_step:
         bound = last_steps(store)
         sparql = bind_graphs(sparql, bound, var="step")
+    elif question.match is not None and (found := step_roles(store).steps(question.match)) is not None:
+        if question.latest:
+            ordered = _latest_first(store, found, question.until)
+            bound = ordered[:LATEST]
+            sparql = _bind_inner(question.sparql, bound)
+            if len(ordered) > LATEST and not store.query(sparql).rows:  # none of the latest tells: all
+                bound = ordered
+                sparql = _bind_inner(question.sparql, bound)
+        else:
+            bound = sorted(found, key=_clip_order)
+            sparql = bind_graphs(sparql, bound, var="step")
     rows = [[_value(v) for v in row] for row in store.query(sparql).rows]
     if "clips" in question.columns:
         i = question.columns.index("clips")

@@ -1,6 +1,7 @@
 """The task grammar read from the ontology, and the decoder that smooths clips into steps."""
 from __future__ import annotations
 
+import numpy as np
 import pytest
 from rdflib import OWL, RDFS, Graph, URIRef
 
@@ -129,3 +130,19 @@ def test_the_tracker_expects_the_step_after_the_probable_current_one(grammar):
     assert (said[3].key.action, said[3].key.obj) == ("hold", "glass_cup")  # grasping: a hold comes next
     assert (said[5].key.action, said[5].key.obj) == ("move", "glass_cup")  # the grasp is probably over
     assert all(0 < e.probability <= 1 for e in said)
+
+
+def test_the_array_forms_equal_the_definitions(grammar):
+    from rsk.kb.episodes.decoder import candidates, emission, emissions, transition, transition_matrix
+
+    obs = clips(("human empty_move", 2, 0.95), ("human point paper_cup", 2, 0.8), ("wam empty_move", 2, 0.9),
+                ("wam grasp glass_cup", 2, 0.9), ("wam hold glass_cup with cold_water", 2, 0.7),
+                ("wam pour cold_water from glass_cup to centric_bowl", 3, 0.95), ("wam move glass_cup", 1, 0.6),
+                ("wam release glass_cup", 1, 0.9), ("none", 1, 0.5))
+    obs.append(observation("wam flies away", 9.0, 10.0))  # says nothing usable
+    states = candidates(obs, grammar)
+    assert len(states) > 25
+    matrix = transition_matrix(states, grammar, 0.5)
+    expected = [[transition(grammar, a, b, 0.5) for b in states] for a in states]
+    assert np.allclose(matrix, expected, rtol=0, atol=1e-9)
+    assert np.allclose(emissions(obs, states), [[emission(o, s.key) for s in states] for o in obs], rtol=0, atol=1e-9)

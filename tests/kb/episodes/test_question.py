@@ -45,3 +45,20 @@ def test_unknown_words_get_suggestions_and_unknown_forms_the_list():
 def test_time_questions_bind_the_steps_in_range(store):
     a = ask(store, "what was the wam holding at 4.5 s?")
     assert a.steps_bound and "VALUES ?step" in a.question.sparql
+
+
+@pytest.mark.parametrize("question", [
+    "who grasped the cup?", "what did the wam grasp?", "when did the wam grasp the glass_cup?",
+    "how many times did the wam grasp?", "which container did the wam pour cold_milk from?",
+    "what did the wam pour into the centric_bowl?", "what happened after the wam grasped the glass cup?",
+    "what happened before the wam released the plastic_bottle?", "what is in the centric_mug now?",
+    "what is in the centric_bowl at 8 s?",
+])
+def test_the_role_index_binds_few_steps_and_changes_no_answer(store, question):
+    from rsk.kb.episodes.question import step_index
+
+    answer = ask(store, question)
+    assert answer.steps_bound and "VALUES ?step" in answer.question.sparql
+    assert len(answer.steps_bound) < len(step_index(store))
+    unbound = store.query(compile_question(question).sparql).rows
+    assert sorted(map(str, unbound)) == sorted(map(str, store.query(answer.question.sparql).rows))
