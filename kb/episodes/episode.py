@@ -606,6 +606,84 @@ def with_episodes(source, grammar: TaskGrammar | None = None, smooth: bool = Tru
     return EpisodesRun(episodes, mem, False)
 
 
+@dataclass
+class StepRecord:
+    """A step as a store holds it (what a viewer or a report shows)."""
+
+    iri: str
+    run: str
+    index: int
+    start: float
+    end: float
+    sentence: str
+    action: str | None  # the class of its event
+    confidence: float | None
+    clips: list[str]  # prov:wasDerivedFrom
+
+
+@dataclass
+class TaskRecord:
+    """A task as a store holds it: its class, label, interval, steps and roles (entity IRIs)."""
+
+    iri: str
+    run: str
+    klass: str
+    label: str
+    start: float
+    end: float
+    steps: list[str]  # step IRIs, in time order
+    roles: dict[str, str]  # hasAgent, hasPatient, hasSource, hasDestination -> entity IRI
+
+
+def read_steps(store) -> tuple[list[StepRecord], list[TaskRecord]]:
+    """The step layer of a store (written by `rsk episodes --write` or `episodes_trig`), time-ordered."""
+    steps: dict[str, StepRecord] = {}
+    for step, run, i, a, b, text, conf, act, clip in store.query(f"""SELECT ?step ?run ?i ?a ?b ?text ?conf ?act ?clip
+      WHERE {{ ?step a <{RS}Step> ; <{RS}inRun> ?run ; <{RS}stepIndex> ?i ; <{RS}startSeconds> ?a ; <{RS}endSeconds> ?b .
+        OPTIONAL {{ ?step <{RS}captionText> ?text }} OPTIONAL {{ ?step <{RS}confidence> ?conf }}
+        OPTIONAL {{ GRAPH ?step {{ ?ev <{RS}inStep> ?step ; a ?act }} }}
+        OPTIONAL {{ ?step <{PROV}wasDerivedFrom> ?clip }} }}""").rows:
+        rec = steps.get(step.value)
+        if rec is None:
+            rec = steps[step.value] = StepRecord(step.value, run.value, int(i.value), float(a.value), float(b.value),
+                                                 text.value if text is not None else "", None,
+                                                 float(conf.value) if conf is not None else None, [])
+        if act is not None and (rec.action is None or act.value.startswith(RS)):
+            rec.action = act.value
+        if clip is not None and clip.value not in rec.clips:
+            rec.clips.append(clip.value)
+    event_step = {f"{iri}/event": iri for iri in steps}
+    tasks: dict[str, TaskRecord] = {}
+    for task, run, klass, label, a, b, ev, role, x in store.query(f"""SELECT ?t ?run ?k ?label ?a ?b ?ev ?role ?x
+      WHERE {{ ?t <{RS}hasStep> ?ev ; a ?k ; <{RS}inRun> ?run ; <{RS}startSeconds> ?a ; <{RS}endSeconds> ?b .
+        OPTIONAL {{ ?t <{RDFS_LABEL}> ?label }}
+        OPTIONAL {{ ?t ?role ?x VALUES ?role {{ <{RS}hasAgent> <{RS}hasPatient> <{RS}hasSource> <{RS}hasDestination> }} }} }}""").rows:
+        rec = tasks.get(task.value)
+        if rec is None:
+            rec = tasks[task.value] = TaskRecord(task.value, run.value, klass.value, label.value if label else "",
+                                                 float(a.value), float(b.value), [], {})
+        if klass.value != RS + "Task":  # the most specific class the task was typed with
+            rec.klass = klass.value
+        step = event_step.get(ev.value)
+        if step is not None and step not in rec.steps:
+            rec.steps.append(step)
+        if role is not None:
+            rec.roles[role.value.rsplit("#", 1)[-1]] = x.value
+    for rec in tasks.values():
+        rec.steps.sort(key=lambda s: steps[s].index)
+    order = lambda r: (r.start, r.end, r.iri)  # noqa: E731
+    return sorted(steps.values(), key=order), sorted(tasks.values(), key=order)
+
+
+def steps_of(store) -> tuple[list[StepRecord], list[TaskRecord], bool]:
+    """The step layer of a store, derived in memory (smoothing its clips) when it has none; the flag says
+    whether it was derived. The store is never written."""
+    if has_steps(store):
+        return (*read_steps(store), False)
+    run = with_episodes(store, causal=False)
+    return (*read_steps(run.store), True)
+
+
 def layer_of(source, which: str) -> ox.Store:
     """`layer` of a saved graph or store folder; the steps are derived (in memory) when it has none."""
     from rsk.kb.graph.sources import load_source

@@ -186,6 +186,7 @@ _TYPE, _LABEL, _ALT = str(RDF.type), str(RDFS.label), str(SKOS.altLabel)
 _NAMED_INDIVIDUAL = str(OWL.NamedIndividual)
 _OBSERVED_IN, _HAS_AGENT, _HAS_PATIENT = _NS + "observedIn", _NS + "hasAgent", _NS + "hasPatient"
 _ACTION = _NS + "Action"
+_CLIP = _NS + "Clip"
 _CLIP_KEYS = {_NS + k: k for k in ("clipIndex", "startSeconds", "endSeconds", "captionText", "confidence", "attentionFile")}
 
 
@@ -313,13 +314,18 @@ def _local(iri: str) -> str:
 def read_clips(data: Quads) -> list[ClipInfo]:
     """Every rs:Clip with its time, caption and confidence, in time order."""
     meta: dict[str, dict[str, object]] = {}
+    typed: set[str] = set()
     for s, p, o in data.all():
         key = _CLIP_KEYS.get(p)
         if key is not None and isinstance(o, Lit):
             meta.setdefault(s, {})[key] = o.value()
+        elif p == _TYPE and o == _CLIP:
+            typed.add(s)
     clips = []
     for iri, m in meta.items():
         if "startSeconds" not in m and "clipIndex" not in m:
+            continue
+        if typed and iri not in typed:  # steps and tasks have times too (rsk episodes)
             continue
         index = int(m.get("clipIndex", -1))
         start = float(m.get("startSeconds", index))

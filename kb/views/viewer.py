@@ -2,6 +2,8 @@
 
     html = build_report("examples/demo_graph.trig")     # one file: no CDN, works offline
 
+Above the clips' confidence strip, the run's steps and tasks as bars over the clips they were derived
+from (read from the source, or smoothed from its clips in memory when it has none, as `rsk ask` does).
 The page holds one Graphviz layout of everything the run asserts (entities are stable across clips,
 so one layout serves every moment and the picture does not jump); choosing a clip only switches CSS
 classes: what the clip asserts is lit, what came before is faded, what comes later is hidden. So a
@@ -49,19 +51,19 @@ QUESTIONS = (
     ("What is held, by whom, and when?", """SELECT ?agent ?object (COUNT(DISTINCT ?g) AS ?clips) (MIN(?start) AS ?from) (MAX(?end) AS ?to)
 WHERE {
   GRAPH ?g { ?agent rs:holds ?object }
-  ?g rs:startSeconds ?start ; rs:endSeconds ?end .
+  ?g a rs:Clip ; rs:startSeconds ?start ; rs:endSeconds ?end .
 }
 GROUP BY ?agent ?object ORDER BY ?from"""),
     ("What was poured where?", """SELECT ?substance ?source ?destination (COUNT(DISTINCT ?g) AS ?clips) (MIN(?start) AS ?from) (MAX(?end) AS ?to)
 WHERE {
   GRAPH ?g { ?substance rs:pouredInto ?destination . OPTIONAL { ?substance rs:pouredFrom ?source } }
-  ?g rs:startSeconds ?start ; rs:endSeconds ?end .
+  ?g a rs:Clip ; rs:startSeconds ?start ; rs:endSeconds ?end .
 }
 GROUP BY ?substance ?source ?destination ORDER BY ?from"""),
     ("What did each manipulator grasp?", """SELECT ?agent ?object (COUNT(DISTINCT ?g) AS ?clips) (MIN(?start) AS ?from) (MAX(?end) AS ?to)
 WHERE {
   GRAPH ?g { ?agent rs:grasps ?object }
-  ?g rs:startSeconds ?start ; rs:endSeconds ?end .
+  ?g a rs:Clip ; rs:startSeconds ?start ; rs:endSeconds ?end .
 }
 GROUP BY ?agent ?object ORDER BY ?from"""),
     ("Which captions is the model least sure of?", """SELECT ?index ?caption ?confidence ?from
@@ -89,8 +91,56 @@ def build_report(source: "str | Path | Dataset | Graph | Quads", title: str | No
     base_dir = Path(str(source)).parent if isinstance(source, (str, Path)) and Path(str(source)).exists() else None
     payload = _payload(data, scene, clips, facts, base_dir,
                        window=[c.iri for c in clips] if between is not None else None)
+    payload.update(_episodes(data, clips))
     payload["title"] = f"{name} · {len(clips)} clips · {when}"
     return _page(payload, svg)
+
+
+def _episode_store(data: Quads):
+    """A store holding the source (rdflib input is copied into memory)."""
+    if data.store is not None:
+        return data.store
+    import pyoxigraph as ox
+
+    from rsk.kb.graph.store import EmbeddedStore
+
+    mem = EmbeddedStore(None)
+    if data.dataset is not None:
+        mem.ox.load(data.dataset.serialize(format="nquads").encode(), format=ox.RdfFormat.N_QUADS)
+    return mem
+
+
+def _episodes(data: Quads, clips: list[ClipInfo]) -> dict:
+    """Steps and tasks over the shown clips: for each, the positions of its first and last clip."""
+    from rsk.kb.episodes.episode import steps_of
+
+    steps, tasks, derived = steps_of(_episode_store(data))
+    _, labels = entity_types(data)
+    position = {c.iri: k for k, c in enumerate(clips)}
+    out_steps, step_at = [], {}
+    clip_step = [-1] * len(clips)
+    for rec in steps:
+        ks = [position[c] for c in rec.clips if c in position]
+        if not ks:
+            continue
+        step_at[rec.iri] = len(out_steps)
+        for k in ks:
+            clip_step[k] = len(out_steps)
+        out_steps.append({"i": rec.index, "s": round(rec.start, 3), "e": round(rec.end, 3), "text": rec.sentence,
+                          "act": (rec.action or "").rsplit("#", 1)[-1], "conf": None if rec.confidence is None
+                          else round(rec.confidence, 3), "a": min(ks), "b": max(ks), "n": len(rec.clips), "task": None})
+    out_tasks = []
+    for rec in tasks:
+        members = [step_at[s] for s in rec.steps if s in step_at]
+        if not members:
+            continue
+        for m in members:
+            out_steps[m]["task"] = len(out_tasks)
+        roles = {role: labels.get(x, x.rsplit("/", 1)[-1]) for role, x in rec.roles.items()}
+        out_tasks.append({"s": round(rec.start, 3), "e": round(rec.end, 3), "label": rec.label,
+                          "type": rec.klass.rsplit("#", 1)[-1], "roles": roles, "steps": members,
+                          "a": min(out_steps[m]["a"] for m in members), "b": max(out_steps[m]["b"] for m in members)})
+    return {"steps": out_steps, "tasks": out_tasks, "clipStep": clip_step, "derived": derived}
 
 
 def _layout_svg(scene: Scene) -> str:

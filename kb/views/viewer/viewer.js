@@ -74,6 +74,55 @@
     select(Math.min(n - 1, Math.max(0, Math.floor((ev.clientX - box.left) / box.width * n))));
   });
 
+  // Steps and tasks: bars over the clips they were derived from, in the strip's clip coordinates.
+  var steps = data.steps || [], tasks = data.tasks || [];
+  var stepBars = [], taskBars = [];
+  var lanes = document.getElementById("lanes");
+  function laneBar(lane, cls, text, title, a, b, first) {
+    var bar = el("div", "bar " + cls, text);
+    bar.style.left = (100 * a / Math.max(n, 1)) + "%";
+    bar.style.width = (100 * (b - a + 1) / Math.max(n, 1)) + "%";
+    bar.title = title;
+    bar.dataset.k = first;
+    lane.appendChild(bar);
+    return bar;
+  }
+  function roleText(roles) {
+    var names = { hasAgent: "agent", hasSource: "source", hasDestination: "destination", hasPatient: "patient" };
+    return Object.keys(roles).map(function (r) { return (names[r] || r) + " " + roles[r]; }).join(", ");
+  }
+  steps.forEach(function (st) {
+    var conf = st.conf === null ? "" : ", confidence " + st.conf.toFixed(2);
+    stepBars.push(laneBar(document.getElementById("step-lane"), "act-" + st.act, st.text,
+      "step " + st.i + " · " + fmt(st.s) + "–" + fmt(st.e) + " s: " + st.text + " (" + st.n + " clip" + (st.n === 1 ? "" : "s") + conf + ")",
+      st.a, st.b, st.a));
+  });
+  tasks.forEach(function (t) {
+    taskBars.push(laneBar(document.getElementById("task-lane"), t.type, t.label,
+      t.label + " · " + fmt(t.s) + "–" + fmt(t.e) + " s · " + roleText(t.roles), t.a, t.b, t.a));
+  });
+  if (steps.length) {
+    var note = el("div", null, steps.length + " steps, " + tasks.length + " tasks" +
+      (data.derived ? " (derived from the clips here: the source has no steps; rsk episodes writes them)" : ""));
+    note.id = "lanes-note";
+    lanes.parentNode.insertBefore(note, lanes.nextSibling);
+  } else lanes.classList.add("empty");
+  lanes.addEventListener("click", function (ev) {
+    var bar = ev.target.closest(".bar");
+    if (bar) select(+bar.dataset.k);
+  });
+  var litStep = -1, litTask = -1;
+  function lightLanes(k) {
+    var j = data.clipStep ? data.clipStep[k] : -1;
+    var t = j >= 0 && steps[j].task !== null ? steps[j].task : -1;
+    if (litStep >= 0) stepBars[litStep].classList.remove("now");
+    if (litTask >= 0) taskBars[litTask].classList.remove("now");
+    if (j >= 0) stepBars[j].classList.add("now");
+    if (t >= 0) taskBars[t].classList.add("now");
+    litStep = j; litTask = t;
+    return [j, t];
+  }
+
   // Time slider: the clip shown is the latest one started at or before t.
   var starts = clips.map(function (c) { return c.s; });
   if (n) {
@@ -126,6 +175,17 @@
     }
   }
 
+  function showEpisode(j, t) {
+    if (j >= 0) {
+      var st = steps[j];
+      detail.appendChild(el("div", "step", "Step " + st.i + " · " + fmt(st.s) + "–" + fmt(st.e) + " s: " + st.text));
+    }
+    if (t >= 0) {
+      var task = tasks[t];
+      detail.appendChild(el("div", "task", task.label + " · " + fmt(task.s) + "–" + fmt(task.e) + " s · " + roleText(task.roles)));
+    }
+  }
+
   function select(k, t) {
     if (!n || k < 0 || k >= n) return;
     var c = clips[k];
@@ -153,6 +213,8 @@
     document.getElementById("now").textContent = "clip " + c.i + ": " + (c.cap || "(no caption)");
     cursor.setAttribute("x", k);
     showDetail(c);
+    var here = lightLanes(k);
+    showEpisode(here[0], here[1]);
     document.body.dataset.selected = k;
   }
 

@@ -107,6 +107,46 @@ def test_cli_view(tmp_path: Path):
     assert "demo run" in out.read_text()  # the earlier report is left alone
 
 
+@needs_dot
+def test_steps_and_tasks_lie_over_their_clips(tmp_path: Path):
+    data = page_data(build_report(write_demo(tmp_path / "r.trig", 12)))
+    clips, steps, tasks = data["clips"], data["steps"], data["tasks"]
+    assert data["derived"] is True  # the source has no steps: smoothed in memory, the file left alone
+    assert "rs:Step" not in (tmp_path / "r.trig").read_text()
+    # every clip lies under one step; the steps follow each other over the clips
+    assert len(data["clipStep"]) == len(clips) and -1 not in data["clipStep"]
+    for k, j in enumerate(data["clipStep"]):
+        assert steps[j]["a"] <= k <= steps[j]["b"]
+    assert [(s["a"], s["b"]) for s in steps] == sorted((s["a"], s["b"]) for s in steps)
+    assert all(a["b"] + 1 == b["a"] for a, b in zip(steps, steps[1:]))
+    assert [s["act"] for s in steps[:4]] == ["Grasping", "Holding", "Pouring", "Releasing"]
+    assert steps[0]["text"] == clips[0]["cap"] == "wam grasp glass_cup"
+    # tasks above them, typed by the ontology, with their roles
+    assert [t["type"] for t in tasks] == ["PouringTask", "TransportTask", "PouringTask"]
+    assert tasks[0]["roles"] == {"hasAgent": "wam", "hasPatient": "cold_water", "hasSource": "glass_cup",
+                                 "hasDestination": "centric_bowl"}
+    for t, task in enumerate(tasks):
+        assert all(steps[m]["task"] == t for m in task["steps"])
+        assert (task["a"], task["b"]) == (steps[task["steps"][0]]["a"], steps[task["steps"][-1]]["b"])
+
+
+@needs_dot
+def test_steps_written_in_the_source_are_read_not_derived(tmp_path: Path):
+    src = write_demo(tmp_path / "r.trig", 12)
+    with_steps = tmp_path / "r-episodes.trig"
+    result = CliRunner().invoke(app, ["episodes", str(src), "--emit", "trig", "-o", str(with_steps)])
+    assert result.exit_code == 0, result.output
+    plain, read = page_data(build_report(src)), page_data(build_report(with_steps))
+    assert read["derived"] is False
+    assert len(read["clips"]) == len(plain["clips"]) == 12  # steps and tasks have times but are no clips
+    assert read["answers"] == plain["answers"]  # the standard questions count clips, not steps
+    assert [s["text"] for s in read["steps"]] == [s["text"] for s in plain["steps"]]
+    window = page_data(build_report(with_steps, between=(4, 8)))
+    assert len(window["clips"]) == 4 and all(0 <= s["a"] <= s["b"] < 4 for s in window["steps"])
+    assert -1 not in window["clipStep"] and [s["i"] for s in window["steps"]] == \
+        [s["i"] for s in read["steps"] if s["a"] <= 7 and s["b"] >= 4]
+
+
 # --------------------------------------------------------------------------- the page in Chromium
 
 
@@ -174,7 +214,7 @@ class Chromium:
 
     def click(self, selector: str) -> None:
         """A real mouse click at the centre of the element (scrolled into view first)."""
-        box = self.js(f"(() => {{ const e = document.querySelector({json.dumps(selector)}); e.scrollIntoView({{block: 'center'}});"
+        box = self.js(f"(() => {{ const e = document.querySelector({json.dumps(selector)}); e.scrollIntoView({{block: 'nearest'}});"
                       " const r = e.getBoundingClientRect(); return [r.x + r.width / 2, r.y + r.height / 2]; })()")
         self.mouse_at(*box)
 
@@ -266,6 +306,22 @@ def test_page_in_chromium(tmp_path: Path, chromium: Chromium, run_with_attention
     chromium.call("Input.dispatchMouseEvent", type="mouseWheel", x=box[0], y=box[1], deltaX=0, deltaY=-120)
     view1 = chromium.js("document.getElementById('graph-svg').getAttribute('viewBox')")
     assert float(view1.split()[2]) < float(view0.split()[2])
+    # Steps and tasks: bars over the clips; clicking one shows its first clip, whose step and task are lit
+    data = page_data(report.read_text())
+    assert chromium.js("document.querySelectorAll('#step-lane .bar').length") == len(data["steps"]) > 0
+    assert chromium.js("document.querySelectorAll('#task-lane .bar').length") == len(data["tasks"]) == 3
+    j = data["tasks"][1]["steps"][1]  # the second step of the second task
+    step = data["steps"][j]
+    chromium.click(f"#step-lane .bar:nth-child({j + 1})")
+    assert chromium.js("document.body.dataset.selected") == str(step["a"])
+    assert chromium.js("document.querySelector('#step-lane .bar.now').textContent") == step["text"]
+    assert chromium.js("document.querySelector('#task-lane .bar.now') === document.querySelector('#task-lane .bar:nth-child(2)')")
+    assert "agent wam" in chromium.js("document.querySelector('#detail .task').textContent")
+    assert f"Step {step['i']} " in chromium.js("document.querySelector('#detail .step').textContent")
+    left, width = chromium.js("(() => { const r = document.querySelector('#step-lane .bar.now').getBoundingClientRect(); return [r.x, r.width]; })()")
+    strip = chromium.js("(() => { const r = document.getElementById('strip').getBoundingClientRect(); return [r.x, r.width]; })()")
+    clip_width = strip[1] / len(data["clips"])  # the bar lies over its clips' bars in the confidence strip
+    assert abs(left - (strip[0] + step["a"] * clip_width)) < 2 and abs(width - (step["b"] - step["a"] + 1) * clip_width) < 2
     png = chromium.screenshot(tmp_path / "viewer.png")
     assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 20_000
     if os.environ.get("RSK_VIEWER_SCREENSHOT_ATTENTION"):
