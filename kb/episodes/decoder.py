@@ -45,7 +45,7 @@ _FLOOR, _CEIL = 0.02, 0.995
 LAG = 0.36
 LONG_TAIL = 0.1  # share of steps whose length has no typical value (a pause, a slow reach)
 MAX_DWELL = 16  # clips of a step the filter counts; longer stays end at a constant rate
-MIN_CHUNK = 48  # clips decoded together before a stream is cut at a confident free-hand clip
+MIN_CHUNK = 24  # clips decoded together before a stream is cut at a confident free-hand clip
 MAX_CHUNK = 160  # clips decoded together at most
 
 

@@ -45,6 +45,7 @@ TIME = "http://www.w3.org/2006/time#"
 RDF_TYPE = "http://www.w3.org/1999/02/22-rdf-syntax-ns#type"
 RDFS_LABEL = "http://www.w3.org/2000/01/rdf-schema#label"
 XSD = "http://www.w3.org/2001/XMLSchema#"
+_EVENT = "urn:rsk:placeholder:event"
 LOOKBACK = 40  # clips the causal tracker re-decodes for each clip's expectation
 HISTORY = 24  # steps before a step that its expectation looks back on (a pointed object, a destination)
 
@@ -404,6 +405,7 @@ def episodes_trig(episodes: Sequence[Episode], grammar: TaskGrammar | None = Non
     grammar = grammar or TaskGrammar.load()
     parts: list[str] = []
     graphs: dict[str, list[str]] = {}
+    said: dict[tuple[str, str], list[str]] = {}
     for ep in episodes:
         base = ep.base
         clock = f"<{base}clock>"
@@ -434,14 +436,18 @@ def episodes_trig(episodes: Sequence[Episode], grammar: TaskGrammar | None = Non
             e = ep.expected[i] if i < len(ep.expected) else None
             if e is not None:
                 default += _expectation_lines(step, f"{step}/next", e, base, grammar)
-            body: list[str] = []
-            try:
-                cmd = parse(s.key.sentence)
-            except Exception:  # a key that is no sentence (an unknown agent): the step keeps its text only
-                cmd = None
-            if cmd is not None:
-                g = command_graph(cmd, base, event=URIRef(event))
-                body = [f"{nt_term(a)} {nt_term(b)} {nt_term(c)}" for a, b, c in g]
+            template = said.get((s.key.sentence, base))
+            if template is None:  # a day has thousands of steps and a few dozen sentences
+                try:
+                    cmd = parse(s.key.sentence)
+                except Exception:  # a key that is no sentence (an unknown agent): the step keeps its text only
+                    cmd = None
+                template = []
+                if cmd is not None:
+                    g = command_graph(cmd, base, event=URIRef(_EVENT))
+                    template = [f"{nt_term(a)} {nt_term(b)} {nt_term(c)}" for a, b, c in g]
+                said[(s.key.sentence, base)] = template
+            body = [line.replace(f"<{_EVENT}>", f"<{event}>") for line in template]
             body.append(f"<{event}> <{RS}inStep> <{step}>")
             if i + 1 < len(ep.steps):
                 body.append(f"<{event}> <{RS}directlyFollowedBy> <{base}step/{i + 1}/event>")
@@ -471,6 +477,14 @@ def episodes_trig(episodes: Sequence[Episode], grammar: TaskGrammar | None = Non
 def write_episodes(store, episodes: Sequence[Episode], grammar: TaskGrammar | None = None) -> None:
     """Write steps, tasks and expectations into the store (one request), beside its clips."""
     store.write(episodes_trig(episodes, grammar))
+    _forget_indexes(store)
+
+
+def _forget_indexes(store) -> None:
+    """The step indexes `ask` keeps on a store object describe the steps it had (they are rebuilt)."""
+    for name in ("_rsk_step_index", "_rsk_last_steps", "_rsk_step_roles"):
+        if getattr(store, name, None) is not None:
+            setattr(store, name, None)
 
 
 def has_steps(store) -> bool:
@@ -483,6 +497,7 @@ def drop_episodes(store) -> None:
 DELETE {{ ?x ?p ?o }} WHERE {{ ?s a <{RS}Step> . ?x ?p ?o FILTER(STRSTARTS(STR(?x), STR(?s))) }} ;
 DELETE {{ ?t ?p ?o }} WHERE {{ ?t <{RS}hasStep> ?e ; ?p ?o }} ;
 DELETE {{ ?c <{RS}expectedNext> ?n . ?n ?p ?o }} WHERE {{ ?c <{RS}expectedNext> ?n . ?n ?p ?o }}""")
+    _forget_indexes(store)
 
 
 # --- layers for SHACL ----------------------------------------------------------------------------------

@@ -18,6 +18,7 @@ import io
 import json
 import re
 from dataclasses import dataclass, field
+from pathlib import Path
 
 from rsk.errors import QueryError
 
@@ -398,38 +399,18 @@ def _joined(q: str, word: str) -> list[str]:
 # --- answering ----------------------------------------------------------------------------------------
 
 
-def step_index(store):
-    """The time index of the store's steps (built once per store object)."""
-    from rsk.kb.graph.timeindex import ClipSpan, TimeIndex
-
-    index = getattr(store, "_rsk_step_index", None)
-    if index is None:
-        rows = store.query(f"SELECT ?s ?a ?b WHERE {{ ?s a <{RS}Step> ; <{RS}startSeconds> ?a ; <{RS}endSeconds> ?b }}").rows
-        index = TimeIndex([ClipSpan(s.value, float(a.value), float(b.value)) for s, a, b in rows])
-        store._rsk_step_index = index  # type: ignore[attr-defined]
-    return index
-
-
-def last_steps(store) -> list[str]:
-    rows = getattr(store, "_rsk_last_steps", None)
-    if rows is None:
-        found = store.query(f"""SELECT ?run (MAX(?i) AS ?m) WHERE {{ ?s a <{RS}Step> ; <{RS}inRun> ?run ; <{RS}stepIndex> ?i }}
-          GROUP BY ?run""").rows
-        rows = [f"{run.value[:-len('run')]}step/{int(m.value)}" for run, m in found if m is not None]
-        store._rsk_last_steps = rows  # type: ignore[attr-defined]
-    return rows
-
-
 ROLES = ("hasAgent", "hasPatient", "hasSource", "hasDestination")
+_TYPE = "http://www.w3.org/1999/02/22-rdf-syntax-ns#type"
+INDEX_CACHE = "rsk-step-index.json"
 
 
 class StepRoles:
-    """The step role index of a store: for each step, the classes of what its graph types and the fillers
-    of its event's roles; for each filler, its classes. Built with two queries over the steps, once per
-    store object (as the step time index). A question's Match then names the steps that can answer it
-    (a superset: the SPARQL, bound to them, still checks every pattern)."""
+    """The step role index: for each step, the classes of what its graph types and the fillers of its
+    event's roles; for each filler, its classes. A question's Match then names the steps that can answer
+    it (a superset: the SPARQL, bound to them, still checks every pattern)."""
 
     def __init__(self, typed: list[tuple[str, str, str]], roles: list[tuple[str, str, str]]):
+        self.typed, self.roles = typed, roles
         self.by_type: dict[str, set[str]] = {}
         self.by_entity: dict[str, set[str]] = {}
         self.classes: dict[str, set[str]] = {}
@@ -440,15 +421,6 @@ class StepRoles:
         self.by_role: dict[tuple[str, str], set[str]] = {}
         for step, role, x in roles:
             self.by_role.setdefault((role, x), set()).add(step)
-
-    @classmethod
-    def from_store(cls, store) -> "StepRoles":
-        typed = store.query(f"""SELECT ?step ?x ?c WHERE {{ ?step a <{RS}Step> GRAPH ?step {{ ?x a ?c }} }}""").rows
-        values = " ".join(f"<{RS}{r}>" for r in ROLES)
-        roles = store.query(f"""SELECT ?step ?role ?x WHERE {{ ?step a <{RS}Step>
-          GRAPH ?step {{ ?ev <{RS}inStep> ?step ; ?role ?x }} VALUES ?role {{ {values} }} }}""").rows
-        return cls([(a.value, b.value, c.value) for a, b, c in typed],
-                   [(a.value, b.value.rsplit("#", 1)[-1], c.value) for a, b, c in roles])
 
     def steps(self, match: Match) -> set[str] | None:
         """The steps whose event can be what `match` asks for (None: the match asks nothing)."""
@@ -466,16 +438,142 @@ class StepRoles:
         return out
 
 
-def step_roles(store) -> StepRoles:
-    """The step role index of the store (built once per store object)."""
-    index = getattr(store, "_rsk_step_roles", None)
+class StepIndex:
+    """What `ask` looks up before it queries: the steps' intervals (a TimeIndex, for `at T`), the last
+    step of each run (for `next`), and the step role index (for everything that names an action, an agent
+    or an object). Built in one pass over the steps; for a store directory also kept in a file inside it
+    (as the clip time index), valid while the store's data files are unchanged."""
+
+    def __init__(self, spans: list[tuple[str, float, float]], last: list[str], roles: StepRoles):
+        from rsk.kb.graph.timeindex import ClipSpan, TimeIndex
+
+        self.spans = spans
+        self.time = TimeIndex([ClipSpan(*x) for x in spans])
+        self.last = last
+        self.roles = roles
+
+    @classmethod
+    def from_store(cls, store, scan: bool = True) -> "StepIndex":
+        """With SPARQL (any store, an endpoint), or `scan`ning an embedded store's quad indexes."""
+        quads_for = getattr(store, "quads_for", None)
+        if quads_for is not None and scan:
+            return cls._scan(quads_for)
+        spans = [(a.value, float(b.value), float(c.value)) for a, b, c in store.query(
+            f"SELECT ?s ?a ?b WHERE {{ ?s a <{RS}Step> ; <{RS}startSeconds> ?a ; <{RS}endSeconds> ?b }}").rows]
+        last = [f"{run.value[:-len('run')]}step/{int(m.value)}" for run, m in store.query(
+            f"""SELECT ?run (MAX(?i) AS ?m) WHERE {{ ?s a <{RS}Step> ; <{RS}inRun> ?run ; <{RS}stepIndex> ?i }}
+            GROUP BY ?run""").rows if m is not None]
+        typed = store.query(f"""SELECT ?step ?x ?c WHERE {{ ?step a <{RS}Step> GRAPH ?step {{ ?x a ?c }} }}""").rows
+        values = " ".join(f"<{RS}{r}>" for r in ROLES)
+        roles = store.query(f"""SELECT ?step ?role ?x WHERE {{ ?step a <{RS}Step>
+          GRAPH ?step {{ ?ev <{RS}inStep> ?step ; ?role ?x }} VALUES ?role {{ {values} }} }}""").rows
+        return cls(spans, last, StepRoles([(a.value, b.value, c.value) for a, b, c in typed],
+                                          [(a.value, b.value.rsplit("#", 1)[-1], c.value) for a, b, c in roles]))
+
+    @classmethod
+    def _scan(cls, quads_for) -> "StepIndex":
+        """The same from an embedded store's quad indexes: no SPARQL rows (a day of steps in seconds)."""
+        import pyoxigraph as ox
+
+        default = ox.DefaultGraph()
+        steps = {q.subject for q in quads_for(None, ox.NamedNode(_TYPE), ox.NamedNode(RS + "Step"), default)}
+        meta: dict[str, dict] = {}
+        for name in ("startSeconds", "endSeconds", "stepIndex", "inRun"):
+            for q in quads_for(None, ox.NamedNode(RS + name), None, default):
+                if q.subject in steps:
+                    meta.setdefault(q.subject.value, {})[name] = q.object.value
+        spans, latest = [], {}
+        for step, m in meta.items():
+            if "startSeconds" in m and "endSeconds" in m:
+                spans.append((step, float(m["startSeconds"]), float(m["endSeconds"])))
+            if "stepIndex" in m and "inRun" in m:
+                latest[m["inRun"]] = max(latest.get(m["inRun"], -1), int(m["stepIndex"]))
+        last = [f"{run[:-len('run')]}step/{i}" for run, i in sorted(latest.items())]
+        typed, roles = [], []
+        role_iris = {RS + r: r for r in ROLES}
+        in_step = RS + "inStep"
+        for g in steps:
+            events, fillers = set(), []
+            for q in quads_for(None, None, None, g):
+                p = q.predicate.value
+                if p == _TYPE:
+                    typed.append((g.value, q.subject.value, q.object.value))
+                elif p == in_step:
+                    events.add(q.subject)
+                elif p in role_iris:
+                    fillers.append((q.subject, role_iris[p], q.object.value))
+            roles += [(g.value, role, x) for ev, role, x in fillers if ev in events]
+        return cls(spans, last, StepRoles(typed, roles))
+
+    def save(self, path: Path, stamp: str) -> None:
+        tmp = path.with_name(path.name + ".tmp")
+        tmp.write_text(json.dumps({"stamp": stamp, "spans": self.spans, "last": self.last,
+                                   "typed": self.roles.typed, "roles": self.roles.roles}))
+        tmp.replace(path)
+
+    @classmethod
+    def load(cls, path: Path, stamp: str) -> "StepIndex | None":
+        try:
+            data = json.loads(path.read_text())
+        except (OSError, ValueError):
+            return None
+        if not isinstance(data, dict) or data.get("stamp") != stamp:
+            return None
+        try:
+            return cls([tuple(x) for x in data["spans"]], data["last"],
+                       StepRoles([tuple(x) for x in data["typed"]], [tuple(x) for x in data["roles"]]))
+        except (KeyError, TypeError, ValueError):
+            return None
+
+
+def question_index(store) -> StepIndex:
+    """The StepIndex of a store, cached on the store object and, for a store directory, in a file inside it."""
+    from rsk.kb.graph.store import EmbeddedStore
+    from rsk.kb.graph.timeindex import store_stamp
+
+    index = getattr(store, "_rsk_step_index", None)
+    if index is not None:
+        return index
+    cache = stamp = None
+    if isinstance(store, EmbeddedStore) and store.path is not None:
+        if hasattr(store, "sync"):
+            store.sync()
+        cache, stamp = Path(store.path) / INDEX_CACHE, store_stamp(Path(store.path))
+        if stamp is not None:
+            index = StepIndex.load(cache, stamp)
     if index is None:
-        index = StepRoles.from_store(store)
-        store._rsk_step_roles = index  # type: ignore[attr-defined]
+        index = StepIndex.from_store(store)
+        if cache is not None and stamp is not None and stamp == store_stamp(Path(store.path)):
+            try:
+                index.save(cache, stamp)
+            except OSError:  # a read-only directory: just no cache
+                pass
+    store._rsk_step_index = index  # type: ignore[attr-defined]
     return index
 
 
+def step_index(store):
+    """The time index of the store's steps."""
+    return question_index(store).time
+
+
+def last_steps(store) -> list[str]:
+    """The last step of each run."""
+    return question_index(store).last
+
+
+def step_roles(store) -> StepRoles:
+    """The step role index of the store."""
+    return question_index(store).roles
+
+
 LATEST = 32  # a contents question reads the latest steps about its container first
+BATCH = 500  # steps bound in one query
+
+
+def _start_of(row: list) -> tuple:
+    start = row[1] if len(row) > 1 else None
+    return (start if isinstance(start, (int, float)) else float("inf"), str(row[-1]))
 
 
 def _latest_first(store, steps: set[str], until: float | None = None) -> list[str]:
@@ -517,7 +615,16 @@ def ask(store, text: str) -> Answer:
         else:
             bound = sorted(found, key=_clip_order)
             sparql = bind_graphs(sparql, bound, var="step")
-    rows = [[_value(v) for v in row] for row in store.query(sparql).rows]
+    if len(bound) > BATCH and not question.latest:
+        # Oxigraph changes plan for a long VALUES block (at about 1,000 steps it evaluates the patterns
+        # unbound and joins after: 12 s instead of 0.35 s); each row groups one step, so batches of steps
+        # give the same rows, merged back into the query's order (by the start of the step it answers with)
+        found_rows = []
+        for i in range(0, len(bound), BATCH):
+            found_rows += store.query(bind_graphs(question.sparql, bound[i:i + BATCH], var="step")).rows
+        rows = sorted(([_value(v) for v in row] for row in found_rows), key=_start_of)
+    else:
+        rows = [[_value(v) for v in row] for row in store.query(sparql).rows]
     if "clips" in question.columns:
         i = question.columns.index("clips")
         for r in rows:

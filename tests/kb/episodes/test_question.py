@@ -62,3 +62,37 @@ def test_the_role_index_binds_few_steps_and_changes_no_answer(store, question):
     assert len(answer.steps_bound) < len(step_index(store))
     unbound = store.query(compile_question(question).sparql).rows
     assert sorted(map(str, unbound)) == sorted(map(str, store.query(answer.question.sparql).rows))
+
+
+def test_the_step_index_is_kept_beside_a_store_and_answers_the_same(tmp_path):
+    from rsk.kb.episodes.question import INDEX_CACHE, StepIndex
+    from rsk.kb.graph.dynamic_graph import DynamicGraph
+    from rsk.kb.graph.store import open_store
+    from rsk.kb.graph.timeindex import store_stamp
+
+    with DynamicGraph(tmp_path / "store", base="urn:rsk:run:ix/") as dg:
+        for k, caption in enumerate(["human empty_move"] * 2 + ["human grasp glass_cup"] * 2
+                                    + ["human pour cold_water from glass_cup to centric_bowl"] * 3
+                                    + ["human release glass_cup"] * 2 + ["human empty_move"] * 2):
+            dg.add_clip(caption, 15 * k, 15 * k + 29, 30.0, confidence=0.9)
+    with_episodes(tmp_path / "store", write=True, causal=False).store.close()
+    question = "which container did the human pour cold_water into?"
+    store = open_store(tmp_path / "store", read_only=True)
+    try:
+        built = ask(store, question)
+        assert built.values == ["centric_bowl"] and (tmp_path / "store" / INDEX_CACHE).exists()
+        scanned = StepIndex.from_store(store)  # the quad scan and the SPARQL build agree
+        queried = StepIndex.from_store(store, scan=False)
+        assert sorted(scanned.spans) == sorted(queried.spans) and scanned.last == queried.last
+        assert sorted(scanned.roles.roles) == sorted(queried.roles.roles)
+        assert sorted(scanned.roles.typed) == sorted(queried.roles.typed)
+        cached = StepIndex.load(tmp_path / "store" / INDEX_CACHE, store_stamp(tmp_path / "store"))
+        assert cached is not None and sorted(cached.spans) == sorted(scanned.spans)
+        assert StepIndex.load(tmp_path / "store" / INDEX_CACHE, "another stamp") is None
+    finally:
+        store.close()
+    again = open_store(tmp_path / "store", read_only=True)  # a new reader loads the file
+    try:
+        assert ask(again, question).rows == built.rows
+    finally:
+        again.close()
