@@ -1,14 +1,17 @@
 """`rsk ask` measured: generated questions of every form answered exactly, and latency on a day-long store.
 
     .venv/bin/python benchmarks/bench_ask.py build/eval --captions build/captions          # exactness
-    .venv/bin/python benchmarks/bench_ask.py build/eval --captions build/captions --hours 24 # + latency
+    .venv/bin/python benchmarks/bench_ask.py build/eval --captions build/captions --hours 24 --store build/day24
 
 Exactness: the clips of every evaluation video (captions of the shipped model, as bench_episodes.py makes
 them) are smoothed into steps; questions of every form are generated from those steps, each with its answer
 computed here in Python from the steps (not by SPARQL), then asked through rsk.kb.episodes.question.ask.
-Latency: the videos' clips laid end to end on one clock until the stream is --hours long, written by
-DynamicGraph.add_clip into an on-disk store, smoothed and written back (rsk episodes --write does the
-same), then a sample of the generated questions asked against it, each timed.
+Latency: the videos' caption records laid end to end on one clock until the stream is --hours long, written
+by DynamicGraph.add_clip (no captioner: the records are the captioner's) through the store's clip log into
+an on-disk store, smoothed and written back (as `rsk episodes --write` does); then questions generated from
+that day's steps are asked against it, each timed, with the number of rows (steps) it answers with.
+--store keeps the day store (and reuses it when it already holds steps); the first question builds the
+step index, kept beside the store, which a second reader loads (both timed apart).
 """
 from __future__ import annotations
 
@@ -154,6 +157,58 @@ def build_store(videos, captions: Path, grammar, hours: float | None, path: Path
     return [(store, eps)]
 
 
+def day_store(videos, captions: Path, grammar, hours: float, path: Path):
+    """The day store at `path` (built unless it already holds steps) and its episodes."""
+    from rsk.kb.episodes.episode import build_episodes, has_steps
+    from rsk.kb.graph.store import open_store
+
+    if path.exists():
+        store = open_store(str(path))
+        if has_steps(store):
+            t = time.perf_counter()
+            eps = build_episodes(store, grammar, causal=False)  # the same smoothing the store holds
+            print(f"day store: {path} reused ({len(eps[0].observations)} clips, {len(eps[0].steps)} steps; "
+                  f"smoothed again in {time.perf_counter() - t:.0f} s to generate the questions)", file=sys.stderr)
+            return store, eps
+        store.close()
+        raise SystemExit(f"{path}: exists but holds no steps; remove it to build the day store there")
+    [(store, eps)] = build_store(videos, captions, grammar, hours, path)
+    return store, eps
+
+
+def latency(store, path: Path, questions) -> None:
+    from rsk.kb.episodes.question import ask, question_index
+    from rsk.kb.graph.store import open_store
+
+    t = time.perf_counter()
+    question_index(store)  # the step index, built once per store and kept beside it
+    built = time.perf_counter() - t
+    store.close()
+    store = open_store(str(path), read_only=True)
+    t = time.perf_counter()
+    question_index(store)
+    loaded = time.perf_counter() - t
+    print(f"step index: built in {built:.1f} s, loaded by a new reader in {loaded:.1f} s", file=sys.stderr)
+    lat: dict[str, list[float]] = {}
+    rows: dict[str, list[int]] = {}
+    for form, text, _ in questions:
+        t = time.perf_counter()
+        answer = ask(store, text)
+        lat.setdefault(form, []).append(time.perf_counter() - t)
+        rows.setdefault(form, []).append(len(answer.rows))
+    store.close()
+    everything = sorted(x for v in lat.values() for x in v)
+    print("| form | questions | rows (median) | median ms | p95 ms |")
+    print("|---|---|---|---|---|")
+    for form, xs in sorted(lat.items()):
+        xs.sort()
+        print(f"| {form} | {len(xs)} | {statistics.median(rows[form]):.0f} | {statistics.median(xs) * 1000:.1f} | "
+              f"{xs[int(0.95 * (len(xs) - 1))] * 1000:.1f} |")
+    all_rows = [n for v in rows.values() for n in v]
+    print(f"| all | {len(everything)} | {statistics.median(all_rows):.0f} | {statistics.median(everything) * 1000:.1f} | "
+          f"{everything[int(0.95 * (len(everything) - 1))] * 1000:.1f} |")
+
+
 def main() -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("data", type=Path)
@@ -161,6 +216,7 @@ def main() -> int:
     ap.add_argument("--splits", nargs="+", default=["stream", "complex"])
     ap.add_argument("--hours", type=float, default=None)
     ap.add_argument("--questions", type=int, default=300, help="questions timed on the day store")
+    ap.add_argument("--store", type=Path, default=None, help="keep the day store here (reused when it holds steps)")
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args()
 
@@ -191,26 +247,11 @@ def main() -> int:
             print("FAIL", f, file=sys.stderr)
         return 0
     with tempfile.TemporaryDirectory(prefix="rsk-ask-day-") as tmp:
-        [(store, eps)] = build_store(videos, args.captions, grammar, args.hours, Path(tmp) / "day")
+        path = args.store or Path(tmp) / "day"
+        store, eps = day_store(videos, args.captions, grammar, args.hours, path)
         questions = generate(eps[0], rng, per_form=40)
         rng.shuffle(questions)
-        questions = questions[: args.questions]
-        ask(store, questions[0][1])  # the step index, built once per store object
-        times = Counter()
-        lat: dict[str, list[float]] = {}
-        for form, text, _ in questions:
-            t = time.perf_counter()
-            ask(store, text)
-            lat.setdefault(form, []).append(time.perf_counter() - t)
-        everything = sorted(x for v in lat.values() for x in v)
-        p95 = everything[int(0.95 * (len(everything) - 1))]
-        print(f"| form | questions | median ms | p95 ms |")
-        print("|---|---|---|---|")
-        for form, xs in sorted(lat.items()):
-            xs.sort()
-            print(f"| {form} | {len(xs)} | {statistics.median(xs) * 1000:.1f} | {xs[int(0.95 * (len(xs) - 1))] * 1000:.1f} |")
-        print(f"| all | {len(everything)} | {statistics.median(everything) * 1000:.1f} | {p95 * 1000:.1f} |")
-        store.close()
+        latency(store, path, questions[: args.questions])
     return 0
 
 

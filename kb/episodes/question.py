@@ -449,6 +449,7 @@ class StepIndex:
 
         self.spans = spans
         self.time = TimeIndex([ClipSpan(*x) for x in spans])
+        self.start_of = {step: a for step, a, _ in spans}
         self.last = last
         self.roles = roles
 
@@ -577,8 +578,7 @@ def _start_of(row: list) -> tuple:
 
 
 def _latest_first(store, steps: set[str], until: float | None = None) -> list[str]:
-    index = step_index(store)
-    starts = dict(zip(index.clips, index.starts))
+    starts = question_index(store).start_of
     if until is not None:
         steps = {s for s in steps if starts.get(s, float("-inf")) <= until}
     return sorted(steps, key=lambda s: (-starts.get(s, float("inf")), s))
