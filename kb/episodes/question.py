@@ -21,8 +21,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from rsk.errors import QueryError
+from rsk.kb.rdf import RS_NS
 
-RS = "https://w3id.org/rsk/onto#"
+RS = RS_NS
 PROV = "http://www.w3.org/ns/prov#"
 PREFIXES = f"PREFIX rs: <{RS}>\nPREFIX prov: <{PROV}>\nPREFIX rdfs: <http://www.w3.org/2000/01/rdf-schema#>\n"
 
@@ -400,27 +401,26 @@ def _joined(q: str, word: str) -> list[str]:
 
 
 ROLES = ("hasAgent", "hasPatient", "hasSource", "hasDestination")
-_TYPE = "http://www.w3.org/1999/02/22-rdf-syntax-ns#type"
 INDEX_CACHE = "rsk-step-index.json"
 
 
 class StepRoles:
-    """The step role index: for each step, the classes of what its graph types and the fillers of its
-    event's roles; for each filler, its classes. A question's Match then names the steps that can answer
-    it (a superset: the SPARQL, bound to them, still checks every pattern)."""
+    """The step role index: each step's event classes and role fillers, and each filler's classes. A
+    question's Match names the steps that can answer it (a superset: the SPARQL, bound to them, still
+    checks every pattern)."""
 
-    def __init__(self, typed: list[tuple[str, str, str]], roles: list[tuple[str, str, str]]):
-        self.typed, self.roles = typed, roles
+    def __init__(self, types: list[tuple[str, str]], roles: list[tuple[str, str, str]],
+                 classes: dict[str, list[str]]):
+        self.types, self.roles = types, roles
+        self.classes = {x: set(cs) for x, cs in classes.items()}
         self.by_type: dict[str, set[str]] = {}
-        self.by_entity: dict[str, set[str]] = {}
-        self.classes: dict[str, set[str]] = {}
-        for step, x, klass in typed:
+        for step, klass in types:
             self.by_type.setdefault(klass, set()).add(step)
-            self.by_entity.setdefault(x, set()).add(step)
-            self.classes.setdefault(x, set()).add(klass)
         self.by_role: dict[tuple[str, str], set[str]] = {}
+        self.by_entity: dict[str, set[str]] = {}
         for step, role, x in roles:
             self.by_role.setdefault((role, x), set()).add(step)
+            self.by_entity.setdefault(x, set()).add(step)
 
     def steps(self, match: Match) -> set[str] | None:
         """The steps whose event can be what `match` asks for (None: the match asks nothing)."""
@@ -430,7 +430,7 @@ class StepRoles:
         for role, classes in match.roles.items():
             wanted = set(classes)
             fillers = [x for x, cs in self.classes.items() if cs & wanted]
-            if role == "any":
+            if role == "any":  # a container a step tells about is one of its event's role fillers
                 found = set().union(*(self.by_entity.get(x, ()) for x in fillers))
             else:
                 found = set().union(*(self.by_role.get((role, x), ()) for x in fillers))
@@ -441,8 +441,20 @@ class StepRoles:
 class StepIndex:
     """What `ask` looks up before it queries: the steps' intervals (a TimeIndex, for `at T`), the last
     step of each run (for `next`), and the step role index (for everything that names an action, an agent
-    or an object). Built in one pass over the steps; for a store directory also kept in a file inside it
-    (as the clip time index), valid while the store's data files are unchanged."""
+    or an object). Built with two queries (one row per step); for a store directory also kept in a file
+    inside it, as the clip time index is, valid while the store's data files are unchanged."""
+
+    # one row per step: its event's classes and role fillers as `a=<class>` / `<role>=<filler>` words (one
+    # variable in both branches: an unbound one would make the whole GROUP_CONCAT an error)
+    STEPS = f"""SELECT ?step ?a ?b ?i ?run (GROUP_CONCAT(DISTINCT ?r; separator=" ") AS ?said) WHERE {{
+      ?step a <{RS}Step> ; <{RS}startSeconds> ?a ; <{RS}endSeconds> ?b ; <{RS}stepIndex> ?i ; <{RS}inRun> ?run .
+      OPTIONAL {{ GRAPH ?step {{ ?ev <{RS}inStep> ?step .
+        {{ ?ev a ?t BIND(CONCAT("a=", STR(?t)) AS ?r) }}
+        UNION {{ ?ev ?role ?x VALUES ?role {{ {" ".join(f"<{RS}{r}>" for r in ROLES)} }}
+          BIND(CONCAT(STRAFTER(STR(?role), "#"), "=", STR(?x)) AS ?r) }} }} }}
+    }} GROUP BY ?step ?a ?b ?i ?run"""
+    CLASSES = f"""SELECT DISTINCT ?x ?c WHERE {{ ?step a <{RS}Step>
+      GRAPH ?step {{ ?ev <{RS}inStep> ?step ; ?role ?x . ?x a ?c }} VALUES ?role {{ {" ".join(f"<{RS}{r}>" for r in ROLES)} }} }}"""
 
     def __init__(self, spans: list[tuple[str, float, float]], last: list[str], roles: StepRoles):
         from rsk.kb.graph.timeindex import ClipSpan, TimeIndex
@@ -454,66 +466,34 @@ class StepIndex:
         self.roles = roles
 
     @classmethod
-    def from_store(cls, store, scan: bool = True) -> "StepIndex":
-        """With SPARQL (any store, an endpoint), or `scan`ning an embedded store's quad indexes."""
-        quads_for = getattr(store, "quads_for", None)
-        if quads_for is not None and scan:
-            return cls._scan(quads_for)
-        spans = [(a.value, float(b.value), float(c.value)) for a, b, c in store.query(
-            f"SELECT ?s ?a ?b WHERE {{ ?s a <{RS}Step> ; <{RS}startSeconds> ?a ; <{RS}endSeconds> ?b }}").rows]
-        last = [f"{run.value[:-len('run')]}step/{int(m.value)}" for run, m in store.query(
-            f"""SELECT ?run (MAX(?i) AS ?m) WHERE {{ ?s a <{RS}Step> ; <{RS}inRun> ?run ; <{RS}stepIndex> ?i }}
-            GROUP BY ?run""").rows if m is not None]
-        typed = store.query(f"""SELECT ?step ?x ?c WHERE {{ ?step a <{RS}Step> GRAPH ?step {{ ?x a ?c }} }}""").rows
-        values = " ".join(f"<{RS}{r}>" for r in ROLES)
-        roles = store.query(f"""SELECT ?step ?role ?x WHERE {{ ?step a <{RS}Step>
-          GRAPH ?step {{ ?ev <{RS}inStep> ?step ; ?role ?x }} VALUES ?role {{ {values} }} }}""").rows
-        return cls(spans, last, StepRoles([(a.value, b.value, c.value) for a, b, c in typed],
-                                          [(a.value, b.value.rsplit("#", 1)[-1], c.value) for a, b, c in roles]))
-
-    @classmethod
-    def _scan(cls, quads_for) -> "StepIndex":
-        """The same from an embedded store's quad indexes: no SPARQL rows (a day of steps in seconds)."""
-        import pyoxigraph as ox
-
-        default = ox.DefaultGraph()
-        steps = {q.subject for q in quads_for(None, ox.NamedNode(_TYPE), ox.NamedNode(RS + "Step"), default)}
-        meta: dict[str, dict] = {}
-        for name in ("startSeconds", "endSeconds", "stepIndex", "inRun"):
-            for q in quads_for(None, ox.NamedNode(RS + name), None, default):
-                if q.subject in steps:
-                    meta.setdefault(q.subject.value, {})[name] = q.object.value
-        spans, latest = [], {}
-        for step, m in meta.items():
-            if "startSeconds" in m and "endSeconds" in m:
-                spans.append((step, float(m["startSeconds"]), float(m["endSeconds"])))
-            if "stepIndex" in m and "inRun" in m:
-                latest[m["inRun"]] = max(latest.get(m["inRun"], -1), int(m["stepIndex"]))
+    def from_store(cls, store) -> "StepIndex":
+        spans, latest, types, roles = [], {}, [], []
+        for step, a, b, i, run, said in store.query(cls.STEPS).rows:
+            step, run = str(step), str(run)
+            spans.append((step, float(str(a)), float(str(b))))
+            latest[run] = max(latest.get(run, -1), int(str(i)))
+            for word in str(said or "").split():
+                role, _, x = word.partition("=")
+                if role == "a":
+                    types.append((step, x))
+                else:
+                    roles.append((step, role, x))
+        classes: dict[str, list[str]] = {}
+        for x, c in store.query(cls.CLASSES).rows:
+            classes.setdefault(str(x), []).append(str(c))
         last = [f"{run[:-len('run')]}step/{i}" for run, i in sorted(latest.items())]
-        typed, roles = [], []
-        role_iris = {RS + r: r for r in ROLES}
-        in_step = RS + "inStep"
-        for g in steps:
-            events, fillers = set(), []
-            for q in quads_for(None, None, None, g):
-                p = q.predicate.value
-                if p == _TYPE:
-                    typed.append((g.value, q.subject.value, q.object.value))
-                elif p == in_step:
-                    events.add(q.subject)
-                elif p in role_iris:
-                    fillers.append((q.subject, role_iris[p], q.object.value))
-            roles += [(g.value, role, x) for ev, role, x in fillers if ev in events]
-        return cls(spans, last, StepRoles(typed, roles))
+        return cls(spans, last, StepRoles(types, roles, classes))
 
     def save(self, path: Path, stamp: str) -> None:
         tmp = path.with_name(path.name + ".tmp")
-        tmp.write_text(json.dumps({"stamp": stamp, "spans": self.spans, "last": self.last,
-                                   "typed": self.roles.typed, "roles": self.roles.roles}))
+        tmp.write_text(json.dumps({"stamp": stamp, "spans": self.spans, "last": self.last, "types": self.roles.types,
+                                   "roles": self.roles.roles,
+                                   "classes": {x: sorted(cs) for x, cs in self.roles.classes.items()}}))
         tmp.replace(path)
 
     @classmethod
     def load(cls, path: Path, stamp: str) -> "StepIndex | None":
+        """The kept index, or None when the file is missing, damaged or of another stamp."""
         try:
             data = json.loads(path.read_text())
         except (OSError, ValueError):
@@ -522,29 +502,27 @@ class StepIndex:
             return None
         try:
             return cls([tuple(x) for x in data["spans"]], data["last"],
-                       StepRoles([tuple(x) for x in data["typed"]], [tuple(x) for x in data["roles"]]))
+                       StepRoles([tuple(x) for x in data["types"]], [tuple(x) for x in data["roles"]], data["classes"]))
         except (KeyError, TypeError, ValueError):
             return None
 
 
 def question_index(store) -> StepIndex:
     """The StepIndex of a store, cached on the store object and, for a store directory, in a file inside it."""
-    from rsk.kb.graph.store import EmbeddedStore
     from rsk.kb.graph.timeindex import store_stamp
 
     index = getattr(store, "_rsk_step_index", None)
     if index is not None:
         return index
+    directory = getattr(store, "path", None)
     cache = stamp = None
-    if isinstance(store, EmbeddedStore) and store.path is not None:
-        if hasattr(store, "sync"):
-            store.sync()
-        cache, stamp = Path(store.path) / INDEX_CACHE, store_stamp(Path(store.path))
+    if isinstance(directory, Path) and directory.is_dir():
+        cache, stamp = directory / INDEX_CACHE, store_stamp(directory)
         if stamp is not None:
             index = StepIndex.load(cache, stamp)
     if index is None:
         index = StepIndex.from_store(store)
-        if cache is not None and stamp is not None and stamp == store_stamp(Path(store.path)):
+        if cache is not None and stamp is not None and stamp == store_stamp(directory):
             try:
                 index.save(cache, stamp)
             except OSError:  # a read-only directory: just no cache
@@ -644,10 +622,12 @@ def _clip_order(iri: str) -> tuple:
 
 
 def _value(term):
+    """A query answer's term (rdflib) as a Python value: numbers as float / int, the rest as text."""
     if term is None:
         return None
-    if hasattr(term, "datatype") and term.datatype is not None and term.datatype.value.endswith(("#double", "#decimal", "#float")):
-        return float(term.value)
-    if hasattr(term, "datatype") and term.datatype is not None and term.datatype.value.endswith("#integer"):
-        return int(term.value)
-    return term.value
+    datatype = str(getattr(term, "datatype", None) or "")
+    if datatype.endswith(("#double", "#decimal", "#float")):
+        return float(str(term))
+    if datatype.endswith("#integer"):
+        return int(str(term))
+    return str(term)

@@ -14,14 +14,16 @@ def store():
     return with_episodes(ROOT / "examples" / "demo_graph.trig", causal=False).store
 
 
+# examples/demo_graph.trig: the WAM pours cold milk from a milk can into a glass cup, then a drink
+# from a plastic bottle into a centric mug (tools/make_demo_graph.py).
 @pytest.mark.parametrize("question, answer", [
-    ("what did the wam pour into the centric_bowl?", ["cold_water"]),
-    ("who grasped the cup?", ["wam"]),  # a class stands for its subclasses: glass_cup is a cup
-    ("what did the wam grasp?", ["glass_cup", "plastic_bottle"]),
-    ("which container did the wam pour cold_milk from?", ["plastic_bottle"]),
-    ("what was the wam holding at 4.5 s?", ["glass_cup"]),
-    ("what is in the centric_mug now?", ["cold_milk"]),
-    ("what happened after the wam grasped the glass cup?", ["wam hold glass_cup with cold_water"]),
+    ("what did the wam pour into the glass_cup?", ["cold_milk"]),
+    ("who grasped the bottle?", ["wam"]),  # a class stands for its subclasses: plastic_bottle is a bottle
+    ("what did the wam grasp?", ["milk_can", "plastic_bottle"]),
+    ("which container did the wam pour beverage from?", ["plastic_bottle"]),
+    ("what was the wam holding at 4.5 s?", ["milk_can"]),
+    ("what is in the centric_mug now?", ["beverage"]),
+    ("what happened after the wam grasped the milk can?", ["wam hold milk_can with cold_milk"]),
 ])
 def test_answers(store, question, answer):
     assert ask(store, question).values == answer
@@ -30,9 +32,9 @@ def test_answers(store, question, answer):
 def test_counts_durations_and_intervals(store):
     a = ask(store, "how many times did the wam grasp?")
     assert a.summary == "2 times" and [r[1] < r[2] for r in a.rows] == [True, True]
-    assert ask(store, "how long did the wam pour cold_water?").summary.endswith("s in all")
-    assert "clips" in ask(store, "when did the wam grasp the glass_cup?").json()
-    assert ask(store, "when did the wam grasp the glass_cup?").csv().startswith("agent,from (s),to (s),step,clips")
+    assert ask(store, "how long did the wam pour cold_milk?").summary.endswith("s in all")
+    assert "clips" in ask(store, "when did the wam grasp the milk_can?").json()
+    assert ask(store, "when did the wam grasp the milk_can?").csv().startswith("agent,from (s),to (s),step,clips")
 
 
 def test_unknown_words_get_suggestions_and_unknown_forms_the_list():
@@ -48,11 +50,11 @@ def test_time_questions_bind_the_steps_in_range(store):
 
 
 @pytest.mark.parametrize("question", [
-    "who grasped the cup?", "what did the wam grasp?", "when did the wam grasp the glass_cup?",
+    "who grasped the bottle?", "what did the wam grasp?", "when did the wam grasp the milk_can?",
     "how many times did the wam grasp?", "which container did the wam pour cold_milk from?",
-    "what did the wam pour into the centric_bowl?", "what happened after the wam grasped the glass cup?",
+    "what did the wam pour into the glass_cup?", "what happened after the wam grasped the milk can?",
     "what happened before the wam released the plastic_bottle?", "what is in the centric_mug now?",
-    "what is in the centric_bowl at 8 s?",
+    "what is in the glass_cup at 12 s?",
 ])
 def test_the_role_index_binds_few_steps_and_changes_no_answer(store, question):
     from rsk.kb.episodes.question import step_index
@@ -65,7 +67,7 @@ def test_the_role_index_binds_few_steps_and_changes_no_answer(store, question):
 
 
 def test_the_step_index_is_kept_beside_a_store_and_answers_the_same(tmp_path):
-    from rsk.kb.episodes.question import INDEX_CACHE, StepIndex
+    from rsk.kb.episodes.question import INDEX_CACHE, StepIndex, question_index
     from rsk.kb.graph.dynamic_graph import DynamicGraph
     from rsk.kb.graph.store import open_store
     from rsk.kb.graph.timeindex import store_stamp
@@ -81,13 +83,12 @@ def test_the_step_index_is_kept_beside_a_store_and_answers_the_same(tmp_path):
     try:
         built = ask(store, question)
         assert built.values == ["centric_bowl"] and (tmp_path / "store" / INDEX_CACHE).exists()
-        scanned = StepIndex.from_store(store)  # the quad scan and the SPARQL build agree
-        queried = StepIndex.from_store(store, scan=False)
-        assert sorted(scanned.spans) == sorted(queried.spans) and scanned.last == queried.last
-        assert sorted(scanned.roles.roles) == sorted(queried.roles.roles)
-        assert sorted(scanned.roles.typed) == sorted(queried.roles.typed)
+        index = question_index(store)
+        assert len(index.spans) == 5 and index.last == ["urn:rsk:run:ix/step/4"]
+        assert ("urn:rsk:run:ix/step/2", "hasDestination", "urn:rsk:run:ix/entity/centric_bowl") in index.roles.roles
         cached = StepIndex.load(tmp_path / "store" / INDEX_CACHE, store_stamp(tmp_path / "store"))
-        assert cached is not None and sorted(cached.spans) == sorted(scanned.spans)
+        assert cached is not None and sorted(cached.spans) == sorted(index.spans)
+        assert sorted(cached.roles.roles) == sorted(index.roles.roles) and cached.roles.classes == index.roles.classes
         assert StepIndex.load(tmp_path / "store" / INDEX_CACHE, "another stamp") is None
     finally:
         store.close()
