@@ -177,18 +177,21 @@ def day_store(videos, captions: Path, grammar, hours: float, path: Path):
 
 
 def latency(store, path: Path, questions) -> None:
-    from rsk.kb.episodes.question import ask, question_index
+    from rsk.kb.episodes.question import INDEX_CACHE, ask, question_index
     from rsk.kb.graph.store import open_store
 
+    store.close()  # questions are asked of a reader, as `rsk ask STORE` opens it
+    (path / INDEX_CACHE).unlink(missing_ok=True)
+    reader = open_store(str(path), read_only=True)
     t = time.perf_counter()
-    question_index(store)  # the step index, built once per store and kept beside it
+    question_index(reader)  # the step index: built by the first reader and kept beside the store
     built = time.perf_counter() - t
-    store.close()
+    reader.close()
     store = open_store(str(path), read_only=True)
     t = time.perf_counter()
     question_index(store)
     loaded = time.perf_counter() - t
-    print(f"step index: built in {built:.1f} s, loaded by a new reader in {loaded:.1f} s", file=sys.stderr)
+    print(f"step index: built in {built:.1f} s by the first reader, loaded by the next in {loaded:.1f} s", file=sys.stderr)
     lat: dict[str, list[float]] = {}
     rows: dict[str, list[int]] = {}
     for form, text, _ in questions:

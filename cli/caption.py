@@ -23,6 +23,7 @@ def caption(
     store: str | None = typer.Option(None, "--store", help="Write into a store directory or SPARQL endpoint URL, one transaction per clip."),
     attention_video: Path | None = typer.Option(None, "--attention-video", help="Write OUT.mp4: each frame with its attention map and caption."),
     validate: bool = typer.Option(False, "--validate", help="Check each clip with the streaming SHACL shapes; violations on stderr, exit 1 if any."),
+    expect: bool = typer.Option(True, "--expect/--no-expect", help="After each clip, the next step expected from the clips so far: rs:expectedNext in the graph, expected_next in --emit jsonl (docs/episodes.md)."),
     realtime: bool = typer.Option(False, "--realtime", help="Keep up with the source's frame rate: a camera drops frames when behind, a file is read at its rate."),
     base: str | None = typer.Option(None, "--base", help="Base IRI of the run's clips and entities (default urn:rsk:run:<utc>-<hex>/)."),
     window: int | None = typer.Option(None, "--window", help="Frames per clip, L (the checkpoint's, 30, if absent); a clip every floor(L/2) frames."),
@@ -35,6 +36,6 @@ def caption(
     from rsk.captioner.pipeline import caption_source
     from rsk.kb.graph.recorder import record_run
     clips = lambda: caption_source(source, checkpoint, window=window, tail=tail, realtime=realtime, topic=topic, backbone_weights=backbone_weights, attention_video=attention_video, progress=sys.stderr if progress and sys.stderr.isatty() else None)  # noqa: E731 - opened once the outputs are checked
-    run = record_run(clips, emit=emit.value if emit else None, out=out, store=store, validate=validate, base=base, sink=sys.stdout, on_result=lambda r: typer.echo(r.line(), err=True))
+    run = record_run(clips, emit=emit.value if emit else None, out=out, store=store, validate=validate, expect=expect, base=base, sink=sys.stdout, on_result=lambda r: typer.echo(r.line(), err=True))
     typer.echo(("interrupted: " if run.interrupted else "") + run.summary(), err=True)
     raise typer.Exit(130 if run.interrupted else 1 if run.violations else 0)

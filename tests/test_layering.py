@@ -167,4 +167,5 @@ def test_one_open_store_and_a_thin_caption_command():
     # shacl.load_source hands the engines a pyoxigraph copy of what open_store opened (kb/rules is issue 17 item 4's)
     assert defined.get("load_source", []) == ["rsk.kb.rules.shacl"] and "load_file" not in defined
     assert "open_store(" in modules()["rsk.kb.rules.shacl"].read_text()
-    assert len((ROOT / "cli" / "caption.py").read_text().splitlines()) <= 40
+    # 40, and one line for --expect/--no-expect (issue 19: what comes next, written while captioning)
+    assert len((ROOT / "cli" / "caption.py").read_text().splitlines()) <= 41

@@ -344,13 +344,19 @@ def _task_phrase(task: Task) -> str:
     return f"{agent} moves"
 
 
-def episodes_json(episodes: Sequence[Episode]) -> dict:
-    def key_json(k: StepKey) -> dict:
-        return {"sentence": k.sentence, "agent": k.agent, "action": k.action, "object": k.obj,
-                "substance": k.substance, "destination": k.destination}
+def key_json(k: StepKey) -> dict:
+    """A step's words as JSON: its sentence, agent, action, object, substance and destination."""
+    return {"sentence": k.sentence, "agent": k.agent, "action": k.action, "object": k.obj,
+            "substance": k.substance, "destination": k.destination}
 
-    def exp_json(e: Expected | None) -> dict | None:
-        return None if e is None else {**key_json(e.key), "probability": e.probability}
+
+def expected_json(e: Expected | None) -> dict | None:
+    """An expectation as JSON: the expected step's words and its probability."""
+    return None if e is None else {**key_json(e.key), "probability": e.probability}
+
+
+def episodes_json(episodes: Sequence[Episode]) -> dict:
+    exp_json = expected_json
 
     out = []
     for ep in episodes:
@@ -382,7 +388,8 @@ def _str(text: str) -> str:
     return json.dumps(text)
 
 
-def _expectation_lines(subject: str, node: str, e: Expected, base: str, grammar: TaskGrammar) -> list[str]:
+def expectation_lines(subject: str, node: str, e: Expected, base: str, grammar: TaskGrammar) -> list[str]:
+    """N-Triples lines (without the final dot) of `subject rs:expectedNext node`, the rs:Expectation `e`."""
     lines = [f"<{subject}> <{RS}expectedNext> <{node}>", f"<{node}> <{RDF_TYPE}> <{RS}Expectation>",
              f"<{node}> <{RS}expectedCommand> {_str(_key_phrase(e.key))}",
              f"<{node}> <{RS}confidence> {_lit(e.probability)}"]
@@ -436,7 +443,7 @@ def episodes_trig(episodes: Sequence[Episode], grammar: TaskGrammar | None = Non
             default += [f"<{step}> <{PROV}wasDerivedFrom> <{ref}>" for ref in dict.fromkeys(s.refs) if ref]
             e = ep.expected[i] if i < len(ep.expected) else None
             if e is not None:
-                default += _expectation_lines(step, f"{step}/next", e, base, grammar)
+                default += expectation_lines(step, f"{step}/next", e, base, grammar)
             template = said.get((s.key.sentence, base))
             if template is None:  # a day has thousands of steps and a few dozen sentences
                 try:
@@ -468,7 +475,7 @@ def episodes_trig(episodes: Sequence[Episode], grammar: TaskGrammar | None = Non
                     default.append(f"<{t}> <{RS}{role}> <{base}entity/{value}>")
         for k, (o, e) in enumerate(zip(ep.observations, ep.clip_expected)):
             if e is not None and o.ref:
-                default += _expectation_lines(o.ref, f"{o.ref}/next", e, base, grammar)
+                default += expectation_lines(o.ref, f"{o.ref}/next", e, base, grammar)
         parts.append("".join(line + " .\n" for line in default))
     for g, body in graphs.items():
         parts.append(f"GRAPH <{g}> {{\n" + "".join(line + " .\n" for line in body) + "}\n")

@@ -8,8 +8,10 @@ every ontology label (`the glass cup`, `glass_cup`, `the cup`: a class stands fo
 Forms (FORMS below): who / what / which, when, from / into, how long, how many times, what is X holding at
 T, what happened before / after a step, what is in a container (now, or at T), what will happen next.
 A word the ontology does not know raises QuestionError with the closest terms; a sentence of no known
-form says which forms there are. Time questions select their steps with the step time index, then
-bind them as VALUES, so their cost grows with the window, not with the stream.
+form says which forms there are. Before querying, `ask` looks the question up in the store's step index
+(StepIndex: the steps' intervals, each run's last step, each step's event classes and role fillers) and
+binds the steps that can answer as VALUES ?step, so a question's cost grows with its answer, not with the
+stream; the SPARQL still states every pattern, and answers the same unbound.
 """
 from __future__ import annotations
 
@@ -576,6 +578,7 @@ def ask(store, text: str) -> Answer:
     question = compile_question(text)
     sparql = question.sparql
     bound: list[str] = []
+    found_rows = None
     if question.at is not None:
         bound = step_index(store).at(question.at)
         sparql = bind_graphs(sparql, bound, var="step")
@@ -587,13 +590,17 @@ def ask(store, text: str) -> Answer:
             ordered = _latest_first(store, found, question.until)
             bound = ordered[:LATEST]
             sparql = _bind_inner(question.sparql, bound)
-            if len(ordered) > LATEST and not store.query(sparql).rows:  # none of the latest tells: all
+            found_rows = store.query(sparql).rows
+            if len(ordered) > LATEST and not found_rows:  # none of the latest tells: all of them
                 bound = ordered
                 sparql = _bind_inner(question.sparql, bound)
+                found_rows = store.query(sparql).rows
         else:
             bound = sorted(found, key=_clip_order)
             sparql = bind_graphs(sparql, bound, var="step")
-    if len(bound) > BATCH and not question.latest:
+    if found_rows is not None:
+        rows = [[_value(v) for v in row] for row in found_rows]
+    elif len(bound) > BATCH:
         # Oxigraph changes plan for a long VALUES block (at about 1,000 steps it evaluates the patterns
         # unbound and joins after: 12 s instead of 0.35 s); each row groups one step, so batches of steps
         # give the same rows, merged back into the query's order (by the start of the step it answers with)

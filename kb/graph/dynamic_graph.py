@@ -447,6 +447,12 @@ class DynamicGraph:
             hook(write)
         return write
 
+    def annotate(self, body: str) -> None:
+        """Store a TriG body about the run's clips (what is expected after one, say) in one write,
+        handed to the on_write hooks as a clip's is."""
+        self.store.write(body, clips=())
+        self._emit(body)
+
     def _emit(self, text: str) -> None:
         for hook in self.on_write:
             hook(text)

@@ -39,6 +39,7 @@ class ClipRecord:
     observation: ClipObservation
     write: ClipWrite
     violations: list = field(default_factory=list)  # the streaming check's results (rsk.kb.rules.shacl.Result)
+    expected: dict | None = None  # the next step expected after this clip (rsk.kb.episodes.expectation)
 
 
 Consumer = Callable[[ClipRecord], Any]
@@ -111,6 +112,7 @@ def clip_json(rec: ClipRecord, base: str) -> dict:
         "entities": entities,
         "parse_error": write.error,
         "violations": [r.line() for r in rec.violations],
+        "expected_next": rec.expected,
     }
 
 
@@ -207,6 +209,7 @@ def record_run(
     base: str | None = None,
     sink: IO[str] | None = None,
     on_result: Callable[[Any], Any] | None = None,
+    expect: bool = False,
 ) -> RunReport:
     """Record a caption run into a file, stdout (`sink`) or a store; returns what was done.
 
@@ -214,7 +217,9 @@ def record_run(
     so a usage error is reported before a camera or a model is loaded). emit: an rdflib format
     name or jsonl (default: from `out`'s suffix, else ttl; with `store`, only jsonl). store: a
     store directory or endpoint, written one transaction (or request) per clip. validate: run
-    the streaming SHACL check on each clip, each result handed to `on_result`. Nothing is opened
+    the streaming SHACL check on each clip, each result handed to `on_result`. expect: after each
+    clip, the next step the online tracker expects, written as the clip's rs:expectedNext and in its
+    JSON line (rsk.kb.episodes.expectation). Nothing is opened
     for writing before the stream is open, so a bad input never clobbers an earlier output;
     Ctrl-C stops cleanly, with every clip recorded so far in the output (`interrupted`).
     """
@@ -241,6 +246,10 @@ def record_run(
     if streaming:  # a file is streamed under a hidden name and renamed at the end: never half-replaced
         text_sink = sink if partial is None else open(partial, "w", encoding="utf-8")
     consumers: list[Consumer] = [check] if check is not None else []
+    if expect:
+        from rsk.kb.episodes.expectation import Expectations
+
+        consumers.append(Expectations(graph))
     if emit == "jsonl":
         consumers.append(JsonLines(text_sink, graph.base))
     if emit == "nquads":

@@ -97,3 +97,13 @@ def test_the_step_index_is_kept_beside_a_store_and_answers_the_same(tmp_path):
         assert ask(again, question).rows == built.rows
     finally:
         again.close()
+
+
+def test_many_bound_steps_are_asked_in_batches_with_the_same_answer(store, monkeypatch):
+    import rsk.kb.episodes.question as question
+
+    whole = ask(store, "what did the wam grasp?")
+    monkeypatch.setattr(question, "BATCH", 1)  # one step a query
+    batched = ask(store, "what did the wam grasp?")
+    assert len(whole.steps_bound) > 1 and batched.rows == whole.rows
+    assert [r[1] for r in batched.rows] == sorted(r[1] for r in batched.rows)

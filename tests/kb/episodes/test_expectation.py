@@ -1,0 +1,77 @@
+"""What comes next while captioning: the recorder's Expectations consumer, in the graph and in the JSON lines."""
+from __future__ import annotations
+
+import io
+import json
+from pathlib import Path
+
+from rdflib import Dataset, Namespace, URIRef
+
+from rsk.clip import ClipObservation
+from rsk.kb.episodes.episode import with_episodes
+from rsk.kb.episodes.grammar import TaskGrammar
+from rsk.kb.graph.recorder import record_run
+
+from ..graph.test_recorder import Clips
+
+RS = Namespace("https://w3id.org/rsk/onto#")
+B = "urn:rsk:run:expect/"
+SAID = (["human empty_move"] * 3 + ["human grasp glass_cup"] * 3 + ["human hold glass_cup with cold_water"] * 2
+        + ["human pour cold_water from glass_cup to centric_bowl"] * 4 + ["human release glass_cup"] * 2)
+
+
+def clips() -> Clips:
+    out = []
+    for k, text in enumerate(SAID):
+        words = tuple(text.split())
+        out.append(ClipObservation(index=k, start_frame=15 * k, end_frame=15 * k + 29, start=k / 2, end=k / 2 + 29 / 30,
+                                   fps=30.0, tokens=words, probs=(0.92,) * len(words)))
+    return Clips(out)
+
+
+def test_each_clip_says_what_comes_next_in_its_json_line():
+    sink = io.StringIO()
+    run = record_run(clips(), emit="jsonl", sink=sink, base=B, expect=True)
+    lines = [json.loads(line) for line in sink.getvalue().splitlines()]
+    assert run.clips == len(lines) == len(SAID)
+    expected = [line["expected_next"] for line in lines]
+    assert all(e is not None and 0 < e["probability"] <= 1 for e in expected)
+    # reaching: a grasp comes next (of what, no clip has said yet); grasping: a hold of the cup; pouring: a move
+    assert (expected[1]["action"], expected[1]["object"]) == ("grasp", None)
+    assert (expected[4]["agent"], expected[4]["action"], expected[4]["object"]) == ("human", "hold", "glass_cup")
+    assert (expected[10]["action"], expected[10]["object"]) == ("move", "glass_cup")
+    assert set(expected[4]) == {"sentence", "agent", "action", "object", "substance", "destination", "probability"}
+
+
+def test_the_graph_holds_each_clips_expectation_as_rsk_episodes_derives_it(tmp_path: Path):
+    out = tmp_path / "run.trig"
+    record_run(clips(), out=out, base=B, expect=True)
+    ds = Dataset()
+    ds.parse(out, format="trig")
+    clip = URIRef(f"{B}clip/4")
+    node = ds.value(clip, RS.expectedNext)
+    assert node == URIRef(f"{B}clip/4/next")
+    assert ds.value(node, RS.expectedAction) == RS.Holding
+    assert ds.value(node, RS.expectedObject) == URIRef(f"{B}entity/glass_cup")
+    assert 0 < ds.value(node, RS.confidence).toPython() <= 1
+    def said(n):
+        obj = ds.value(n, RS.expectedObject)
+        return str(ds.value(n, RS.expectedAction)), str(obj) if obj else None, ds.value(n, RS.confidence).toPython()
+
+    written = {str(s): said(o) for s, o in ds.subject_objects(RS.expectedNext)}
+    assert len(written) == len(SAID)
+    # `rsk episodes` recomputes every clip's expectation from the clips up to it: the same as while captioning
+    grammar = TaskGrammar.load()
+    derived = with_episodes(out).episodes[0]
+    again = {o.ref: (grammar.classes[e.key.action], f"{B}entity/{e.key.obj}" if e.key.obj else None, e.probability)
+             for o, e in zip(derived.observations, derived.clip_expected)}
+    assert written == again
+
+
+def test_no_expect_writes_none():
+    sink = io.StringIO()
+    record_run(clips(), emit="jsonl", sink=sink, base=B, expect=False)
+    assert all(json.loads(line)["expected_next"] is None for line in sink.getvalue().splitlines())
+    trig = io.StringIO()
+    record_run(clips(), emit="trig", sink=trig, base=B, expect=False)
+    assert "expectedNext" not in trig.getvalue()
