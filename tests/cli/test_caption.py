@@ -99,6 +99,21 @@ def test_jsonl_one_object_per_clip(media):
     assert r["roles"] == {"hasAgent": BASE + "entity/wam", "hasPatient": BASE + "entity/glass_cup"}
     assert r["entities"]["glass_cup"] == {"iri": BASE + "entity/glass_cup", "class": RS + "GlassCup"}
     assert len(r["token_probs"]) == 3 and r["parse_error"] is None
+    # what comes next after a grasp of the cup, from the clips so far (docs/episodes.md)
+    nxt = r["expected_next"]
+    assert (nxt["agent"], nxt["object"]) == ("wam", "glass_cup") and nxt["action"] in ("hold", "move", "pour")
+    assert 0 < nxt["probability"] <= 1
+
+
+def test_no_expect_leaves_the_next_step_out(media, tmp_path):
+    result = caption(media["video"], "--checkpoint", media["ckpt"], "--emit", "jsonl", "--no-expect")
+    assert result.exit_code == 0, result.output
+    assert all(json.loads(line)["expected_next"] is None for line in result.stdout.splitlines() if line.startswith("{"))
+    out = tmp_path / "run.trig"
+    assert caption(media["video"], "--checkpoint", media["ckpt"], "-o", out).exit_code == 0
+    assert "expectedNext" in out.read_text()
+    assert caption(media["video"], "--checkpoint", media["ckpt"], "-o", out, "--no-expect").exit_code == 0
+    assert "expectedNext" not in out.read_text()
 
 
 def test_store_gets_each_clip(media, tmp_path):
