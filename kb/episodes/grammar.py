@@ -13,7 +13,6 @@ training annotations (`transitions.json`, made by tools/learn_transitions.py).
 from __future__ import annotations
 
 import json
-import statistics
 from dataclasses import dataclass, field
 from functools import lru_cache
 
