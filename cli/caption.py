@@ -9,7 +9,7 @@ from pathlib import Path
 
 import typer
 
-from rsk.cli.common import command, emit_choices
+from rsk.cli.common import Runtime, command, emit_choices
 
 CaptionEmit = emit_choices("CaptionEmit", "ttl", "trig", "nquads", "nt", "json-ld", "jsonl")
 
@@ -17,7 +17,7 @@ CaptionEmit = emit_choices("CaptionEmit", "ttl", "trig", "nquads", "nt", "json-l
 @command
 def caption(
     source: str = typer.Argument(..., help="A video file (mp4, avi, GIF, ...), an image glob, a camera index, an RS-RGBD frame folder (<video>/<i>_rgb.png) or a ROS/RealSense bag."),
-    checkpoint: Path | None = typer.Option(None, "--checkpoint", help="A checkpoint from `rsk train`; the shipped one if absent."),
+    checkpoint: Path | None = typer.Option(None, "--checkpoint", help="A checkpoint from `rsk train` (best.pt, or its ONNX form best.onnx.zip); the shipped one if absent."),
     emit: CaptionEmit | None = typer.Option(None, "--emit", help="ttl, trig, nquads, nt, json-ld or jsonl (one JSON object per clip); from --out's suffix, else ttl."),
     out: Path | None = typer.Option(None, "--out", "-o", help="Write the graph to FILE (atomically; nquads/jsonl clip by clip) instead of stdout."),
     store: str | None = typer.Option(None, "--store", help="Write into a store directory or SPARQL endpoint URL, one transaction per clip."),
@@ -31,11 +31,12 @@ def caption(
     topic: str | None = typer.Option(None, "--topic", help="Image topic of a ROS bag (the only one if absent)."),
     backbone_weights: Path | None = typer.Option(None, "--backbone-weights", help="Weights file for a resnet50 checkpoint (torchvision format)."),
     progress: bool = typer.Option(True, "--progress/--no-progress", help="Show a progress bar with frames/s on stderr (when it is a terminal)."),
+    runtime: Runtime = typer.Option(Runtime.onnx, "--runtime", help="onnx: backbone and captioner on onnxruntime, no torch needed (a .pt is exported once, cached); torch: both in PyTorch, the reference."),
 ) -> None:
     """Caption a video stream into the time-stamped dynamic knowledge graph, clip by clip; Ctrl-C stops cleanly, every clip so far in the output (exit 130)."""
     from rsk.captioner.pipeline import caption_source
     from rsk.kb.graph.recorder import record_run
-    clips = lambda: caption_source(source, checkpoint, window=window, tail=tail, realtime=realtime, topic=topic, backbone_weights=backbone_weights, attention_video=attention_video, progress=sys.stderr if progress and sys.stderr.isatty() else None)  # noqa: E731 - opened once the outputs are checked
+    clips = lambda: caption_source(source, checkpoint, window=window, tail=tail, realtime=realtime, topic=topic, backbone_weights=backbone_weights, runtime=runtime.value, attention_video=attention_video, progress=sys.stderr if progress and sys.stderr.isatty() else None)  # noqa: E731 - opened once the outputs are checked
     run = record_run(clips, emit=emit.value if emit else None, out=out, store=store, validate=validate, expect=expect, base=base, sink=sys.stdout, on_result=lambda r: typer.echo(r.line(), err=True))
     typer.echo(("interrupted: " if run.interrupted else "") + run.summary(), err=True)
     raise typer.Exit(130 if run.interrupted else 1 if run.violations else 0)

@@ -1,6 +1,7 @@
-"""`rsk train`: train the captioner (or every variant of Table I) on an RS-RGBD-layout dataset.
+"""`rsk train`: train the captioner (or every variant of Table I) on an RS-RGBD-layout or IIT-V2C dataset.
 
     rsk train data/ --out build/model --preset shipped
+    torchrun --nproc-per-node 4 -m rsk.cli train data/ --out build/model --device cuda   # 4 GPUs, one model
 """
 from __future__ import annotations
 
@@ -16,7 +17,7 @@ TrainEmit = emit_choices("TrainEmit", "text", "json")
 
 @command
 def train(
-    data: Path = typer.Argument(..., help="Dataset root in the RS-RGBD layout (e.g. made by `rsk synth`); its training videos are used."),
+    data: Path = typer.Argument(..., help="Dataset root: the RS-RGBD layout (e.g. made by `rsk synth`) or IIT-V2C (train.txt, test.txt); its training videos are used."),
     out: Path = typer.Option(Path("build/model"), "--out", "-o", help="Folder for best.pt (the model to use) and last.pt (to resume)."),
     preset: str = typer.Option("shipped", "--preset", help="Bundled preset (paper, shipped, shipped-synth, tiny) or a .toml file; docs/training.md says what each holds."),
     variant: Optional[List[str]] = typer.Option(None, "--variant", help="Model variant (seq2seq-concat-att, seq2seq-concat, seq2seq-att, seq2seq, ednet); repeat for several, each in OUT/<variant>/."),
@@ -31,14 +32,27 @@ def train(
     resume: bool = typer.Option(False, "--resume", help="Continue from OUT/last.pt."),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress bars."),
     emit: TrainEmit = typer.Option(TrainEmit.text, "--emit", help="The summary on stdout: text, or json (per variant: checkpoints, epochs, losses)."),
+    device: str = typer.Option("auto", "--device", help="auto (a GPU when torch sees one, else the CPU), cpu, or cuda / cuda:N; bf16 autocast on a GPU. Under torchrun every process takes its own GPU."),
 ) -> None:
-    """Train the seq2seq captioner: features once per frame, model selection on held-out training videos."""
+    """Train the seq2seq captioner: features once per frame, model selection on held-out training videos.
+
+    Writes OUT/best.pt, OUT/best.onnx.zip (the same model for onnxruntime, no torch needed) and
+    OUT/last.pt. Several processes train one model when launched with
+    `torchrun --nproc-per-node N -m rsk.cli train ...`: the batch size stays the global one, rank 0
+    writes the files and the progress.
+    """
+    from rsk.captioner.runtime import require_torch
+
+    require_torch("rsk train")
+    from rsk.captioner.distributed import world_from_env
     from rsk.captioner.train import train_dataset
 
     overrides = {"epochs": epochs, "lr": lr, "batch_size": batch_size, "hidden": hidden, "seed": seed, "threads": threads}
     results = train_dataset(data, out, preset, variants=list(variant or []), all_variants=all_variants,
                             overrides={k: v for k, v in overrides.items() if v is not None},
-                            features_dir=features, resume=resume, progress=not quiet)
+                            features_dir=features, resume=resume, progress=not quiet, device=device)
+    if world_from_env()[0] != 0:
+        return  # rank 0 reports for all
     if emit.value == "json":
         import json
 
