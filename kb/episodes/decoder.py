@@ -2,6 +2,7 @@
 
     obs = [observation("human grasp glass_cup", 0.5, 1.5, probs=[1.0, 0.9, 0.8]), ...]
     steps = decode(obs, TaskGrammar.load())     # [Step(key=StepKey(...), first=0, last=3, ...), ...]
+    now = filtered(obs, TaskGrammar.load())     # [(StepKey(...), poured, probability), ...] at the last clip
 
 An observation is what one clip says (agent, action, object, substance, destination) with a probability
 per word; it may come from a captioner, from per-clip action evidence of any recogniser, or from
@@ -14,10 +15,17 @@ same from the grasp to the release, and what a step says the object contains (it
 substance) stays until a pour. A transition the grammar forbids is not impossible, only very unlikely
 (GRAMMAR_PENALTY), so what many confident clips say survives even when it breaks a rule: smoothing
 removes flicker, not evidence. Emission: each word the clip said counts with its own probability.
+
+Online (what a robot knows at a clip), `filtered` gives the probability of each step state at the last clip
+given the clips so far: the forward algorithm over the same states, words and successors, with two things
+Viterbi over a whole run does not need: how long the current step has lasted (the learned step lengths: a
+step past its usual length is probably over) and the captioner's lag (the first clip of a step often still
+reports the step before, since its window mostly shows that one).
 """
 from __future__ import annotations
 
 import math
+import statistics
 from dataclasses import dataclass, field, replace
 from typing import Iterable, Sequence
 
@@ -30,7 +38,16 @@ SLOTS = ("agent", "action", "obj", "substance", "destination")
 _ALTERNATIVES = 4.0  # how many other words a wrong word is spread over
 _MISSING = math.log(0.05)  # a word the step has and the clip did not say (or the other way round)
 _FLOOR, _CEIL = 0.02, 0.995
-MAX_CHUNK = 160  # clips decoded together; longer streams are cut at confident free-hand clips
+# The captioner's lag: P(a clip says what it says | the step changed from b to c at it) is the mixture
+# LAG P(says | b) + (1 - LAG) P(says | c). Measured on a development render (seed 1 of the stream and
+# complex splits, never the evaluation videos; benchmarks/bench_episodes.py prints it): the first clip of a
+# step said the step before in 26 % of 146 cases and its own in 44 %, later clips their own in 69 % and the
+# one before in 2 %; so LAG = (0.26 - 0.02) / (0.69 - 0.02) = 1 - 0.44 / 0.69 = 0.36.
+LAG = 0.36
+LONG_TAIL = 0.1  # share of steps whose length has no typical value (a pause, a slow reach)
+MAX_DWELL = 16  # clips of a step the filter counts; longer stays end at a constant rate
+MIN_CHUNK = 24  # clips decoded together before a stream is cut at a confident free-hand clip
+MAX_CHUNK = 160  # clips decoded together at most
 
 
 @dataclass(frozen=True)
@@ -118,20 +135,28 @@ def key_from_command(command) -> StepKey:
 
 
 def observation(text: str | None, start: float, end: float, probs: Sequence[float] | None = None,
-                confidence: float | None = None, ref: str | None = None, linker=None) -> Observation:
-    """An Observation from a caption sentence and its per-word probabilities (as the captioner gives)."""
+                confidence: float | None = None, ref: str | None = None, linker=None,
+                key: StepKey | None = None) -> Observation:
+    """An Observation from a caption sentence and its per-word probabilities (as the captioner gives).
+    `key`: the sentence's StepKey when already parsed (many clips say the same sentence)."""
     from rsk.errors import ParseError
     from rsk.kb.ontology.command import parse
 
     conf = 1.0 if confidence is None else float(confidence)
     if not text:
         return Observation(start, end, None, {}, conf, ref, text)
-    try:
-        key = key_from_command(parse(text, linker))
-    except ParseError:
-        return Observation(start, end, None, {}, conf, ref, text)
+    if key is None:
+        try:
+            key = key_from_command(parse(text, linker))
+        except ParseError:
+            return Observation(start, end, None, {}, conf, ref, text)
+    return Observation(start, end, key, slot_probabilities(key, text, probs, conf), conf, ref, text)
+
+
+def slot_probabilities(key: StepKey, text: str, probs: Sequence[float] | None, confidence: float) -> dict[str, float]:
+    """The probability of each slot's word: the captioner's probability of the token that says it."""
     words = text.lower().split()
-    p = list(probs) if probs is not None and len(probs) == len(words) else [conf] * len(words)
+    p = list(probs) if probs is not None and len(probs) == len(words) else [confidence] * len(words)
     slot_probs: dict[str, float] = {}
     for slot in SLOTS:
         word = getattr(key, slot)
@@ -144,8 +169,8 @@ def observation(text: str | None, start: float, end: float, probs: Sequence[floa
             positions = positions[:1]
         elif positions and slot != "action":
             positions = [i for i in positions if i >= 2] or positions
-        slot_probs[slot] = float(p[positions[0]]) if positions else conf
-    return Observation(start, end, key, slot_probs, conf, ref, text)
+        slot_probs[slot] = float(p[positions[0]]) if positions else confidence
+    return slot_probs
 
 
 # --- the model ---------------------------------------------------------------------------------------
@@ -244,18 +269,118 @@ def candidates(observations: Sequence[Observation], grammar: TaskGrammar) -> lis
     return states
 
 
-def _viterbi(observations: Sequence[Observation], grammar: TaskGrammar, hop: float) -> list[_State]:
+def _model(observations: Sequence[Observation], grammar: TaskGrammar, hop: float):
+    """(states, log transition matrix (S, S), log emissions (T, S), log start (S,)) of these clips."""
     states = candidates(observations, grammar)
+    if not states:
+        return states, None, None, None
+    trans = _transitions(tuple(states), grammar, hop)
+    emit = emissions(observations, states)  # (T, S)
+    start = np.array([0.0 if grammar.hand_before.get(s.key.action) != HOLDING and not s.poured else GRAMMAR_PENALTY
+                      for s in states])
+    return states, trans, emit, start
+
+
+def _codes(values) -> np.ndarray:
+    """Equal values get equal integers (None is a value of its own)."""
+    seen: dict = {}
+    return np.array([seen.setdefault(v, len(seen)) for v in values], dtype=np.int64)
+
+
+def emissions(observations: Sequence[Observation], states: Sequence[_State]) -> np.ndarray:
+    """(T, S): `emission` of every clip under every state, a slot at a time over all states at once."""
+    out = np.zeros((len(observations), len(states)))
+    words = {slot: [getattr(st.key, slot) for st in states] for slot in SLOTS}
+    vocab = {slot: {w: i for i, w in enumerate(dict.fromkeys(w for w in ws if w is not None))} for slot, ws in words.items()}
+    meant = {slot: np.array([-1 if w is None else vocab[slot][w] for w in ws]) for slot, ws in words.items()}
+    for t, obs in enumerate(observations):
+        if obs.key is None:
+            continue
+        row = out[t]
+        for slot in SLOTS:
+            said = getattr(obs.key, slot)
+            m = meant[slot]
+            if said is None:
+                row += np.where(m < 0, 0.0, _MISSING)
+                continue
+            p = min(_CEIL, max(_FLOOR, obs.probs.get(slot, obs.confidence)))
+            code = vocab[slot].get(said, -2)
+            row += np.where(m < 0, _MISSING, np.where(m == code, math.log(p), math.log((1.0 - p) / _ALTERNATIVES)))
+    return out
+
+
+def _transitions(states: tuple, grammar: TaskGrammar, hop: float) -> np.ndarray:
+    """The log transition matrix of these states (`transition` for every pair, computed on arrays), kept
+    on the grammar: online, the same states recur clip after clip."""
+    cache = grammar.cache
+    key = ("transitions", states, round(hop, 4))
+    trans = cache.get(key)
+    if trans is None:
+        trans = transition_matrix(states, grammar, hop)
+        if len(cache) >= 256:
+            cache.pop(next(iter(cache)))
+        cache[key] = trans
+    return trans
+
+
+def transition_matrix(states: Sequence[_State], grammar: TaskGrammar, hop: float) -> np.ndarray:
+    """(S, S): `transition(grammar, a, b, hop)` for every pair of states, as array operations (a stream
+    of many objects has hundreds of candidate states)."""
+    n = len(states)
+    keys = [st.key for st in states]
+    phases = [grammar.phase(k.action, st.poured) for k, st in zip(keys, states)]
+    stay = np.array([grammar.stay(ph, hop) for ph in phases])
+    agent, action = _codes(k.agent for k in keys), [k.action for k in keys]
+    obj, key_code = _codes(k.obj for k in keys), _codes(keys)
+    sub_values = [k.substance for k in keys]
+    sub = _codes(sub_values)
+    no_sub = np.array([v is None for v in sub_values])
+    poured = np.array([st.poured for st in states])
+    is_pour = np.array([a == "pour" for a in action])
+    is_grasp = np.array([a == "grasp" for a in action])
+    is_release = np.array([a == "release" for a in action])
+    holds_after = np.array([_hand_after(grammar, st) == HOLDING for st in states])
+    holds_before = np.array([grammar.hand_before.get(a) == HOLDING for a in action])
+    words = sorted(set(action))
+    allowed_table = np.array([[grammar.allows(x, y) for y in words] for x in words])
+    act = np.array([words.index(a) for a in action])
+    allowed = allowed_table[act[:, None], act[None, :]]
+
+    same_agent = agent[:, None] == agent[None, :]
+    penalty = np.zeros((n, n))
+    penalty += np.where(same_agent & ~allowed, GRAMMAR_PENALTY, 0.0)
+    penalty += np.where(~same_agent & (holds_after[:, None] | holds_before[None, :]), GRAMMAR_PENALTY, 0.0)
+    holding = same_agent & holds_after[:, None]
+    penalty += np.where(holding & (obj[:, None] != obj[None, :]), GRAMMAR_PENALTY, 0.0)
+    other_sub = sub[:, None] != sub[None, :]
+    penalty += np.where(holding & is_pour[:, None] & other_sub & ~no_sub[None, :], GRAMMAR_PENALTY, 0.0)
+    penalty += np.where(holding & ~is_pour[:, None] & ~is_grasp[:, None] & ~is_release[None, :] & other_sub,
+                        GRAMMAR_PENALTY, 0.0)
+    expected_poured = holding & holds_before[None, :] & (poured[:, None] | is_pour[:, None])
+    penalty += np.where(poured[None, :] != expected_poured, GRAMMAR_PENALTY, 0.0)
+
+    names = sorted(set(phases))
+    ph = np.array([names.index(x) for x in phases])
+    table = {}
+    for same in (True, False):
+        t = np.full((len(names), len(names)), 1e-3)
+        for i, name in enumerate(names):
+            for nxt, q in grammar.next_phases(name, same).items():
+                if nxt in names:
+                    t[i, names.index(nxt)] = q
+        table[same] = t
+    p_phase = np.where(same_agent, table[True][ph[:, None], ph[None, :]], table[False][ph[:, None], ph[None, :]])
+    out = np.log(1.0 - stay)[:, None] + np.log(p_phase) + penalty
+    out[key_code[:, None] == key_code[None, :]] = GRAMMAR_PENALTY * 2
+    np.fill_diagonal(out, np.log(stay))
+    return out
+
+
+def _viterbi(observations: Sequence[Observation], grammar: TaskGrammar, hop: float) -> list[_State]:
+    states, trans, emit, start = _model(observations, grammar, hop)
     if not states:
         return []
     n = len(states)
-    trans = np.empty((n, n))
-    for i, a in enumerate(states):
-        for j, b in enumerate(states):
-            trans[i, j] = transition(grammar, a, b, hop)
-    emit = np.array([[emission(o, s.key) for s in states] for o in observations])  # (T, S)
-    start = np.array([0.0 if grammar.hand_before.get(s.key.action) != HOLDING and not s.poured else GRAMMAR_PENALTY
-                      for s in states])
     delta = start + emit[0]
     back = np.zeros((len(observations), n), dtype=np.int64)
     for t in range(1, len(observations)):
@@ -268,6 +393,80 @@ def _viterbi(observations: Sequence[Observation], grammar: TaskGrammar, hop: flo
     return [states[i] for i in reversed(path)]
 
 
+def _lagged(emit_t: np.ndarray, lag: float) -> np.ndarray:
+    """log P(clip t says what it says | step b at clip t-1, step c at clip t), (S, S): a clip that opens a
+    new step may still report the step before (the captioner sees a window that mostly shows it)."""
+    if lag <= 0:
+        return np.broadcast_to(emit_t[None, :], (len(emit_t), len(emit_t)))
+    mixed = np.logaddexp(math.log(lag) + emit_t[:, None], math.log(1.0 - lag) + emit_t[None, :])
+    np.fill_diagonal(mixed, emit_t)
+    return mixed
+
+
+def _hazards(states: Sequence[_State], grammar: TaskGrammar, hop: float, dwell: int) -> np.ndarray:
+    """(S, dwell): P(a step ends after its d-th clip | it lasted d clips), d = 1..dwell (the last row
+    stands for every longer stay). Step lengths are normal with the learned mean and spread of their
+    phase, mixed with a share (LONG_TAIL) of lengths without a typical value (geometric, same mean)."""
+    out = np.empty((len(states), dwell))
+    d = np.arange(1, dwell + 1)
+    cache: dict[str, np.ndarray] = {}
+    for i, st in enumerate(states):
+        phase = grammar.phase(st.key.action, st.poured)
+        h = cache.get(phase)
+        if h is None:
+            mean = grammar.durations.get(phase, 1.5)
+            sd = math.hypot(grammar.spreads.get(phase, mean / 2), hop / 2)  # + the clips' quantisation
+            cdf = lambda x: 0.5 * (1 + np.vectorize(math.erf)((x - mean) / (sd * math.sqrt(2))))  # noqa: E731
+            normal = cdf((d + 0.5) * hop) - np.where(d == 1, 0.0, cdf((d - 0.5) * hop))
+            normal = normal / max(normal.sum(), 1e-12)
+            q = min(0.95, hop / max(mean, hop))
+            geometric = q * (1 - q) ** (d - 1)
+            pmf = (1 - LONG_TAIL) * normal + LONG_TAIL * geometric
+            survive = np.concatenate([[1.0], 1.0 - np.cumsum(pmf)[:-1]])
+            h = np.clip(pmf / np.maximum(survive, 1e-12), 0.01, 0.99)
+            h[-1] = q  # a step that has lasted this long ends at the geometric rate
+            cache[phase] = h
+        out[i] = h
+    return out
+
+
+def filtered(observations: Sequence[Observation], grammar: TaskGrammar,
+             lag: float | None = None) -> list[tuple[StepKey, bool, float]]:
+    """P(the last clip's step | the clips so far): a forward filter over the decoder's step states and
+    words, which also counts how long the current step has lasted (learned step lengths, so a step past
+    its usual length is likely over) and lets the clip that opens a step still report the one before
+    (LAG). Sums over every way the clips could have gone. (key, poured, probability), most probable first."""
+    observations = list(observations)
+    if not observations:
+        return []
+    lag = LAG if lag is None else lag
+    hop = _hop(observations)
+    states, trans, emit, start = _model(observations, grammar, hop)
+    if not states:
+        return []
+    haz = _hazards(states, grammar, hop, MAX_DWELL)  # (S, D)
+    move = np.exp(trans)  # P(next step | this one ends): the transitions without the stay
+    np.fill_diagonal(move, 0.0)
+    move /= np.maximum(move.sum(axis=1, keepdims=True), 1e-300)
+    alpha = np.zeros((len(states), MAX_DWELL))  # (S, D): step and clips it has lasted
+    alpha[:, 0] = np.exp(start + emit[0] - (start + emit[0]).max())
+    alpha /= alpha.sum()
+    for t in range(1, len(observations)):
+        e = emit[t]
+        top = e.max()
+        leave = (alpha * haz).sum(axis=1)  # (S,)
+        stay = alpha * (1.0 - haz)
+        new = np.zeros_like(alpha)
+        new[:, 1:] = stay[:, :-1]
+        new[:, -1] += stay[:, -1]
+        new *= np.exp(e - top)[:, None]
+        new[:, 0] = leave @ (move * np.exp(_lagged(e, lag) - top))
+        alpha = new / new.sum()
+    p = alpha.sum(axis=1)
+    order = np.argsort(-p)
+    return [(states[i].key, states[i].poured, float(p[i])) for i in order]
+
+
 def _hop(observations: Sequence[Observation]) -> float:
     ends = [o.end for o in observations]
     gaps = sorted(b - a for a, b in zip(ends, ends[1:]) if b > a)
@@ -275,16 +474,22 @@ def _hop(observations: Sequence[Observation]) -> float:
 
 
 def _chunks(observations: Sequence[Observation]) -> list[tuple[int, int]]:
-    """[lo, hi) ranges of at most MAX_CHUNK clips, cut after a confident free-hand clip."""
+    """[lo, hi) ranges decoded on their own: cut after a confident free-hand clip once a range has
+    MIN_CHUNK clips (nothing held crosses the cut, so little is lost, and a range holds the words of a
+    task or two, not the cross product of a whole day's), and at MAX_CHUNK clips regardless."""
     out, lo = [], 0
     n = len(observations)
-    while n - lo > MAX_CHUNK:
-        cut = lo + MAX_CHUNK
-        for i in range(lo + MAX_CHUNK - 1, lo + MAX_CHUNK // 2, -1):
+    while n - lo > MIN_CHUNK:
+        cut = None
+        for i in range(lo + MIN_CHUNK - 1, min(n - 1, lo + MAX_CHUNK)):
             o = observations[i]
             if o.key is not None and o.key.action in ("empty_move", "none") and o.confidence >= 0.9:
                 cut = i + 1
                 break
+        if cut is None:
+            if n - lo <= MAX_CHUNK:
+                break
+            cut = lo + MAX_CHUNK
         out.append((lo, cut))
         lo = cut
     if lo < n:
@@ -354,13 +559,23 @@ class Expected:
 
 def expect_next(history: Sequence[Step], grammar: TaskGrammar, agents: Iterable[str] = ()) -> Expected | None:
     """The most probable next step after the last of `history` (time-ordered steps so far)."""
-    if not history:
+    options = next_steps(history, grammar, agents)
+    if not options:
         return None
+    key, p = max(options.items(), key=lambda kv: kv[1])
+    return Expected(key, round(p, 4))
+
+
+def next_steps(history: Sequence[Step], grammar: TaskGrammar, agents: Iterable[str] = ()) -> dict[StepKey, float]:
+    """P(next step | the steps so far): the learned successors of the last step's phase that the grammar
+    allows, the same agent or the other one, with the objects they will act on where the history tells."""
+    if not history:
+        return {}
     current = history[-1]
     key = current.key
     phase = grammar.phase(key.action, current.poured)
     known_agents = list(dict.fromkeys([*(s.key.agent for s in history if s.key.agent), *agents]))
-    best: tuple[float, StepKey] | None = None
+    out: dict[StepKey, float] = {}
     for same_agent in (True, False):
         others = [a for a in reversed(known_agents) if a != key.agent]
         if not same_agent and not others:
@@ -369,12 +584,9 @@ def expect_next(history: Sequence[Step], grammar: TaskGrammar, agents: Iterable[
         for nxt_phase, p in grammar.next_phases(phase, same_agent).items():
             action = grammar._action_of(nxt_phase)
             agent = key.agent if same_agent else others[0]
-            guess = _arguments(history, key, action, same_agent, grammar)
-            candidate = StepKey(agent, action, *guess)
-            score = share * p
-            if best is None or score > best[0]:
-                best = (score, candidate)
-    return Expected(best[1], round(best[0], 4)) if best else None
+            candidate = StepKey(agent, action, *_arguments(history, key, action, same_agent, grammar))
+            out[candidate] = out.get(candidate, 0.0) + share * p
+    return out
 
 
 def _agent_share(grammar: TaskGrammar, phase: str) -> dict[bool, float]:
@@ -423,8 +635,8 @@ def with_poured(steps: list[Step]) -> list[Step]:
 def learn_transitions(videos, grammar: TaskGrammar | None = None, source: str = "") -> dict:
     """The transition table from annotated videos: each a time-ordered list of (start s, end s, sentence).
 
-    Counts how often each phase follows each phase (`other:` when the agent changes) and the mean length
-    of each phase in seconds; what the table holds is what TaskGrammar.load reads.
+    Counts how often each phase follows each phase (`other:` when the agent changes), and the mean length
+    of each phase in seconds with its standard deviation; what the table holds is what TaskGrammar.load reads.
     """
     base = grammar or TaskGrammar.load(transitions={})
     counts: dict[str, dict[str, float]] = {}
@@ -455,4 +667,5 @@ def learn_transitions(videos, grammar: TaskGrammar | None = None, source: str = 
         "videos": len(videos),
         "counts": {k: dict(sorted(v.items())) for k, v in sorted(counts.items())},
         "durations": {k: round(sum(v) / len(v), 3) for k, v in sorted(lengths.items())},
+        "spreads": {k: round(statistics.pstdev(v), 3) for k, v in sorted(lengths.items())},
     }

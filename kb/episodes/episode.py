@@ -19,7 +19,7 @@ engines check either layer.
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Sequence
 
 import pyoxigraph as ox
@@ -32,6 +32,8 @@ from rsk.kb.episodes.decoder import (
     StepKey,
     decode,
     expect_next,
+    filtered,
+    next_steps,
     observation,
     raw_steps,
 )
@@ -44,7 +46,9 @@ TIME = "http://www.w3.org/2006/time#"
 RDF_TYPE = "http://www.w3.org/1999/02/22-rdf-syntax-ns#type"
 RDFS_LABEL = "http://www.w3.org/2000/01/rdf-schema#label"
 XSD = "http://www.w3.org/2001/XMLSchema#"
+_EVENT = "urn:rsk:placeholder:event"
 LOOKBACK = 40  # clips the causal tracker re-decodes for each clip's expectation
+HISTORY = 24  # steps before a step that its expectation looks back on (a pointed object, a destination)
 
 
 @dataclass
@@ -93,7 +97,7 @@ def observations(store) -> dict[str, list[Observation]]:
     from rsk.kb.ontology.linking import Linker
 
     linker = Linker.default()
-    parsed: dict[str, Observation] = {}
+    parsed: dict[str | None, Observation] = {}
     runs: dict[str, list[tuple]] = {}
     for run, c, k, s, e, cap, conf, probs in store.query(CLIPS_QUERY).rows:
         runs.setdefault(str(run), []).append((int(term_value(k)), float(str(s)), float(str(e)), str(c),
@@ -109,11 +113,13 @@ def observations(store) -> dict[str, list[Observation]]:
         rows.sort(key=lambda r: (r[2], r[0]))
         obs = []
         for k, s, e, clip, cap, conf, probs in rows:
-            token_probs = json.loads(probs) if probs else None
-            template = parsed.get((cap, probs))
+            template = parsed.get(cap)  # parsed once per sentence; the probabilities are the clip's own
             if template is None:
-                template = parsed[(cap, probs)] = observation(cap, 0.0, 0.0, token_probs, conf, linker=linker)
-            obs.append(Observation(s, e, template.key, template.probs, template.confidence, clip, cap))
+                template = parsed[cap] = observation(cap, 0.0, 0.0, None, conf, linker=linker)
+            if template.key is None:
+                obs.append(Observation(s, e, None, {}, 1.0 if conf is None else conf, clip, cap))
+                continue
+            obs.append(observation(cap, s, e, json.loads(probs) if probs else None, conf, clip, key=template.key))
         out[run] = obs
     return out
 
@@ -177,8 +183,8 @@ def build_episode(run: str, obs: Sequence[Observation], grammar: TaskGrammar, sm
     steps = decode(obs, grammar) if smooth else raw_steps(obs)
     episode = Episode(run, base, obs, steps, fps=fps)
     episode.tasks = group_tasks(steps, grammar)
-    agents = [s.key.agent for s in steps if s.key.agent]
-    episode.expected = [expect_next(steps[: i + 1], grammar, agents) for i in range(len(steps))]
+    agents = list(dict.fromkeys(s.key.agent for s in steps if s.key.agent))
+    episode.expected = [expect_next(steps[max(0, i + 1 - HISTORY): i + 1], grammar, agents) for i in range(len(steps))]
     episode.clip_expected = clip_expectations(obs, grammar) if causal else []
     return episode
 
@@ -194,7 +200,12 @@ def build_episodes(store, grammar: TaskGrammar | None = None, smooth: bool = Tru
 
 
 class Tracker:
-    """Online: what the clips so far say is happening, and what is expected next (one call per clip)."""
+    """Online: what the clips so far say is happening, and what is expected next (one call per clip).
+
+    The current step is not the last hard step of a decoding but the filtered posterior over step states
+    (`decoder.filtered`: every way the clips so far could have gone, weighed); the expectation is the
+    next step of each possible current step, weighed by how probable that current step is.
+    """
 
     def __init__(self, grammar: TaskGrammar | None = None, lookback: int = LOOKBACK):
         self.grammar = grammar or TaskGrammar.load()
@@ -205,7 +216,30 @@ class Tracker:
         self.observations.append(obs)
         window = self.observations[-self.lookback:]
         steps = decode(window, self.grammar)
-        return expect_next(steps, self.grammar)
+        return expect_after(steps, filtered(window, self.grammar), self.grammar)
+
+
+def expect_after(steps: Sequence[Step], posterior, grammar: TaskGrammar, floor: float = 1e-3) -> Expected | None:
+    """The most probable next step when the current one is uncertain: sum over the current step's posterior
+    (key, poured, probability) of P(next | that step, the steps before it)."""
+    if not posterior:
+        return expect_next(steps, grammar)
+    scores: dict[StepKey, float] = {}
+    before = list(steps[:-1]) if steps else []
+    for key, poured, p in posterior:
+        if p < floor:
+            break
+        if steps and steps[-1].key == key:
+            history = [*before, replace(steps[-1], poured=poured)]
+        else:
+            history = [*steps, Step(key, 0, 0, 0.0, 0.0, p, poured)]
+        for nxt, q in next_steps(history, grammar).items():
+            if nxt != key:
+                scores[nxt] = scores.get(nxt, 0.0) + p * q
+    if not scores:
+        return expect_next(steps, grammar)
+    key, q = max(scores.items(), key=lambda kv: kv[1])
+    return Expected(key, round(q, 4))
 
 
 def clip_expectations(obs: Sequence[Observation], grammar: TaskGrammar) -> list[Expected | None]:
@@ -310,13 +344,19 @@ def _task_phrase(task: Task) -> str:
     return f"{agent} moves"
 
 
-def episodes_json(episodes: Sequence[Episode]) -> dict:
-    def key_json(k: StepKey) -> dict:
-        return {"sentence": k.sentence, "agent": k.agent, "action": k.action, "object": k.obj,
-                "substance": k.substance, "destination": k.destination}
+def key_json(k: StepKey) -> dict:
+    """A step's words as JSON: its sentence, agent, action, object, substance and destination."""
+    return {"sentence": k.sentence, "agent": k.agent, "action": k.action, "object": k.obj,
+            "substance": k.substance, "destination": k.destination}
 
-    def exp_json(e: Expected | None) -> dict | None:
-        return None if e is None else {**key_json(e.key), "probability": e.probability}
+
+def expected_json(e: Expected | None) -> dict | None:
+    """An expectation as JSON: the expected step's words and its probability."""
+    return None if e is None else {**key_json(e.key), "probability": e.probability}
+
+
+def episodes_json(episodes: Sequence[Episode]) -> dict:
+    exp_json = expected_json
 
     out = []
     for ep in episodes:
@@ -348,7 +388,8 @@ def _str(text: str) -> str:
     return json.dumps(text)
 
 
-def _expectation_lines(subject: str, node: str, e: Expected, base: str, grammar: TaskGrammar) -> list[str]:
+def expectation_lines(subject: str, node: str, e: Expected, base: str, grammar: TaskGrammar) -> list[str]:
+    """N-Triples lines (without the final dot) of `subject rs:expectedNext node`, the rs:Expectation `e`."""
     lines = [f"<{subject}> <{RS}expectedNext> <{node}>", f"<{node}> <{RDF_TYPE}> <{RS}Expectation>",
              f"<{node}> <{RS}expectedCommand> {_str(_key_phrase(e.key))}",
              f"<{node}> <{RS}confidence> {_lit(e.probability)}"]
@@ -372,6 +413,7 @@ def episodes_trig(episodes: Sequence[Episode], grammar: TaskGrammar | None = Non
     grammar = grammar or TaskGrammar.load()
     parts: list[str] = []
     graphs: dict[str, list[str]] = {}
+    said: dict[tuple[str, str], list[str]] = {}
     for ep in episodes:
         base = ep.base
         clock = f"<{base}clock>"
@@ -401,15 +443,19 @@ def episodes_trig(episodes: Sequence[Episode], grammar: TaskGrammar | None = Non
             default += [f"<{step}> <{PROV}wasDerivedFrom> <{ref}>" for ref in dict.fromkeys(s.refs) if ref]
             e = ep.expected[i] if i < len(ep.expected) else None
             if e is not None:
-                default += _expectation_lines(step, f"{step}/next", e, base, grammar)
-            body: list[str] = []
-            try:
-                cmd = parse(s.key.sentence)
-            except Exception:  # a key that is no sentence (an unknown agent): the step keeps its text only
-                cmd = None
-            if cmd is not None:
-                g = command_graph(cmd, base, event=URIRef(event))
-                body = [f"{nt_term(a)} {nt_term(b)} {nt_term(c)}" for a, b, c in g]
+                default += expectation_lines(step, f"{step}/next", e, base, grammar)
+            template = said.get((s.key.sentence, base))
+            if template is None:  # a day has thousands of steps and a few dozen sentences
+                try:
+                    cmd = parse(s.key.sentence)
+                except Exception:  # a key that is no sentence (an unknown agent): the step keeps its text only
+                    cmd = None
+                template = []
+                if cmd is not None:
+                    g = command_graph(cmd, base, event=URIRef(_EVENT))
+                    template = [f"{nt_term(a)} {nt_term(b)} {nt_term(c)}" for a, b, c in g]
+                said[(s.key.sentence, base)] = template
+            body = [line.replace(f"<{_EVENT}>", f"<{event}>") for line in template]
             body.append(f"<{event}> <{RS}inStep> <{step}>")
             if i + 1 < len(ep.steps):
                 body.append(f"<{event}> <{RS}directlyFollowedBy> <{base}step/{i + 1}/event>")
@@ -429,7 +475,7 @@ def episodes_trig(episodes: Sequence[Episode], grammar: TaskGrammar | None = Non
                     default.append(f"<{t}> <{RS}{role}> <{base}entity/{value}>")
         for k, (o, e) in enumerate(zip(ep.observations, ep.clip_expected)):
             if e is not None and o.ref:
-                default += _expectation_lines(o.ref, f"{o.ref}/next", e, base, grammar)
+                default += expectation_lines(o.ref, f"{o.ref}/next", e, base, grammar)
         parts.append("".join(line + " .\n" for line in default))
     for g, body in graphs.items():
         parts.append(f"GRAPH <{g}> {{\n" + "".join(line + " .\n" for line in body) + "}\n")
@@ -439,6 +485,14 @@ def episodes_trig(episodes: Sequence[Episode], grammar: TaskGrammar | None = Non
 def write_episodes(store, episodes: Sequence[Episode], grammar: TaskGrammar | None = None) -> None:
     """Write steps, tasks and expectations into the store (one request), beside its clips."""
     store.write(episodes_trig(episodes, grammar))
+    _forget_indexes(store)
+
+
+def _forget_indexes(store) -> None:
+    """The step indexes `ask` keeps on a store object describe the steps it had (they are rebuilt)."""
+    for name in ("_rsk_step_index", "_rsk_last_steps", "_rsk_step_roles"):
+        if getattr(store, name, None) is not None:
+            setattr(store, name, None)
 
 
 def has_steps(store) -> bool:
@@ -451,6 +505,7 @@ def drop_episodes(store) -> None:
 DELETE {{ ?x ?p ?o }} WHERE {{ ?s a <{RS}Step> . ?x ?p ?o FILTER(STRSTARTS(STR(?x), STR(?s))) }} ;
 DELETE {{ ?t ?p ?o }} WHERE {{ ?t <{RS}hasStep> ?e ; ?p ?o }} ;
 DELETE {{ ?c <{RS}expectedNext> ?n . ?n ?p ?o }} WHERE {{ ?c <{RS}expectedNext> ?n . ?n ?p ?o }}""")
+    _forget_indexes(store)
 
 
 # --- layers for SHACL ----------------------------------------------------------------------------------
@@ -571,6 +626,84 @@ def with_episodes(source, grammar: TaskGrammar | None = None, smooth: bool = Tru
     episodes = build_episodes(mem, grammar, smooth, causal)
     write_episodes(mem, episodes, grammar)
     return EpisodesRun(episodes, mem, False)
+
+
+@dataclass
+class StepRecord:
+    """A step as a store holds it (what a viewer or a report shows)."""
+
+    iri: str
+    run: str
+    index: int
+    start: float
+    end: float
+    sentence: str
+    action: str | None  # the class of its event
+    confidence: float | None
+    clips: list[str]  # prov:wasDerivedFrom
+
+
+@dataclass
+class TaskRecord:
+    """A task as a store holds it: its class, label, interval, steps and roles (entity IRIs)."""
+
+    iri: str
+    run: str
+    klass: str
+    label: str
+    start: float
+    end: float
+    steps: list[str]  # step IRIs, in time order
+    roles: dict[str, str]  # hasAgent, hasPatient, hasSource, hasDestination -> entity IRI
+
+
+def read_steps(store) -> tuple[list[StepRecord], list[TaskRecord]]:
+    """The step layer of a store (written by `rsk episodes --write` or `episodes_trig`), time-ordered."""
+    steps: dict[str, StepRecord] = {}
+    for step, run, i, a, b, text, conf, act, clip in store.query(f"""SELECT ?step ?run ?i ?a ?b ?text ?conf ?act ?clip
+      WHERE {{ ?step a <{RS}Step> ; <{RS}inRun> ?run ; <{RS}stepIndex> ?i ; <{RS}startSeconds> ?a ; <{RS}endSeconds> ?b .
+        OPTIONAL {{ ?step <{RS}captionText> ?text }} OPTIONAL {{ ?step <{RS}confidence> ?conf }}
+        OPTIONAL {{ GRAPH ?step {{ ?ev <{RS}inStep> ?step ; a ?act }} }}
+        OPTIONAL {{ ?step <{PROV}wasDerivedFrom> ?clip }} }}""").rows:
+        rec = steps.get(str(step))
+        if rec is None:
+            rec = steps[str(step)] = StepRecord(str(step), str(run), int(str(i)), float(str(a)), float(str(b)),
+                                                str(text) if text is not None else "", None,
+                                                float(str(conf)) if conf is not None else None, [])
+        if act is not None and (rec.action is None or str(act).startswith(RS)):
+            rec.action = str(act)
+        if clip is not None and str(clip) not in rec.clips:
+            rec.clips.append(str(clip))
+    event_step = {f"{iri}/event": iri for iri in steps}
+    tasks: dict[str, TaskRecord] = {}
+    for task, run, klass, label, a, b, ev, role, x in store.query(f"""SELECT ?t ?run ?k ?label ?a ?b ?ev ?role ?x
+      WHERE {{ ?t <{RS}hasStep> ?ev ; a ?k ; <{RS}inRun> ?run ; <{RS}startSeconds> ?a ; <{RS}endSeconds> ?b .
+        OPTIONAL {{ ?t <{RDFS_LABEL}> ?label }}
+        OPTIONAL {{ ?t ?role ?x VALUES ?role {{ <{RS}hasAgent> <{RS}hasPatient> <{RS}hasSource> <{RS}hasDestination> }} }} }}""").rows:
+        rec = tasks.get(str(task))
+        if rec is None:
+            rec = tasks[str(task)] = TaskRecord(str(task), str(run), str(klass), str(label) if label else "",
+                                                float(str(a)), float(str(b)), [], {})
+        if str(klass) != RS + "Task":  # the most specific class the task was typed with
+            rec.klass = str(klass)
+        step = event_step.get(str(ev))
+        if step is not None and step not in rec.steps:
+            rec.steps.append(step)
+        if role is not None:
+            rec.roles[local_name(role)] = str(x)
+    for rec in tasks.values():
+        rec.steps.sort(key=lambda s: steps[s].index)
+    order = lambda r: (r.start, r.end, r.iri)  # noqa: E731
+    return sorted(steps.values(), key=order), sorted(tasks.values(), key=order)
+
+
+def steps_of(store) -> tuple[list[StepRecord], list[TaskRecord], bool]:
+    """The step layer of a store, derived in memory (smoothing its clips) when it has none; the flag says
+    whether it was derived. The store is never written."""
+    if has_steps(store):
+        return (*read_steps(store), False)
+    run = with_episodes(store, causal=False)
+    return (*read_steps(run.store), True)
 
 
 def layer_of(source, which: str) -> ox.Store:

@@ -52,7 +52,9 @@ class TaskGrammar:
     tasks: list[TaskType] = field(default_factory=list)
     counts: dict[str, dict[str, float]] = field(default_factory=dict)  # phase -> next phase -> count
     durations: dict[str, float] = field(default_factory=dict)  # phase -> mean length in seconds
+    spreads: dict[str, float] = field(default_factory=dict)  # phase -> standard deviation of the length, s
     source: str = ""
+    cache: dict = field(default_factory=dict, repr=False, compare=False)  # the decoder's matrices of this grammar
 
     @classmethod
     def load(cls, ontology: Graph | None = None, transitions: dict | None = None) -> "TaskGrammar":
@@ -161,6 +163,7 @@ def _grammar(ontology: Graph, transitions_json: str) -> TaskGrammar:
     tasks = _task_types(ontology, word_of)
     return TaskGrammar(classes, successors, before, after, via, tasks,
                        counts=transitions.get("counts", {}), durations=transitions.get("durations", {}),
+                       spreads=transitions.get("spreads", {}),
                        source=transitions.get("source", ""))
 
 

@@ -8,8 +8,10 @@ every ontology label (`the glass cup`, `glass_cup`, `the cup`: a class stands fo
 Forms (FORMS below): who / what / which, when, from / into, how long, how many times, what is X holding at
 T, what happened before / after a step, what is in a container (now, or at T), what will happen next.
 A word the ontology does not know raises QuestionError with the closest terms; a sentence of no known
-form says which forms there are. Time questions select their steps with the step time index, then
-bind them as VALUES, so their cost grows with the window, not with the stream.
+form says which forms there are. Before querying, `ask` looks the question up in the store's step index
+(StepIndex: the steps' intervals, each run's last step, each step's event classes and role fillers) and
+binds the steps that can answer as VALUES ?step, so a question's cost grows with its answer, not with the
+stream; the SPARQL still states every pattern, and answers the same unbound.
 """
 from __future__ import annotations
 
@@ -18,6 +20,7 @@ import io
 import json
 import re
 from dataclasses import dataclass, field
+from pathlib import Path
 
 from rsk.errors import QueryError
 from rsk.kb.rdf import RS_NS
@@ -68,6 +71,19 @@ class Question:
     at: float | None = None  # bind ?step to the steps at this time
     last_step: bool = False  # bind ?step to the last step of each run
     scalar: str | None = None  # "count" / "duration": a single number summarises the rows
+    match: "Match | None" = None  # what ?step's event must be: the role index binds ?step to the steps that are
+    latest: bool = False  # only the latest matching step answers (contents)
+    until: float | None = None  # ... the latest that starts by then
+
+
+@dataclass
+class Match:
+    """What the event of a step a question asks about must be: one of some classes (None: any), and for
+    some roles a filler of one of some classes. The step role index picks the steps that can match, so the
+    SPARQL, which states the same, reads only those."""
+
+    types: list[str] | None = None
+    roles: dict[str, list[str]] = field(default_factory=dict)  # role local name, or "any" -> classes
 
 
 @dataclass
@@ -204,22 +220,29 @@ def _values(var: str, iris: list[str]) -> str:
 def _class_filter(var: str, phrase: str | None, vocab: _Vocabulary) -> str:
     if not phrase:
         return ""
-    return f"?{var} a ?{var}Class . " + _values(f"{var}Class", vocab.below(vocab.term(phrase))) + " "
+    # FILTER IN, not VALUES: Oxigraph joins a VALUES block before the patterns that bind ?var, which reads
+    # every typed individual of the store (0.1 s an hour of steps); a FILTER tests the one ?var already bound
+    classes = ", ".join(f"<{c}>" for c in vocab.below(vocab.term(phrase)))
+    return f"?{var} a ?{var}Class . FILTER(?{var}Class IN ({classes})) "
 
 
 def _event(action: str | None, agent: str | None, obj: str | None, vocab: _Vocabulary, obj_role: str | None = None,
-           var: str = "ev") -> str:
-    """Triple patterns (inside GRAPH ?step) of an event of `action` by `agent` on `obj`."""
+           var: str = "ev", match: Match | None = None) -> str:
+    """Triple patterns (inside GRAPH ?step) of an event of `action` by `agent` on `obj` (recorded in `match`)."""
     parts = []
+    match = match if match is not None else Match()
     if action:
         parts.append(f"?{var} a rs:{ACTION_CLASS[action]} .")
+        match.types = [RS + ACTION_CLASS[action]]
     else:
         parts.append(f"?{var} rs:inStep ?step .")
     if agent:
         parts.append(f"?{var} rs:hasAgent ?agent . " + _class_filter("agent", agent, vocab))
+        match.roles["hasAgent"] = vocab.below(vocab.term(agent))
     if obj:
         role = obj_role or ("hasSource" if action == "pour" and _is_container(obj, vocab) else "hasPatient")
         parts.append(f"?{var} rs:{role} ?obj . " + _class_filter("obj", obj, vocab))
+        match.roles[role] = vocab.below(vocab.term(obj))
     return " ".join(parts)
 
 
@@ -280,34 +303,40 @@ def compile_question(text: str) -> Question:
     # what is in C [now | at T]
     if r := m(rf"what (?:is|was) in {ent}(?: now| at {_NUM})?"):
         container, t = r.group(1), (float(r.group(2)) if r.group(2) else None)
+        match = Match(None, {"any": vocab.below(vocab.term(container))})
         cflt = _class_filter("c", container, vocab)
         upto = f"FILTER(?start <= {t!r}) " if t is not None else ""
+        # the latest step that tells what is in C, and what it tells (a step tells one substance); the
+        # substance is ordered before the unbound one a hold without `with` leaves, to pick the row that says it
         sparql = (PREFIXES + "SELECT ?substanceName ?start ?end ?step WHERE { "
-                  "{ SELECT ?step ?start ?end WHERE { " + _STEP + " " + upto +
-                  f"GRAPH ?step {{ ?c a ?any . {cflt}{{ ?c rs:contains ?x }} UNION {{ ?x rs:pouredInto ?c }} UNION "
-                  "{ ?e rs:hasPatient ?c ; a ?k VALUES ?k { rs:Holding rs:Moving } } } } ORDER BY DESC(?start) LIMIT 1 } "
-                  f"OPTIONAL {{ GRAPH ?step {{ ?c2 a ?any2 . {_class_filter('c2', container, vocab)}"
-                  "{ ?c2 rs:contains ?substance } UNION { ?substance rs:pouredInto ?c2 } } } "
+                  "{ SELECT ?step ?start ?end ?substance WHERE { " + _STEP + " " + upto +
+                  f"GRAPH ?step {{ {cflt}{{ ?c rs:contains ?substance }} UNION {{ ?substance rs:pouredInto ?c }} UNION "
+                  "{ ?e rs:hasPatient ?c ; a ?k FILTER(?k IN (rs:Holding, rs:Moving)) } } } "
+                  "ORDER BY DESC(?start) DESC(?substance) LIMIT 1 } "
                   "BIND (REPLACE(STR(?substance), \"^.*[/#]\", \"\") AS ?substanceName) }")
-        return Question(text, "contents", sparql, ["substance", "from (s)", "to (s)", "step"])
+        return Question(text, "contents", sparql, ["substance", "from (s)", "to (s)", "step"], match=match,
+                        latest=True, until=t)
     # what happened before/after A verb X
     if r := m(rf"what happened (before|after) {ent} {verb}(?: at| to)?(?: {ent})?"):
         which, agent, action, obj = r.group(1), r.group(2), VERBS[r.group(3)], r.group(4)
-        ev = _event(action, agent, obj, vocab)
+        match = Match()
+        ev = _event(action, agent, obj, vocab, match=match)
         link = "?ev rs:directlyFollowedBy ?other" if which == "after" else "?other rs:directlyFollowedBy ?ev"
         graph_of_link = "?step" if which == "after" else "?ostep"
         sparql = (PREFIXES + "SELECT ?text ?ostart ?oend ?ostep WHERE { ?step a rs:Step . "
                   f"GRAPH ?step {{ {ev} }} GRAPH {graph_of_link} {{ {link} }} GRAPH ?ostep {{ ?other rs:inStep ?ostep }} "
                   "?ostep rs:captionText ?text ; rs:startSeconds ?ostart ; rs:endSeconds ?oend } ORDER BY ?ostart")
-        return Question(text, which, sparql, ["step", "from (s)", "to (s)", "iri"])
+        return Question(text, which, sparql, ["step", "from (s)", "to (s)", "iri"], match=match)
     # how many times / how long / when
     for prefix, form in (("how many times", "how many"), ("how often", "how many"), ("how long", "how long"),
                          ("when", "when")):
         if r := m(rf"{prefix} did {ent} {verb}(?: at| to)?(?: {ent})?"):
             agent, action, obj = r.group(1), VERBS[r.group(2)], r.group(3)
-            where = _event(action, agent, obj, vocab) + " ?ev rs:hasAgent ?who ."
+            match = Match()
+            where = _event(action, agent, obj, vocab, match=match) + " ?ev rs:hasAgent ?who ."
             scalar = {"how many": "count", "how long": "duration"}.get(form)
-            return step_select("who", where, form, ["agent", "from (s)", "to (s)", "step", "clips"], scalar=scalar)
+            return step_select("who", where, form, ["agent", "from (s)", "to (s)", "step", "clips"], scalar=scalar,
+                               match=match)
     # pour from / into
     if r := m(rf"(?:which container|what|where|which) did {ent} pour {ent} (from|into|to)(?: what| which container)?") or \
             (r := m(rf"(from|into|to) (?:what|which container) did {ent} pour {ent}")):
@@ -317,23 +346,29 @@ def compile_question(text: str) -> Question:
         else:
             agent, substance, way = g
         role = "hasSource" if way == "from" else "hasDestination"
-        where = (_event("pour", agent, substance, vocab, obj_role="hasPatient") + f" ?ev rs:{role} ?container .")
+        match = Match()
+        where = (_event("pour", agent, substance, vocab, obj_role="hasPatient", match=match)
+                 + f" ?ev rs:{role} ?container .")
         return step_select("container", where, "from" if way == "from" else "into",
-                           ["container", "from (s)", "to (s)", "step", "clips"])
+                           ["container", "from (s)", "to (s)", "step", "clips"], match=match)
     if r := m(rf"what did {ent} pour (into|to|from) {ent}"):
         agent, way, container = r.groups()
         role = "hasSource" if way == "from" else "hasDestination"
-        where = (_event("pour", agent, container, vocab, obj_role=role) + " ?ev rs:hasPatient ?substance .")
-        return step_select("substance", where, "what", ["substance", "from (s)", "to (s)", "step", "clips"])
+        match = Match()
+        where = (_event("pour", agent, container, vocab, obj_role=role, match=match) + " ?ev rs:hasPatient ?substance .")
+        return step_select("substance", where, "what", ["substance", "from (s)", "to (s)", "step", "clips"],
+                           match=match)
     # who / what / which
     if r := m(rf"who {verb}(?: at| to)?(?: {ent})?"):
         action, obj = VERBS[r.group(1)], r.group(2)
-        where = _event(action, None, obj, vocab) + " ?ev rs:hasAgent ?who ."
-        return step_select("who", where, "who", ["agent", "from (s)", "to (s)", "step", "clips"])
+        match = Match()
+        where = _event(action, None, obj, vocab, match=match) + " ?ev rs:hasAgent ?who ."
+        return step_select("who", where, "who", ["agent", "from (s)", "to (s)", "step", "clips"], match=match)
     if r := m(rf"(?:what|which \w+) did {ent} {verb}(?: at)?"):
         agent, action = r.group(1), VERBS[r.group(2)]
-        where = _event(action, agent, None, vocab) + " ?ev rs:hasPatient ?what ."
-        return step_select("what", where, "what", ["object", "from (s)", "to (s)", "step", "clips"])
+        match = Match()
+        where = _event(action, agent, None, vocab, match=match) + " ?ev rs:hasPatient ?what ."
+        return step_select("what", where, "what", ["object", "from (s)", "to (s)", "step", "clips"], match=match)
     # an unknown word, or an unknown form
     for word in q.split():
         if word in VERBS or word in _FILLER or word in {"who", "what", "when", "which", "how", "long", "many", "times",
@@ -367,26 +402,173 @@ def _joined(q: str, word: str) -> list[str]:
 # --- answering ----------------------------------------------------------------------------------------
 
 
-def step_index(store):
-    """The time index of the store's steps (built once per store object)."""
-    from rsk.kb.graph.timeindex import ClipSpan, TimeIndex
+ROLES = ("hasAgent", "hasPatient", "hasSource", "hasDestination")
+INDEX_CACHE = "rsk-step-index.json"
+
+
+class StepRoles:
+    """The step role index: each step's event classes and role fillers, and each filler's classes. A
+    question's Match names the steps that can answer it (a superset: the SPARQL, bound to them, still
+    checks every pattern)."""
+
+    def __init__(self, types: list[tuple[str, str]], roles: list[tuple[str, str, str]],
+                 classes: dict[str, list[str]]):
+        self.types, self.roles = types, roles
+        self.classes = {x: set(cs) for x, cs in classes.items()}
+        self.by_type: dict[str, set[str]] = {}
+        for step, klass in types:
+            self.by_type.setdefault(klass, set()).add(step)
+        self.by_role: dict[tuple[str, str], set[str]] = {}
+        self.by_entity: dict[str, set[str]] = {}
+        for step, role, x in roles:
+            self.by_role.setdefault((role, x), set()).add(step)
+            self.by_entity.setdefault(x, set()).add(step)
+
+    def steps(self, match: Match) -> set[str] | None:
+        """The steps whose event can be what `match` asks for (None: the match asks nothing)."""
+        out: set[str] | None = None
+        if match.types is not None:
+            out = set().union(*(self.by_type.get(t, ()) for t in match.types))
+        for role, classes in match.roles.items():
+            wanted = set(classes)
+            fillers = [x for x, cs in self.classes.items() if cs & wanted]
+            if role == "any":  # a container a step tells about is one of its event's role fillers
+                found = set().union(*(self.by_entity.get(x, ()) for x in fillers))
+            else:
+                found = set().union(*(self.by_role.get((role, x), ()) for x in fillers))
+            out = found if out is None else out & found
+        return out
+
+
+class StepIndex:
+    """What `ask` looks up before it queries: the steps' intervals (a TimeIndex, for `at T`), the last
+    step of each run (for `next`), and the step role index (for everything that names an action, an agent
+    or an object). Built with two queries (one row per step); for a store directory also kept in a file
+    inside it, as the clip time index is, valid while the store's data files are unchanged."""
+
+    # one row per step: its event's classes and role fillers as `a=<class>` / `<role>=<filler>` words (one
+    # variable in both branches: an unbound one would make the whole GROUP_CONCAT an error)
+    STEPS = f"""SELECT ?step ?a ?b ?i ?run (GROUP_CONCAT(DISTINCT ?r; separator=" ") AS ?said) WHERE {{
+      ?step a <{RS}Step> ; <{RS}startSeconds> ?a ; <{RS}endSeconds> ?b ; <{RS}stepIndex> ?i ; <{RS}inRun> ?run .
+      OPTIONAL {{ GRAPH ?step {{ ?ev <{RS}inStep> ?step .
+        {{ ?ev a ?t BIND(CONCAT("a=", STR(?t)) AS ?r) }}
+        UNION {{ ?ev ?role ?x VALUES ?role {{ {" ".join(f"<{RS}{r}>" for r in ROLES)} }}
+          BIND(CONCAT(STRAFTER(STR(?role), "#"), "=", STR(?x)) AS ?r) }} }} }}
+    }} GROUP BY ?step ?a ?b ?i ?run"""
+    CLASSES = f"""SELECT DISTINCT ?x ?c WHERE {{ ?step a <{RS}Step>
+      GRAPH ?step {{ ?ev <{RS}inStep> ?step ; ?role ?x . ?x a ?c }} VALUES ?role {{ {" ".join(f"<{RS}{r}>" for r in ROLES)} }} }}"""
+
+    def __init__(self, spans: list[tuple[str, float, float]], last: list[str], roles: StepRoles):
+        from rsk.kb.graph.timeindex import ClipSpan, TimeIndex
+
+        self.spans = spans
+        self.time = TimeIndex([ClipSpan(*x) for x in spans])
+        self.start_of = {step: a for step, a, _ in spans}
+        self.last = last
+        self.roles = roles
+
+    @classmethod
+    def from_store(cls, store) -> "StepIndex":
+        spans, latest, types, roles = [], {}, [], []
+        for step, a, b, i, run, said in store.query(cls.STEPS).rows:
+            step, run = str(step), str(run)
+            spans.append((step, float(str(a)), float(str(b))))
+            latest[run] = max(latest.get(run, -1), int(str(i)))
+            for word in str(said or "").split():
+                role, _, x = word.partition("=")
+                if role == "a":
+                    types.append((step, x))
+                else:
+                    roles.append((step, role, x))
+        classes: dict[str, list[str]] = {}
+        for x, c in store.query(cls.CLASSES).rows:
+            classes.setdefault(str(x), []).append(str(c))
+        last = [f"{run[:-len('run')]}step/{i}" for run, i in sorted(latest.items())]
+        return cls(spans, last, StepRoles(types, roles, classes))
+
+    def save(self, path: Path, stamp: str) -> None:
+        tmp = path.with_name(path.name + ".tmp")
+        tmp.write_text(json.dumps({"stamp": stamp, "spans": self.spans, "last": self.last, "types": self.roles.types,
+                                   "roles": self.roles.roles,
+                                   "classes": {x: sorted(cs) for x, cs in self.roles.classes.items()}}))
+        tmp.replace(path)
+
+    @classmethod
+    def load(cls, path: Path, stamp: str) -> "StepIndex | None":
+        """The kept index, or None when the file is missing, damaged or of another stamp."""
+        try:
+            data = json.loads(path.read_text())
+        except (OSError, ValueError):
+            return None
+        if not isinstance(data, dict) or data.get("stamp") != stamp:
+            return None
+        try:
+            return cls([tuple(x) for x in data["spans"]], data["last"],
+                       StepRoles([tuple(x) for x in data["types"]], [tuple(x) for x in data["roles"]], data["classes"]))
+        except (KeyError, TypeError, ValueError):
+            return None
+
+
+def question_index(store) -> StepIndex:
+    """The StepIndex of a store, cached on the store object and, for a store directory, in a file inside it."""
+    from rsk.kb.graph.timeindex import store_stamp
 
     index = getattr(store, "_rsk_step_index", None)
+    if index is not None:
+        return index
+    directory = getattr(store, "path", None)
+    cache = stamp = None
+    if isinstance(directory, Path) and directory.is_dir():
+        cache, stamp = directory / INDEX_CACHE, store_stamp(directory)
+        if stamp is not None:
+            index = StepIndex.load(cache, stamp)
     if index is None:
-        rows = store.query(f"SELECT ?s ?a ?b WHERE {{ ?s a <{RS}Step> ; <{RS}startSeconds> ?a ; <{RS}endSeconds> ?b }}").rows
-        index = TimeIndex([ClipSpan(str(s), float(str(a)), float(str(b))) for s, a, b in rows])
-        store._rsk_step_index = index  # type: ignore[attr-defined]
+        index = StepIndex.from_store(store)
+        if cache is not None and stamp is not None and stamp == store_stamp(directory):
+            try:
+                index.save(cache, stamp)
+            except OSError:  # a read-only directory: just no cache
+                pass
+    store._rsk_step_index = index  # type: ignore[attr-defined]
     return index
 
 
+def step_index(store):
+    """The time index of the store's steps."""
+    return question_index(store).time
+
+
 def last_steps(store) -> list[str]:
-    rows = getattr(store, "_rsk_last_steps", None)
-    if rows is None:
-        found = store.query(f"""SELECT ?run (MAX(?i) AS ?m) WHERE {{ ?s a <{RS}Step> ; <{RS}inRun> ?run ; <{RS}stepIndex> ?i }}
-          GROUP BY ?run""").rows
-        rows = [f"{str(run)[:-len('run')]}step/{int(str(m))}" for run, m in found if m is not None]
-        store._rsk_last_steps = rows  # type: ignore[attr-defined]
-    return rows
+    """The last step of each run."""
+    return question_index(store).last
+
+
+def step_roles(store) -> StepRoles:
+    """The step role index of the store."""
+    return question_index(store).roles
+
+
+LATEST = 32  # a contents question reads the latest steps about its container first
+BATCH = 500  # steps bound in one query
+
+
+def _start_of(row: list) -> tuple:
+    start = row[1] if len(row) > 1 else None
+    return (start if isinstance(start, (int, float)) else float("inf"), str(row[-1]))
+
+
+def _latest_first(store, steps: set[str], until: float | None = None) -> list[str]:
+    starts = question_index(store).start_of
+    if until is not None:
+        steps = {s for s in steps if starts.get(s, float("-inf")) <= until}
+    return sorted(steps, key=lambda s: (-starts.get(s, float("inf")), s))
+
+
+def _bind_inner(sparql: str, steps: list[str]) -> str:
+    """VALUES ?step inside the subquery that picks the latest step (outside it would bind too late)."""
+    head = "{ SELECT ?step ?start ?end ?substance WHERE { "
+    i = sparql.index(head) + len(head)
+    return sparql[:i] + "VALUES ?step { " + " ".join(f"<{s}>" for s in steps) + " } " + sparql[i:]
 
 
 def ask(store, text: str) -> Answer:
@@ -396,13 +578,38 @@ def ask(store, text: str) -> Answer:
     question = compile_question(text)
     sparql = question.sparql
     bound: list[str] = []
+    found_rows = None
     if question.at is not None:
         bound = step_index(store).at(question.at)
         sparql = bind_graphs(sparql, bound, var="step")
     elif question.last_step:
         bound = last_steps(store)
         sparql = bind_graphs(sparql, bound, var="step")
-    rows = [[_value(v) for v in row] for row in store.query(sparql).rows]
+    elif question.match is not None and (found := step_roles(store).steps(question.match)) is not None:
+        if question.latest:
+            ordered = _latest_first(store, found, question.until)
+            bound = ordered[:LATEST]
+            sparql = _bind_inner(question.sparql, bound)
+            found_rows = store.query(sparql).rows
+            if len(ordered) > LATEST and not found_rows:  # none of the latest tells: all of them
+                bound = ordered
+                sparql = _bind_inner(question.sparql, bound)
+                found_rows = store.query(sparql).rows
+        else:
+            bound = sorted(found, key=_clip_order)
+            sparql = bind_graphs(sparql, bound, var="step")
+    if found_rows is not None:
+        rows = [[_value(v) for v in row] for row in found_rows]
+    elif len(bound) > BATCH:
+        # Oxigraph changes plan for a long VALUES block (at about 1,000 steps it evaluates the patterns
+        # unbound and joins after: 12 s instead of 0.35 s); each row groups one step, so batches of steps
+        # give the same rows, merged back into the query's order (by the start of the step it answers with)
+        found_rows = []
+        for i in range(0, len(bound), BATCH):
+            found_rows += store.query(bind_graphs(question.sparql, bound[i:i + BATCH], var="step")).rows
+        rows = sorted(([_value(v) for v in row] for row in found_rows), key=_start_of)
+    else:
+        rows = [[_value(v) for v in row] for row in store.query(sparql).rows]
     if "clips" in question.columns:
         i = question.columns.index("clips")
         for r in rows:

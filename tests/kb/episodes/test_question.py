@@ -47,3 +47,63 @@ def test_unknown_words_get_suggestions_and_unknown_forms_the_list():
 def test_time_questions_bind_the_steps_in_range(store):
     a = ask(store, "what was the wam holding at 4.5 s?")
     assert a.steps_bound and "VALUES ?step" in a.question.sparql
+
+
+@pytest.mark.parametrize("question", [
+    "who grasped the bottle?", "what did the wam grasp?", "when did the wam grasp the milk_can?",
+    "how many times did the wam grasp?", "which container did the wam pour cold_milk from?",
+    "what did the wam pour into the glass_cup?", "what happened after the wam grasped the milk can?",
+    "what happened before the wam released the plastic_bottle?", "what is in the centric_mug now?",
+    "what is in the glass_cup at 12 s?",
+])
+def test_the_role_index_binds_few_steps_and_changes_no_answer(store, question):
+    from rsk.kb.episodes.question import step_index
+
+    answer = ask(store, question)
+    assert answer.steps_bound and "VALUES ?step" in answer.question.sparql
+    assert len(answer.steps_bound) < len(step_index(store))
+    unbound = store.query(compile_question(question).sparql).rows
+    assert sorted(map(str, unbound)) == sorted(map(str, store.query(answer.question.sparql).rows))
+
+
+def test_the_step_index_is_kept_beside_a_store_and_answers_the_same(tmp_path):
+    from rsk.kb.episodes.question import INDEX_CACHE, StepIndex, question_index
+    from rsk.kb.graph.dynamic_graph import DynamicGraph
+    from rsk.kb.graph.store import open_store
+    from rsk.kb.graph.timeindex import store_stamp
+
+    with DynamicGraph(tmp_path / "store", base="urn:rsk:run:ix/") as dg:
+        for k, caption in enumerate(["human empty_move"] * 2 + ["human grasp glass_cup"] * 2
+                                    + ["human pour cold_water from glass_cup to centric_bowl"] * 3
+                                    + ["human release glass_cup"] * 2 + ["human empty_move"] * 2):
+            dg.add_clip(caption, 15 * k, 15 * k + 29, 30.0, confidence=0.9)
+    with_episodes(tmp_path / "store", write=True, causal=False).store.close()
+    question = "which container did the human pour cold_water into?"
+    store = open_store(tmp_path / "store", read_only=True)
+    try:
+        built = ask(store, question)
+        assert built.values == ["centric_bowl"] and (tmp_path / "store" / INDEX_CACHE).exists()
+        index = question_index(store)
+        assert len(index.spans) == 5 and index.last == ["urn:rsk:run:ix/step/4"]
+        assert ("urn:rsk:run:ix/step/2", "hasDestination", "urn:rsk:run:ix/entity/centric_bowl") in index.roles.roles
+        cached = StepIndex.load(tmp_path / "store" / INDEX_CACHE, store_stamp(tmp_path / "store"))
+        assert cached is not None and sorted(cached.spans) == sorted(index.spans)
+        assert sorted(cached.roles.roles) == sorted(index.roles.roles) and cached.roles.classes == index.roles.classes
+        assert StepIndex.load(tmp_path / "store" / INDEX_CACHE, "another stamp") is None
+    finally:
+        store.close()
+    again = open_store(tmp_path / "store", read_only=True)  # a new reader loads the file
+    try:
+        assert ask(again, question).rows == built.rows
+    finally:
+        again.close()
+
+
+def test_many_bound_steps_are_asked_in_batches_with_the_same_answer(store, monkeypatch):
+    import rsk.kb.episodes.question as question
+
+    whole = ask(store, "what did the wam grasp?")
+    monkeypatch.setattr(question, "BATCH", 1)  # one step a query
+    batched = ask(store, "what did the wam grasp?")
+    assert len(whole.steps_bound) > 1 and batched.rows == whole.rows
+    assert [r[1] for r in batched.rows] == sorted(r[1] for r in batched.rows)
