@@ -1,0 +1,199 @@
+"""What the frozen ImageNet head of EfficientNet-Lite0 sees where: class probabilities of image regions.
+
+    scorer = load_region_scorer()                      # ONNX, exported once and cached like the backbone
+    grid = scorer.logits(frame_rgb)                    # per-cell ImageNet logits (h, w, 1000)
+    for region in regions(grid, keep=wanted_classes): region.box, region.mass, region.top
+
+The network's classifier is linear after a spatial mean, so the logits of any window of cells are the
+mean of its cells' logits: one pass of the fully convolutional trunk (at a few hundred pixels) scores
+every window of 1 to 5 cells at once, each as if the window had been cropped and classified. That is
+the "what is it" half of recognising real objects: ImageNet-1k's classes are WordNet noun synsets, and
+dozens are kitchen containers (water bottle, coffee mug, teapot, Dutch oven, ...). The classes are
+reported as ImageNet indices and WordNet 3.0 synset ids (`captioner/data/imagenet_synsets.txt`);
+what they mean is the ontology's business (its skos matches), not this module's.
+"""
+from __future__ import annotations
+
+import os
+import warnings
+from dataclasses import dataclass
+from functools import lru_cache
+from importlib.resources import files
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+
+from rsk.captioner.backbone import (IMAGENET_MEAN, IMAGENET_STD, ONNX_OPSET, cache_dir, efficientnet_weights,
+                                    file_sha256)
+from rsk.errors import CheckpointError
+
+SHORT_SIDE = 576  # the trunk's input: the frame's short side scaled to 576 px (18 cells of 32 px), or its own if smaller
+MAX_CELLS = 32    # and its long side to at most 32 cells (1024 px)
+WINDOWS = (1, 2, 3, 4, 5)  # square windows, in cells
+
+
+@lru_cache(maxsize=1)
+def imagenet_synsets() -> tuple[tuple[str, str], ...]:
+    """The 1000 (wnid, name) pairs in the classifier's output order."""
+    text = (files("rsk.captioner") / "data" / "imagenet_synsets.txt").read_text(encoding="utf-8")
+    return tuple(tuple(line.split(" ", 1)) for line in text.splitlines() if line.strip())  # type: ignore[misc]
+
+
+def input_size(height: int, width: int) -> tuple[int, int]:
+    """(H, W) multiples of 32 for a frame: short side SHORT_SIDE (or the frame's own, if smaller), aspect kept."""
+    short = min(height, width)
+    scale = min(SHORT_SIDE, max(64, short)) / short
+    cells = lambda side: int(min(MAX_CELLS, max(2, round(side * scale / 32))))  # noqa: E731
+    return cells(height) * 32, cells(width) * 32
+
+
+@dataclass(frozen=True)
+class Region:
+    """A square window of the frame with what the ImageNet head says it is.
+
+    box: (x0, y0, x1, y1) as fractions of the frame; probs: the full softmax over the 1000 classes;
+    mass: the probability summed over the classes asked for (all when none were).
+    """
+
+    box: tuple[float, float, float, float]
+    cells: int
+    probs: np.ndarray
+    mass: float
+
+    @property
+    def centre(self) -> tuple[float, float]:
+        return (self.box[0] + self.box[2]) / 2, (self.box[1] + self.box[3]) / 2
+
+    def top(self, k: int = 5, keep: np.ndarray | None = None) -> list[tuple[str, float]]:
+        """The k most probable (wnid, p), among the `keep` indices when given."""
+        idx = np.arange(len(self.probs)) if keep is None else keep
+        order = idx[np.argsort(-self.probs[idx])[:k]]
+        syn = imagenet_synsets()
+        return [(syn[i][0], float(self.probs[i])) for i in order]
+
+
+def regions(logits: np.ndarray, keep: np.ndarray | None = None, sizes: Sequence[int] = WINDOWS,
+            min_mass: float = 0.2, limit: int = 12) -> list[Region]:
+    """The best windows of a per-cell logit grid (h, w, 1000), as non-overlapping regions.
+
+    A window's score is its probability mass on `keep` (ImageNet indices; all classes when None).
+    Windows are taken greedily by mass; one that overlaps a taken one by more than half of the
+    smaller is dropped, so a region is reported once at the scale that explains it best.
+    """
+    h, w, k = logits.shape
+    ii = np.zeros((h + 1, w + 1, k), np.float64)
+    ii[1:, 1:] = logits.cumsum(0).cumsum(1)
+    cand = []
+    for s in sizes:
+        if s > h or s > w:
+            continue
+        mean = (ii[s:, s:] - ii[:-s, s:] - ii[s:, :-s] + ii[:-s, :-s]) / (s * s)  # (h-s+1, w-s+1, k)
+        mean -= mean.max(-1, keepdims=True)
+        p = np.exp(mean)
+        p /= p.sum(-1, keepdims=True)
+        mass = p[..., keep].sum(-1) if keep is not None else np.ones(p.shape[:2])
+        for y, x in zip(*np.nonzero(mass >= min_mass)):
+            cand.append((float(mass[y, x]), s, int(y), int(x), p[y, x]))
+    cand.sort(key=lambda c: -c[0])
+    taken: list[Region] = []
+    for mass, s, y, x, p in cand:
+        box = (x / w, y / h, (x + s) / w, (y + s) / h)
+        if any(_overlap(box, r.box) > 0.5 for r in taken):
+            continue
+        taken.append(Region(box, s, p.astype(np.float32), mass))
+        if len(taken) >= limit:
+            break
+    return taken
+
+
+def _overlap(a, b) -> float:
+    """Intersection over the smaller box's area."""
+    ix = max(0.0, min(a[2], b[2]) - max(a[0], b[0]))
+    iy = max(0.0, min(a[3], b[3]) - max(a[1], b[1]))
+    small = min((a[2] - a[0]) * (a[3] - a[1]), (b[2] - b[0]) * (b[3] - b[1]))
+    return ix * iy / small if small > 0 else 0.0
+
+
+class RegionScorer:
+    """EfficientNet-Lite0's trunk and its classifier as a 1x1 convolution, run by onnxruntime on any
+    input whose sides are multiples of 32 (its 'same' paddings are then those of 224 px)."""
+
+    def __init__(self, onnx_path: Path, threads: int | None = None):
+        import onnxruntime as ort
+
+        options = ort.SessionOptions()
+        options.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
+        options.log_severity_level = 3
+        options.add_session_config_entry("session.intra_op.allow_spinning", "0")
+        if threads:
+            options.intra_op_num_threads = threads
+            options.inter_op_num_threads = 1
+        self.session = ort.InferenceSession(str(onnx_path), options, providers=["CPUExecutionProvider"])
+        self.onnx_path = onnx_path
+
+    def logits(self, image: np.ndarray) -> np.ndarray:
+        """(h, w, 1000) ImageNet logits of each 32-px cell of an RGB uint8 frame."""
+        import cv2
+
+        H, W = input_size(*image.shape[:2])
+        resized = cv2.resize(image, (W, H), interpolation=cv2.INTER_AREA)
+        out = self.session.run(None, {"images": resized[None]})[0][0]  # (1000, h, w)
+        return np.ascontiguousarray(out.transpose(1, 2, 0))
+
+
+def _region_module(weights: Path):
+    import torch
+    from efficientnet_lite_pytorch import EfficientNet
+
+    net = EfficientNet.from_name("efficientnet-lite0")
+    try:
+        net.load_state_dict(torch.load(weights, map_location="cpu", weights_only=True), strict=True)
+    except (RuntimeError, OSError, KeyError, ValueError) as exc:
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise CheckpointError(f"{weights}: not EfficientNet-Lite0 ImageNet weights ({first})") from None
+    net.eval()
+
+    class CellLogits(torch.nn.Module):
+        def __init__(self):
+            super().__init__()
+            self.net = net
+            self.register_buffer("scale", torch.from_numpy(1.0 / (255.0 * IMAGENET_STD)).view(1, 3, 1, 1))
+            self.register_buffer("shift", torch.from_numpy(-IMAGENET_MEAN / IMAGENET_STD).view(1, 3, 1, 1))
+
+        def forward(self, images):  # (B, H, W, 3) uint8
+            x = images.permute(0, 3, 1, 2).float() * self.scale + self.shift
+            f = self.net.extract_features(x)  # (B, 1280, H/32, W/32)
+            return torch.einsum("kc,bchw->bkhw", self.net._fc.weight, f) + self.net._fc.bias.view(1, -1, 1, 1)
+
+    return CellLogits().eval()
+
+
+def load_region_scorer(threads: int | None = None) -> RegionScorer:
+    """The region scorer of the packaged EfficientNet-Lite0 ImageNet weights, exported to ONNX once."""
+    weights = efficientnet_weights()
+    sha = file_sha256(weights)
+    path = cache_dir() / f"efficientnet-lite0-cells-{sha[:16]}-u8nhwc-opset{ONNX_OPSET}.onnx"
+    if not path.is_file():
+        _export(path, weights)
+    try:
+        return RegionScorer(path, threads=threads)
+    except Exception:  # a damaged or foreign cache file: export again, once
+        _export(path, weights)
+        return RegionScorer(path, threads=threads)
+
+
+def _export(path: Path, weights: Path) -> None:
+    import torch
+
+    module = _region_module(weights)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    with warnings.catch_warnings(), torch.inference_mode(False), torch.no_grad():
+        warnings.simplefilter("ignore")
+        torch.onnx.export(module, (torch.zeros(1, 352, 640, 3, dtype=torch.uint8),), str(tmp),
+                          input_names=["images"], output_names=["logits"],
+                          dynamic_axes={"images": {0: "batch", 1: "height", 2: "width"},
+                                        "logits": {0: "batch", 2: "rows", 3: "cols"}},
+                          opset_version=ONNX_OPSET, dynamo=False)
+    tmp.replace(path)
