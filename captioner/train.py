@@ -23,6 +23,7 @@ from torch import nn
 from tqdm import tqdm
 
 from rsk.captioner.config import ModelConfig, TrainConfig, check_extra
+from rsk.captioner.familiarity import validation_statistics
 from rsk.captioner.features import FeatureStore, parent_key
 from rsk.captioner.model import Seq2Seq, checkpoint_dict, read_checkpoint, save_checkpoint
 from rsk.captioner.vocab import BOS_ID, PAD_ID, Vocabulary
@@ -299,6 +300,11 @@ def train(store: FeatureStore, clips: list[ClipRecord], model_cfg: ModelConfig, 
 
     data_tr = _Batches(store, tr, vocab, model_cfg, train_cfg, projected)
     data_va = _Batches(store, va, vocab, model_cfg, train_cfg, projected)
+    # How training-like a clip looks (captioner.familiarity): the validation clips' whitened energy.
+    familiar = None
+    if frozen_proj and va:
+        familiar = validation_statistics([float(projected[c.video][data_va.frame_rows(i)].float().pow(2).mean())
+                                          for i, c in enumerate(va)])
     loss_fn = nn.CrossEntropyLoss(ignore_index=PAD_ID,  # the masked loss: PAD positions count for nothing
                                   label_smoothing=float(extra.get("label_smoothing", 0.0)))
     feature_dropout = float(extra.get("feature_dropout", 0.0))
@@ -315,6 +321,8 @@ def train(store: FeatureStore, clips: list[ClipRecord], model_cfg: ModelConfig, 
             net.proj = net_forward_proj
         meta = {"epoch": epoch, "best_epoch": best_epoch, "best_val_loss": best_val, "history": history,
                 "train_videos": train_keys, "val_videos": val_keys, "train_clips": len(tr), "val_clips": len(va)}
+        if familiar is not None:
+            meta["familiarity"] = familiar
         ckpt = checkpoint_dict(net, vocab, train_cfg, backbone, meta, fp16=fp16,
                                optimizer=optimizer.state_dict() if with_optimizer else None)
         if frozen_proj:

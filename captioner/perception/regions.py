@@ -9,7 +9,7 @@ mean of its cells' logits: one pass of the fully convolutional trunk (at a few h
 every window of 1 to 5 cells at once, each as if the window had been cropped and classified. That is
 the "what is it" half of recognising real objects: ImageNet-1k's classes are WordNet noun synsets, and
 dozens are kitchen containers (water bottle, coffee mug, teapot, Dutch oven, ...). The classes are
-reported as ImageNet indices and WordNet 3.0 synset ids (`captioner/data/imagenet_synsets.txt`);
+reported as ImageNet indices and WordNet 3.0 synset ids (rsk.captioner.imagenet);
 what they mean is the ontology's business (its skos matches), not this module's.
 """
 from __future__ import annotations
@@ -17,8 +17,6 @@ from __future__ import annotations
 import os
 import warnings
 from dataclasses import dataclass
-from functools import lru_cache
-from importlib.resources import files
 from pathlib import Path
 from typing import Sequence
 
@@ -26,18 +24,12 @@ import numpy as np
 
 from rsk.captioner.backbone import (IMAGENET_MEAN, IMAGENET_STD, ONNX_OPSET, cache_dir, efficientnet_weights,
                                     file_sha256)
+from rsk.captioner.imagenet import imagenet_classes
 from rsk.errors import CheckpointError
 
 SHORT_SIDE = 576  # the trunk's input: the frame's short side scaled to 576 px (18 cells of 32 px), or its own if smaller
 MAX_CELLS = 32    # and its long side to at most 32 cells (1024 px)
-WINDOWS = (1, 2, 3, 4, 5)  # square windows, in cells
-
-
-@lru_cache(maxsize=1)
-def imagenet_synsets() -> tuple[tuple[str, str], ...]:
-    """The 1000 (wnid, name) pairs in the classifier's output order."""
-    text = (files("rsk.captioner") / "data" / "imagenet_synsets.txt").read_text(encoding="utf-8")
-    return tuple(tuple(line.split(" ", 1)) for line in text.splitlines() if line.strip())  # type: ignore[misc]
+WINDOWS = (1, 2, 3, 4, 6, 8)  # square windows, in cells (8 cells: a third of the frame height)
 
 
 def input_size(height: int, width: int) -> tuple[int, int]:
@@ -69,8 +61,8 @@ class Region:
         """The k most probable (wnid, p), among the `keep` indices when given."""
         idx = np.arange(len(self.probs)) if keep is None else keep
         order = idx[np.argsort(-self.probs[idx])[:k]]
-        syn = imagenet_synsets()
-        return [(syn[i][0], float(self.probs[i])) for i in order]
+        classes = imagenet_classes()
+        return [(classes[i].wnid, float(self.probs[i])) for i in order]
 
 
 def regions(logits: np.ndarray, keep: np.ndarray | None = None, sizes: Sequence[int] = WINDOWS,
@@ -78,8 +70,9 @@ def regions(logits: np.ndarray, keep: np.ndarray | None = None, sizes: Sequence[
     """The best windows of a per-cell logit grid (h, w, 1000), as non-overlapping regions.
 
     A window's score is its probability mass on `keep` (ImageNet indices; all classes when None).
-    Windows are taken greedily by mass; one that overlaps a taken one by more than half of the
-    smaller is dropped, so a region is reported once at the scale that explains it best.
+    Windows are taken greedily by mass (in steps of 0.05, the larger window first among equals: it
+    explains the object whole); one that overlaps a taken one by more than half of the smaller is
+    dropped, so a region is reported once at the scale that explains it best.
     """
     h, w, k = logits.shape
     ii = np.zeros((h + 1, w + 1, k), np.float64)
@@ -95,7 +88,7 @@ def regions(logits: np.ndarray, keep: np.ndarray | None = None, sizes: Sequence[
         mass = p[..., keep].sum(-1) if keep is not None else np.ones(p.shape[:2])
         for y, x in zip(*np.nonzero(mass >= min_mass)):
             cand.append((float(mass[y, x]), s, int(y), int(x), p[y, x]))
-    cand.sort(key=lambda c: -c[0])
+    cand.sort(key=lambda c: (-int(c[0] * 20 + 1e-9), -c[1], -c[0]))
     taken: list[Region] = []
     for mass, s, y, x, p in cand:
         box = (x / w, y / h, (x + s) / w, (y + s) / h)

@@ -22,6 +22,8 @@ def test_loader_gives_logit_index_order():
     assert (classes[504].wnid, classes[504].name) == ("n03063599", "coffee mug")
     assert (classes[849].wnid, classes[849].name) == ("n04398044", "teapot")
     assert imagenet_index()["n04557648"] == 898
+    wnids = [c.wnid for c in classes]
+    assert wnids == sorted(wnids) and len(set(wnids)) == CLASSES  # the class index is the rank of the wnid
 
 
 def wordnet_nouns() -> dict[str, list[str]]:

@@ -1,0 +1,110 @@
+"""Words for what a camera saw: object names through the ontology's synsets, the action filter over
+the task grammar, and whole sentences grounded from scene measurements."""
+from __future__ import annotations
+
+import math
+import re
+
+import pytest
+from rdflib import Graph, URIRef
+
+from rsk.captioner.perception.scene import Scene, SceneObject
+from rsk.kb.ontology.command import parse
+from rsk.kb.ontology.grounding import ActionFilter, Grounder, ObjectNamer
+from rsk.kb.ontology.knowledge import load_graph
+from rsk.kb.ontology.synsets import WN30
+from rsk.kb.ontology.terms import RS
+from rsk.kb.resources import ontology_file
+
+WATER_BOTTLE, COFFEE_MUG, TEAPOT = "n04557648", "n03063599", "n04398044"
+
+
+@pytest.fixture(scope="module")
+def namer() -> ObjectNamer:
+    return ObjectNamer(load_graph(None))
+
+
+def scene(displacement=0.0, surroundings=0.0, reach=math.inf, motion=0.1, synsets=None, human=0.1) -> Scene:
+    obj = SceneObject(0, (0.4, 0.4, 0.5, 0.5), synsets or {WATER_BOTTLE: 0.9}, 0.9, displacement, surroundings,
+                      reach, True, False, 1.0)
+    return Scene((obj,), motion, None, 0.0, 0.0, human, 10)
+
+
+def test_a_split_synset_backs_off_to_the_class_all_its_matches_share(namer):
+    # ImageNet's water bottle is exact WaterBottle and close to both PlasticBottle and HardBottle
+    named = namer.name({WATER_BOTTLE: 0.9})
+    assert named.term == RS.Bottle and named.token == "bottle"
+    assert named.confidence == pytest.approx(0.9)  # all the evidence is a bottle's; 0.9 that it is an object
+    dist, mass = namer.distribution({WATER_BOTTLE: 0.9})
+    assert dist[RS.WaterBottle] == pytest.approx(0.5) and dist[RS.Container] == pytest.approx(1.0)
+
+
+def test_an_exact_match_with_most_of_the_evidence_is_named_specifically(namer):
+    named = namer.name({COFFEE_MUG: 0.8})
+    assert named.term == RS.CoffeeMug and named.share == pytest.approx(2 / 3)
+    assert namer.name({TEAPOT: 0.7, "n03063689": 0.2}).token == "teapot"  # teapot beats coffeepot
+    assert namer.name({"n01440764": 0.9}) is None  # a tench is no object of the ontology
+
+
+def test_every_named_word_parses_in_a_grasp_sentence(namer):
+    for wnid in namer.synsets:
+        named = namer.name({wnid: 1.0})
+        assert parse(f"robot grasp {named.token}").roles[RS.hasPatient].term == named.term
+
+
+def test_the_ontology_is_the_source_of_names(tmp_path):
+    """Edit one synset mapping in a copy of the ontology: the same evidence gets another word."""
+    with ontology_file() as path:
+        text = path.read_text(encoding="utf-8")
+    bottle = f"{WN30}04557648-n"
+    assert text.count(bottle) == 3  # WaterBottle exact, PlasticBottle and HardBottle close
+    # the water-bottle synset now means a teapot, exactly and only
+    edited = re.sub(rf'<skos:(exact|close)Match rdf:resource="{re.escape(bottle)}"/>', "", text)
+    edited = edited.replace(f'<skos:exactMatch rdf:resource="{WN30}04398044-n"/>',
+                            f'<skos:exactMatch rdf:resource="{WN30}04398044-n"/><skos:exactMatch rdf:resource="{bottle}"/>')
+    copy = tmp_path / "edited.owl"
+    copy.write_text(edited, encoding="utf-8")
+    graph = Graph().parse(copy, format="xml")
+    assert ObjectNamer(load_graph(None)).name({WATER_BOTTLE: 0.9}).token == "bottle"
+    assert ObjectNamer(graph).name({WATER_BOTTLE: 0.9}).token == "teapot"
+
+
+def test_the_action_filter_follows_the_task_grammar():
+    f = ActionFilter()
+    steps = [(0.0, 0.0, math.inf, 0.2)] * 2 + [(0.0, 0.5, 0.2, 0.2)] * 3 + [(1.0, 0.6, 0.2, 0.2)] * 3 \
+        + [(0.0, 0.5, 0.3, 0.2)] * 3 + [(0.0, 0.0, math.inf, 0.2)] * 3
+    said = []
+    for d, s, r, m in steps:
+        belief = f.update(f.likelihoods(d, s, r, m))
+        said.append(max(belief, key=belief.get))
+    runs = [a for i, a in enumerate(said) if i == 0 or said[i - 1] != a]
+    assert runs == ["empty_move", "grasp", "move", "release", "empty_move"]
+
+
+def test_a_still_object_near_the_hand_before_any_move_is_a_grasp_not_a_release():
+    f = ActionFilter()
+    belief = {}
+    for _ in range(3):
+        belief = f.update(f.likelihoods(0.0, 0.5, 0.2, 0.2))
+    assert belief["grasp"] > 0.5 > belief["release"]
+
+
+def test_grounded_sentences_parse_and_carry_a_class_and_confidence_per_word():
+    g = Grounder.default()
+    first = g.ground(scene())
+    assert first.text == "robot empty_move" and first.words[0].term == RS.RobotArm
+    for _ in range(3):
+        grasp = g.ground(scene(surroundings=0.5, reach=0.2))
+    assert grasp.text == "robot grasp bottle"
+    assert [w.role for w in grasp.words] == ["agent", "action", "patient"]
+    assert grasp.words[2].term == RS.Bottle and 0 < grasp.words[2].confidence <= 1
+    assert grasp.confidence == pytest.approx(math.prod(w.confidence for w in grasp.words))
+    assert parse(grasp.text).roles[RS.hasPatient].term == RS.Bottle
+    human = Grounder.default().ground(scene(human=0.95))
+    assert human.words[0].token == "human" and human.words[0].confidence == pytest.approx(0.95)
+
+
+def test_nothing_recognised_means_an_empty_move():
+    g = Grounder.default()
+    empty = Scene((), 0.3, None, 0.0, 0.0, 0.2, 10)
+    assert g.ground(empty).text == "robot empty_move"
