@@ -17,7 +17,7 @@ import dataclasses
 import time
 from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
-from typing import IO, Any
+from typing import IO, Any, Sequence
 
 import numpy as np
 import torch
@@ -25,6 +25,7 @@ import torch
 from rsk.captioner.attention_video import AttentionVideo
 from rsk.captioner.backbone import Backbone, FeatureFrame, frame_features, load_backbone
 from rsk.captioner.config import InferenceConfig
+from rsk.captioner.familiarity import familiarity_gauge
 from rsk.captioner.model import CaptionModel
 from rsk.captioner.stream import Frame, clips
 from rsk.clip import ClipObservation
@@ -57,12 +58,17 @@ def caption_stream(
     keep_images: bool = False,
     beam_size: int = 1,
     on_frame: Callable[[FeatureFrame], None] | None = None,
+    watcher: Any = None,
 ) -> Iterator[ClipObservation]:
     """Caption every clip of `source` (window L = the checkpoint's clip length unless given).
 
     Each frame goes through the backbone exactly once, in batches of floor(L/2); the clips that
     overlap it reuse its features. Raises VideoError when the stream is shorter than one window
-    and `tail` is off (nothing would be captioned).
+    and `tail` is off (nothing would be captioned). Each clip says how familiar it looks to the
+    model (`familiarity`, when the checkpoint knows its training frames); a `watcher`
+    (perception.scene.SceneWatcher, one per stream) measures the frames of every clip that looks
+    unfamiliar, and its Scene comes with the clip (`scene`) for the ontology to name (a checkpoint
+    that cannot tell keeps its own words for every clip).
     """
     settings = model.inference(window=window)
     window = settings.window
@@ -90,7 +96,8 @@ def caption_stream(
     k_stride = model.frame_stride
     every = k_stride if (window // 2) % k_stride == 0 and window // 2 > 0 else 1
     features = counted(frame_features(source, backbone, batch=batch or max(1, window // 2),
-                                      keep_images=keep_images, every=every))
+                                      keep_images=keep_images or watcher is not None, every=every))
+    gauge = familiarity_gauge(model)
     zeros = np.zeros(backbone.feature_shape, np.float32)  # stands for frames the model does not read
     prev_end = None
     k = 0
@@ -104,6 +111,10 @@ def caption_stream(
             first, last = window_frames[0], window_frames[-1]
             caption = model.caption(stack, first.index, last.index, beam_size=beam_size)
             new_from = 0 if prev_end is None else sum(1 for f in window_frames if f.index <= prev_end)
+            familiar = gauge(stack) if gauge is not None else None
+            scene = None
+            if watcher is not None and familiar is not None and familiar < 0.5:
+                scene = watcher.observe([f.image for f in window_frames], new_from)
             yield ClipObservation(
                 index=k,
                 start_frame=caption.start_frame,
@@ -120,6 +131,8 @@ def caption_stream(
                 maps=caption.attention,
                 frames=window_frames if keep_images else (),
                 new_from=new_from,
+                familiarity=familiar,
+                scene=scene,
             )
             prev_end = last.index
             k += 1
@@ -148,7 +161,8 @@ class CaptionedStream:
     """
 
     def __init__(self, source: Any, model: CaptionModel, backbone: Backbone, settings: InferenceConfig, *,
-                 spec: str, attention_video: Path | None = None, progress: IO[str] | None = None):
+                 spec: str, attention_video: Path | None = None, progress: IO[str] | None = None,
+                 watcher: Any = None):
         self.spec = spec
         self.source = str(spec)
         self.fps = float(getattr(source, "fps", 30.0) or 30.0)
@@ -157,6 +171,7 @@ class CaptionedStream:
         self._src, self._net, self._backbone, self.settings = source, model, backbone, settings
         self._video_path = attention_video
         self._progress = progress
+        self._watcher = watcher
 
     @property
     def dropped(self) -> int:
@@ -177,7 +192,7 @@ class CaptionedStream:
         try:
             for clip in caption_stream(self._src, self._net, backbone=self._backbone, window=s.window, tail=s.tail,
                                        batch=s.batch or None, keep_images=video is not None,
-                                       beam_size=s.beam_size, on_frame=seen):
+                                       beam_size=s.beam_size, on_frame=seen, watcher=self._watcher):
                 if video is not None:
                     video.write(clip)
                     clip = dataclasses.replace(clip, attention=f"{video.path}#t={clip.start:.3f},{clip.end:.3f}",
@@ -206,11 +221,13 @@ def caption_source(
     topic: str | None = None,
     attention_video: Path | None = None,
     progress: IO[str] | None = None,
+    perception: Sequence[str] | None = None,
 ) -> CaptionedStream:
     """Open SOURCE (a video, camera index, frame folder, image glob or bag) for captioning with a
     checkpoint (the shipped one if None): the source first, so a bad one fails before torch work,
     then the model and its backbone. The inference settings are the checkpoint's (its window and
-    backbone) unless given."""
+    backbone) unless given. `perception`: the WordNet synsets of the objects to look for in clips the
+    model does not find familiar (real camera footage; see perception/scene.py), or None for none."""
     from rsk.captioner.model import load_checkpoint
     from rsk.captioner.stream import open_source
 
@@ -226,5 +243,12 @@ def caption_source(
     except BaseException:  # release a camera or file opened above
         getattr(src, "close", lambda: None)()
         raise
+    watcher = None
+    if perception is not None:
+        from rsk.captioner.perception.hands import load_hand_finder
+        from rsk.captioner.perception.scene import SceneWatcher
+
+        watcher = SceneWatcher(synsets=list(perception), hands=load_hand_finder,
+                               fps=float(getattr(src, "fps", 30.0) or 30.0))
     return CaptionedStream(src, model, backbone, settings, spec=source, attention_video=attention_video,
-                           progress=progress)
+                           progress=progress, watcher=watcher)

@@ -1,7 +1,5 @@
-"""`rsk caption SOURCE`: caption a video, camera, frame folder or bag clip by clip into the dynamic graph.
-
-    rsk caption examples/pour.mp4 --emit ttl --out build_demo.ttl
-"""
+"""`rsk caption SOURCE`: caption a video, camera, frame folder or bag clip by clip into the dynamic graph,
+as in `rsk caption examples/pour.mp4 --emit ttl --out build_demo.ttl`."""
 from __future__ import annotations
 
 import sys
@@ -30,11 +28,13 @@ def caption(
     topic: str | None = typer.Option(None, "--topic", help="Image topic of a ROS bag (the only one if absent)."),
     backbone_weights: Path | None = typer.Option(None, "--backbone-weights", help="Weights file for a resnet50 checkpoint (torchvision format)."),
     progress: bool = typer.Option(True, "--progress/--no-progress", help="Show a progress bar with frames/s on stderr (when it is a terminal)."),
+    perception: bool = typer.Option(True, "--perception/--no-perception", help="Name what the model finds unfamiliar (real cameras) from the ImageNet head, a hand detector and motion, through the ontology."),
+    min_confidence: float | None = typer.Option(None, "--min-confidence", help="Leave out clips whose confidence is below P (0-1); the summary counts them."),
 ) -> None:
     """Caption a video stream into the time-stamped dynamic knowledge graph, clip by clip; Ctrl-C stops cleanly, every clip so far in the output (exit 130)."""
-    from rsk.captioner.pipeline import caption_source
+    from rsk.cli.wiring import caption_clips
     from rsk.kb.graph.recorder import record_run
-    clips = lambda: caption_source(source, checkpoint, window=window, tail=tail, realtime=realtime, topic=topic, backbone_weights=backbone_weights, attention_video=attention_video, progress=sys.stderr if progress and sys.stderr.isatty() else None)  # noqa: E731 - opened once the outputs are checked
-    run = record_run(clips, emit=emit.value if emit else None, out=out, store=store, validate=validate, base=base, sink=sys.stdout, on_result=lambda r: typer.echo(r.line(), err=True))
+    clips = lambda: caption_clips(source, checkpoint, perception=perception, window=window, tail=tail, realtime=realtime, topic=topic, backbone_weights=backbone_weights, attention_video=attention_video, progress=sys.stderr if progress and sys.stderr.isatty() else None)  # noqa: E731 - opened once the outputs are checked
+    run = record_run(clips, emit=emit.value if emit else None, out=out, store=store, validate=validate, base=base, sink=sys.stdout, on_result=lambda r: typer.echo(r.line(), err=True), min_confidence=min_confidence)
     typer.echo(("interrupted: " if run.interrupted else "") + run.summary(), err=True)
     raise typer.Exit(130 if run.interrupted else 1 if run.violations else 0)

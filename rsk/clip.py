@@ -47,6 +47,11 @@ class ClipObservation:
     wallclock_end: datetime | None = None
     attention: str | None = None  # where this clip's attention maps are, e.g. `att.mp4#t=1.500,2.467`
     words: tuple[WordSense, ...] | None = None  # per word, the ontology class it stands for (when known)
+    # How like the model's training frames the clip looks, 0..1 (rsk.captioner.familiarity), when known.
+    familiarity: float | None = None
+    # The probability that the whole caption is right, when something estimated it (grounding); else
+    # `confidence` is the geometric mean of the word probabilities.
+    sentence_confidence: float | None = None
     # In-process only, never recorded: perf_counter times for latency, the attention maps
     # ((T, H, W) numpy array) and, when asked for, the window's frames with their images.
     captured: float | None = field(default=None, compare=False)  # when the last frame was decoded
@@ -54,6 +59,7 @@ class ClipObservation:
     maps: Any = field(default=None, compare=False, repr=False)
     frames: tuple = field(default=(), compare=False, repr=False)
     new_from: int = field(default=0, compare=False)  # frames[new_from:] are new to this clip
+    scene: Any = field(default=None, compare=False, repr=False)  # what perception measured (perception.scene)
 
     def __post_init__(self) -> None:
         if len(self.probs) != len(self.tokens):
@@ -69,7 +75,10 @@ class ClipObservation:
 
     @property
     def confidence(self) -> float:
-        """Geometric mean of the word probabilities (0.0 for an empty caption)."""
+        """The estimated probability that the caption is right when one was made (`sentence_confidence`),
+        else the geometric mean of the word probabilities (0.0 for an empty caption)."""
+        if self.sentence_confidence is not None:
+            return self.sentence_confidence
         if not self.probs:
             return 0.0
         return float(math.exp(sum(math.log(max(p, 1e-12)) for p in self.probs) / len(self.probs)))

@@ -18,6 +18,7 @@ as confident only when the presence score and the skin share at its landmarks bo
 """
 from __future__ import annotations
 
+import contextlib
 import math
 from dataclasses import dataclass
 from functools import lru_cache
@@ -112,8 +113,9 @@ class HandFinder:
         with as_file(files("rsk.captioner.perception") / "models" / name) as path:
             if not path.is_file():
                 raise CheckpointError(f"{path}: bundled hand model missing; reinstall rsk")
-            interp = Interpreter(model_path=str(path), num_threads=threads)
-        interp.allocate_tensors()
+            with _quiet_stderr():  # LiteRT's C++ runtime announces its XNNPACK delegate on fd 2
+                interp = Interpreter(model_path=str(path), num_threads=threads)
+                interp.allocate_tensors()
         return interp
 
     def __call__(self, image: np.ndarray, tiles: bool = True) -> list[Hand]:
@@ -192,3 +194,21 @@ class HandFinder:
 @lru_cache(maxsize=2)
 def load_hand_finder(threads: int = 1) -> HandFinder:
     return HandFinder(threads=threads)
+
+
+@contextlib.contextmanager
+def _quiet_stderr():
+    """File descriptor 2 to /dev/null for a native library's start-up chatter (Python's own
+    sys.stderr, and any error raised, are unaffected)."""
+    import os
+    import sys
+
+    sys.stderr.flush()
+    saved = os.dup(2)
+    try:
+        with open(os.devnull, "w") as null:
+            os.dup2(null.fileno(), 2)
+            yield
+    finally:
+        os.dup2(saved, 2)
+        os.close(saved)

@@ -126,16 +126,16 @@ class SceneWatcher:
     def __init__(self, synsets: Sequence[str] | None = None, scorer: RegionScorer | None = None, hands=None,
                  fps: float = 30.0, min_mass: float = 0.35):
         """`synsets`: the WordNet 3.0 ids (ImageNet classes) of the objects to look for (all 1000 when
-        None); `hands`: a HandFinder, or None to leave the manipulator's kind to the prior."""
+        None); `hands`: a HandFinder (or a function making one, called when first needed), or None to
+        leave the manipulator's kind to the prior. The networks load at the first clip observed."""
         from rsk.captioner.imagenet import imagenet_classes, imagenet_index
-        from rsk.captioner.perception.regions import load_region_scorer
 
-        self.scorer = scorer or load_region_scorer()
+        self._scorer = scorer
         index = imagenet_index()
         wanted = [w for w in (synsets or index) if w in index]
         self.keep = np.array(sorted(index[w] for w in wanted), dtype=np.int64)
         self.wnids = [imagenet_classes()[i].wnid for i in self.keep]
-        self.hands = hands
+        self._hands = hands
         self.step = max(1, int(round(fps * FLOW_SECONDS)))
         self.step_seconds = self.step / fps
         self.min_mass = min_mass
@@ -143,6 +143,20 @@ class SceneWatcher:
         self.clip = -1
         self.evidence = RunEvidence()
         self.effector: np.ndarray | None = None
+
+    @property
+    def scorer(self) -> RegionScorer:
+        if self._scorer is None:
+            from rsk.captioner.perception.regions import load_region_scorer
+
+            self._scorer = load_region_scorer()
+        return self._scorer
+
+    @property
+    def hands(self):
+        if callable(self._hands) and not hasattr(self._hands, "palm"):  # a factory, not a HandFinder
+            self._hands = self._hands()
+        return self._hands
 
     def observe(self, images: Sequence[np.ndarray], new_from: int = 0) -> Scene:
         """Measure one clip: `images` its frames (RGB, in order), `new_from` the first frame no earlier

@@ -153,6 +153,8 @@ class RunReport:
     dropped: int = 0
     interrupted: bool = False
     out: str | None = None
+    withheld: int = 0  # clips left out for a confidence below min_confidence
+    min_confidence: float | None = None
 
     @property
     def fps(self) -> float:
@@ -165,6 +167,8 @@ class RunReport:
                 f"{self.fps:.0f} frames/s, clip latency p50 {p50:.0f} ms")
         if self.dropped:
             text += f", {self.dropped} frames dropped to keep real time"
+        if self.withheld:
+            text += f", {self.withheld} clips below confidence {self.min_confidence:g} left out"
         if self.out:
             text += f"; wrote {self.out}"
         return text
@@ -207,6 +211,7 @@ def record_run(
     base: str | None = None,
     sink: IO[str] | None = None,
     on_result: Callable[[Any], Any] | None = None,
+    min_confidence: float | None = None,
 ) -> RunReport:
     """Record a caption run into a file, stdout (`sink`) or a store; returns what was done.
 
@@ -217,7 +222,10 @@ def record_run(
     the streaming SHACL check on each clip, each result handed to `on_result`. Nothing is opened
     for writing before the stream is open, so a bad input never clobbers an earlier output;
     Ctrl-C stops cleanly, with every clip recorded so far in the output (`interrupted`).
+    min_confidence: clips whose confidence is below it are not recorded, only counted (`withheld`).
     """
+    if min_confidence is not None and not 0.0 <= min_confidence <= 1.0:
+        raise UsageError(f"--min-confidence {min_confidence:g}: a probability, 0 to 1")
     emit = output_format(emit, out, store)
     if emit is not None and out is None and sink is None:
         raise UsageError("nowhere to write the run: give out (a file) or sink (a text stream)")
@@ -234,7 +242,8 @@ def record_run(
         if target is not None:
             target.close()
         raise
-    report = RunReport(source=stream.source, base=graph.base, out=str(out) if out is not None else store)
+    report = RunReport(source=stream.source, base=graph.base, out=str(out) if out is not None else store,
+                       min_confidence=min_confidence)
     streaming = emit in STREAMED
     partial = out.with_name(f".{out.name}.partial") if out is not None and streaming else None
     text_sink: IO[str] | None = None
@@ -246,8 +255,16 @@ def record_run(
     if emit == "nquads":
         graph.on_write.append(NQuadsEcho(text_sink))
     started = time.perf_counter()
+
+    def confident(clips: Iterable[ClipObservation]) -> Iterator[ClipObservation]:
+        for clip in clips:
+            if min_confidence is not None and clip.confidence < min_confidence:
+                report.withheld += 1
+                continue
+            yield clip
+
     try:
-        for rec in record(stream, graph, consumers):
+        for rec in record(confident(stream), graph, consumers):
             captured = rec.observation.captured
             report.latencies.append(time.perf_counter() - captured if captured is not None else 0.0)
             report.clips += 1

@@ -232,9 +232,12 @@ class Grounder:
     """Builds one run's sentences from perception; keep one per run (the action filter has state)."""
 
     def __init__(self, ontology: Graph, grammar=None, hop: float = 0.5):
+        from rsk.kb.ontology.linking import Linker
+
         self.ontology = ontology
         self.namer = ObjectNamer(ontology)
         self.actions = ActionFilter(grammar, hop=hop)
+        self.linker = Linker.for_graph(ontology)
 
     @classmethod
     def default(cls, hop: float = 0.5) -> "Grounder":
@@ -278,3 +281,70 @@ class Grounder:
     def grammar_class(self, action: str) -> str:
         iri = self.actions.grammar.classes.get(action, "")
         return iri.rsplit("#", 1)[-1] if iri else "NoAction"
+
+
+@lru_cache(maxsize=1)
+def object_synsets() -> tuple[str, ...]:
+    """The synsets the bundled ontology names objects by: what perception should look for."""
+    return tuple(Grounder.default().namer.synsets)
+
+
+class GroundedStream:
+    """A caption run whose unfamiliar clips are named by the ontology from what perception measured.
+
+    Wraps an `rsk.clip.ClipStream`: a clip that comes with a scene (the captioner measured it because
+    the model does not find it familiar, e.g. real camera footage) gets the grounded sentence, a
+    WordSense (class and confidence) per word, and the sentence's probability as its confidence; a
+    familiar clip keeps the model's words, each linked to the class it names, with its probability.
+    One grounder per run: the action filter follows the run.
+    """
+
+    def __init__(self, stream: Any, grounder: Grounder | None = None):
+        self.stream = stream
+        self.grounder = grounder or Grounder.default(hop=_hop(stream))
+        self.source, self.fps, self.model = stream.source, stream.fps, stream.model
+
+    @property
+    def frames(self) -> int:
+        return int(getattr(self.stream, "frames", 0))
+
+    @property
+    def dropped(self) -> int:
+        return int(getattr(self.stream, "dropped", 0))
+
+    def __iter__(self):
+        for clip in self.stream:
+            yield ground_observation(clip, self.grounder)
+
+    def close(self) -> None:
+        self.stream.close()
+
+
+def _hop(stream: Any) -> float:
+    """Seconds between clips (half a window) of a stream: the action filter's step."""
+    window = getattr(getattr(stream, "settings", None), "window", None) or 30
+    return max(1, window // 2) / (float(getattr(stream, "fps", 30.0)) or 30.0)
+
+
+def ground_observation(clip: Any, grounder: Grounder) -> Any:
+    """One clip observation, named by the ontology (see GroundedStream)."""
+    import dataclasses
+
+    from rsk.clip import WordSense
+
+    if clip.scene is None:
+        linker = grounder.linker
+        senses = []
+        for token, p in zip(clip.tokens, clip.probs):
+            term = linker.link(token).term if token not in _RELATIONS else None
+            senses.append(WordSense(token, str(term) if term is not None else None, float(p)))
+        return dataclasses.replace(clip, words=tuple(senses))
+    said = grounder.ground(clip.scene)
+    return dataclasses.replace(
+        clip, tokens=tuple(said.tokens), probs=tuple(float(w.confidence) for w in said.words),
+        words=tuple(WordSense(w.token, str(w.term) if w.term is not None else None, float(w.confidence))
+                    for w in said.words),
+        sentence_confidence=float(said.confidence))
+
+
+_RELATIONS = {"from", "to", "with", "at"}

@@ -1,0 +1,19 @@
+"""How the CLI opens a caption run: the captioner's stream, named by the ontology where it sees the
+real world (rsk.kb.ontology.grounding), so every command that captions gives what `rsk caption` gives.
+
+    clips = caption_clips("video.mp4")        # an rsk.clip.ClipStream
+"""
+from __future__ import annotations
+
+from typing import Any
+
+
+def caption_clips(source: str, checkpoint=None, *, perception: bool = True, **options: Any):
+    """`caption_source` (rsk.captioner.pipeline) looking for the bundled ontology's objects in clips
+    the model does not find familiar, every clip then named through the ontology (GroundedStream);
+    `perception=False` keeps the model's own words everywhere."""
+    from rsk.captioner.pipeline import caption_source
+    from rsk.kb.ontology.grounding import GroundedStream, object_synsets
+
+    synsets = object_synsets() if perception else None
+    return GroundedStream(caption_source(source, checkpoint, perception=synsets, **options))
