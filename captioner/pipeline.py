@@ -25,6 +25,7 @@ import torch
 from rsk.captioner.attention_video import AttentionVideo
 from rsk.captioner.backbone import Backbone, FeatureFrame, frame_features, load_backbone
 from rsk.captioner.config import InferenceConfig
+from rsk.captioner.calibration import sentence_probability
 from rsk.captioner.familiarity import familiarity_gauge
 from rsk.captioner.model import CaptionModel
 from rsk.captioner.stream import Frame, clips
@@ -98,6 +99,7 @@ def caption_stream(
     features = counted(frame_features(source, backbone, batch=batch or max(1, window // 2),
                                       keep_images=keep_images or watcher is not None, every=every))
     gauge = familiarity_gauge(model)
+    calibration = (model.info or {}).get("calibration")
     zeros = np.zeros(backbone.feature_shape, np.float32)  # stands for frames the model does not read
     prev_end = None
     k = 0
@@ -112,6 +114,9 @@ def caption_stream(
             caption = model.caption(stack, first.index, last.index, beam_size=beam_size)
             new_from = 0 if prev_end is None else sum(1 for f in window_frames if f.index <= prev_end)
             familiar = gauge(stack) if gauge is not None else None
+            sentence = None
+            if calibration is not None:  # P(right | a clip like the training ones) x P(like them)
+                sentence = sentence_probability(caption.probs, calibration) * (1.0 if familiar is None else familiar)
             scene = None
             if watcher is not None and familiar is not None and familiar < 0.5:
                 scene = watcher.observe([f.image for f in window_frames], new_from)
@@ -132,6 +137,7 @@ def caption_stream(
                 frames=window_frames if keep_images else (),
                 new_from=new_from,
                 familiarity=familiar,
+                sentence_confidence=sentence,
                 scene=scene,
             )
             prev_end = last.index

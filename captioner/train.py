@@ -422,7 +422,33 @@ def train_dataset(data: Path, out: Path, preset: str | Path = "shipped", variant
             clips.append(ClipRecord(v.key, s, e, text, box=box, frame_size=tuple(v.frame_size) if box else None))
     if not clips:
         raise DatasetError(f"{data}: no annotated clip of {train_cfg.clip_len} frames in the training videos")
-    if not names:
-        return {model_cfg.variant: train(store, clips, model_cfg, train_cfg, Path(out), resume, progress)}
-    return {name: train(store, clips, variant_config(name, model_cfg), train_cfg, Path(out) / name, resume, progress)
-            for name in names}
+    jobs = [(model_cfg.variant, model_cfg, Path(out))] if not names else \
+        [(name, variant_config(name, model_cfg), Path(out) / name) for name in names]
+    results = {}
+    for name, cfg, where in jobs:
+        results[name] = train(store, clips, cfg, train_cfg, where, resume, progress)
+        calibrate_checkpoint(results[name].best, store, [c for c in clips if c.video in set(results[name].val_videos)])
+    return results
+
+
+def calibrate_checkpoint(path: Path, store: FeatureStore, val_clips: list[ClipRecord], batch: int = 64) -> dict | None:
+    """Fit the sentence-confidence calibration (captioner.calibration) of a trained checkpoint on its
+    held-out validation clips, greedy as `rsk caption` decodes, and keep it in the checkpoint."""
+    from rsk.captioner.calibration import fit_calibration
+    from rsk.captioner.model import model_from_checkpoint
+
+    if not val_clips:
+        return None
+    ckpt = read_checkpoint(path)
+    model = model_from_checkpoint(ckpt, path)
+    stride = model.train_config.frame_stride
+    probs, right = [], []
+    for b in range(0, len(val_clips), batch):
+        chunk = val_clips[b : b + batch]
+        feats = np.stack([store.clip(c.video, c.start, c.end, stride) for c in chunk])  # (B, T, C, H, W)
+        for c, cap in zip(chunk, model.caption_batch(feats, [(c.start, c.end) for c in chunk], sampled=True)):
+            probs.append(cap.probs)
+            right.append(cap.text == c.caption)
+    ckpt["info"]["calibration"] = fit_calibration(probs, right)
+    save_checkpoint(path, ckpt)
+    return ckpt["info"]["calibration"]
