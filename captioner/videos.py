@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import sys
 import time
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -69,14 +69,27 @@ def checkpoint_paths(checkpoints: Sequence[Path] = (), variants_dir: Path | None
 
 
 def captioned_clips(source: str | Path, model: CaptionModel, backbone: Backbone, tail: bool = True,
-                    beam_size: int = 1) -> Iterator[ClipObservation]:
-    """The clips `rsk caption SOURCE [--tail]` stores, one by one (window: the checkpoint's)."""
-    return caption_stream(open_source(str(source)), model, backbone=backbone, tail=tail, beam_size=beam_size)
+                    beam_size: int = 1, perception: Sequence[str] | None = None) -> Iterator[ClipObservation]:
+    """The clips `rsk caption SOURCE [--tail]` stores, one by one (window: the checkpoint's), with
+    `perception` (the synsets to look for) measuring the clips the model finds unfamiliar, as
+    `caption_source` does."""
+    src = open_source(str(source))
+    watcher = None
+    if perception is not None:
+        from rsk.captioner.perception.hands import load_hand_finder
+        from rsk.captioner.perception.scene import SceneWatcher
+
+        watcher = SceneWatcher(synsets=list(perception), hands=load_hand_finder,
+                               fps=float(getattr(src, "fps", 30.0) or 30.0))
+    return caption_stream(src, model, backbone=backbone, tail=tail, beam_size=beam_size, watcher=watcher)
 
 
 def caption_videos(videos: Sequence[Path], model: CaptionModel, backbone: Backbone, name: str = "",
-                   tail: bool = True, beam_size: int = 1, progress: bool = False) -> VideoRun:
-    """Caption every clip of every video with one loaded model."""
+                   tail: bool = True, beam_size: int = 1, progress: bool = False,
+                   perception: Sequence[str] | None = None, name_clips: Callable | None = None) -> VideoRun:
+    """Caption every clip of every video with one loaded model. `name_clips(clips, hop)`, given, turns
+    each video's clips into the ones users get (rsk.kb.ontology.grounding.ground_clips: `rsk caption`
+    names clips through the ontology; the captioner cannot import it, so the caller hands it in)."""
     from tqdm import tqdm
 
     path = Path(model.path) if model.path is not None else default_checkpoint()
@@ -87,7 +100,10 @@ def caption_videos(videos: Sequence[Path], model: CaptionModel, backbone: Backbo
     started = time.perf_counter()
     for video in videos:
         last = -1
-        for clip in captioned_clips(video, model, backbone, tail=tail, beam_size=beam_size):
+        clips = captioned_clips(video, model, backbone, tail=tail, beam_size=beam_size, perception=perception)
+        if name_clips is not None:
+            clips = name_clips(clips, max(1, model.clip_len // 2))
+        for clip in clips:
             run.clips.append(VideoClip(str(video), clip.index, clip.start_frame, clip.end_frame, clip.start,
                                        clip.end, clip.text, clip.confidence, tuple(clip.probs)))
             last = max(last, clip.end_frame)
@@ -99,7 +115,8 @@ def caption_videos(videos: Sequence[Path], model: CaptionModel, backbone: Backbo
 
 
 def caption_checkpoints(videos: Sequence[Path], checkpoints: Sequence[Path], tail: bool = True, beam_size: int = 1,
-                        runtime: str = "onnx", progress: bool = False) -> list[VideoRun]:
+                        runtime: str = "onnx", progress: bool = False, perception: Sequence[str] | None = None,
+                        name_clips: Callable | None = None) -> list[VideoRun]:
     """One VideoRun per checkpoint, in order. Every checkpoint loads before any video is decoded, so a
     bad file fails at once; models on the same backbone share it. Runs are named `variant (file)`,
     or `variant (path)` where two files have one name."""
@@ -115,7 +132,8 @@ def caption_checkpoints(videos: Sequence[Path], checkpoints: Sequence[Path], tai
             backbones[backbone_name] = load_backbone(backbone_name, runtime=runtime)
         shown = Path(path).name if names.count(Path(path).name) == 1 else str(path)
         runs.append(caption_videos(videos, model, backbones[backbone_name], f"{model.model_config.variant} ({shown})",
-                                   tail=tail, beam_size=beam_size, progress=progress))
+                                   tail=tail, beam_size=beam_size, progress=progress, perception=perception,
+                                   name_clips=name_clips))
     return runs
 
 

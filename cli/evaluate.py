@@ -91,12 +91,14 @@ def _evaluate_real(labels: Path, checkpoints: List[Path], variants: Optional[Pat
     from rsk.captioner.videos import caption_checkpoints, checkpoint_paths, contact_sheet
     from rsk.kb.evaluation.judge import check_settings, read_labels, score_runs
     from rsk.kb.evaluation.page import predictions_jsonl, real_video_page, score_table, sheet_picks
+    from rsk.kb.ontology.grounding import ground_clips, object_synsets
 
     check_settings(baseline.strip() or None, bins)
     videos = read_labels(labels)
     with MeteorJar() if meteor else nullcontext() as jar:  # first: no Java fails before the captioning
         runs = caption_checkpoints([v.path for v in videos], checkpoint_paths(checkpoints, variants), tail=tail,
-                                   beam_size=beam, progress=not quiet)
+                                   beam_size=beam, progress=not quiet, perception=object_synsets(),
+                                   name_clips=ground_clips)
         report = score_runs(videos, runs, baseline=baseline.strip() or None, bins=bins, labels=str(labels), tail=tail,
                             text_scores=partial(score_captions, meteor=jar or False))
     write_output(score_table(report), out)

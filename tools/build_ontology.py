@@ -704,12 +704,28 @@ disjoint(Step, Event)
 disjoint(Step, Clip)
 disjoint(Expectation, Event)
 disjoint(Expectation, Clip)
+# --- word senses: what each word of a clip's caption stands for, and how sure that is --------------
+WordSense = cls("WordSense", [], "word sense",
+    "One word of a clip's caption, the ontology class it stands for (rs:denotes) and the recogniser's "
+    "confidence in that (rs:confidence): a generic word (bottle) records that only the generic class had "
+    "enough evidence, a specific one (water_bottle) that the specific class had.")
+disjoint(WordSense, Clip)
+disjoint(WordSense, Event)
+hasWordSense = oprop("hasWordSense", Clip, WordSense, "has word sense",
+    "A word of the clip's caption with the class it stands for.")
+senseWord = dprop("senseWord", WordSense, XSD.string, "word", "The caption word itself.")
+wordPosition = dprop("wordPosition", WordSense, XSD.integer, "word position",
+    "The 0-based position of the word in the caption.", functional=True)
+denotes = RS.denotes
+g.add((denotes, RDF.type, OWL.AnnotationProperty))
+annotate(denotes, "denotes", "The ontology class (its IRI) a caption word stands for.")
+
 # Steps (and tasks) carry the same time, frame, run, text and confidence properties as clips, so one query pattern
 # reads either layer: those properties' domains become unions (a domain is a conjunction in OWL).
 for prop, domain in ((RS.startSeconds, or_(Clip, Step, Task)), (RS.endSeconds, or_(Clip, Step, Task)),
                      (RS.startFrame, or_(Clip, Step)), (RS.endFrame, or_(Clip, Step)),
                      (RS.inRun, or_(Clip, Step, Task)), (RS.captionText, or_(Clip, Step)),
-                     (RS.confidence, or_(Clip, Step, Expectation))):
+                     (RS.confidence, or_(Clip, Step, Expectation, WordSense))):
     g.remove((prop, RDFS.domain, Clip))
     g.add((prop, RDFS.domain, domain))
 

@@ -377,10 +377,11 @@ class DynamicGraph:
         its frames' own times, wall clock, confidence, word probabilities and attention
         reference. Returns what was written."""
         return self._add(clip.text, clip.start_frame, clip.end_frame, clip.fps, clip.confidence, list(clip.probs),
-                         clip.wallclock_start, clip.wallclock_end, clip.attention, strict, clip.start, clip.end)
+                         clip.wallclock_start, clip.wallclock_end, clip.attention, strict, clip.start, clip.end,
+                         clip.words)
 
     def _add(self, caption, start_frame, end_frame, fps, confidence, token_probs, wallclock_start, wallclock_end,
-             attention_file, strict, start, end) -> ClipWrite:
+             attention_file, strict, start, end, senses=None) -> ClipWrite:
         if fps <= 0:
             raise UsageError(f"fps {fps}: must be positive")
         if end_frame < start_frame or start_frame < 0:
@@ -425,6 +426,8 @@ class DynamicGraph:
             event = f"<{c_iri}/event>"
             graph_text = entry.graph_text.replace(f"<{_PLACEHOLDER}>", event)
             graph_text = (graph_text + " .\n" if graph_text else "") + f"{event} <{RS}observedIn> {c}"
+        if senses:
+            graph_text = " .\n".join([t for t in (graph_text, _sense_lines(c_iri, senses)) if t])
         self._pending_components = set()
         knowledge = self._knowledge_lines(entry.terms)
         body = body_meta = "".join(meta)
@@ -601,3 +604,17 @@ def _bnode_components(triples) -> list[frozenset]:
         else:
             groups.setdefault(find(node), []).append(t)
     return singles + [frozenset(g) for g in groups.values()]
+
+
+def _sense_lines(clip_iri: str, senses) -> str:
+    """A clip graph's word senses (rsk.clip.WordSense), without the final ' .': for each word that stands
+    for a class, <clip/word/i> with the word, its position, the class and the confidence."""
+    lines = []
+    for i, sense in enumerate(senses):
+        if sense.term is None:
+            continue
+        w = f"<{clip_iri}/word/{i}>"
+        lines += [f"<{clip_iri}> <{RS}hasWordSense> {w}", f"{w} <{RS}senseWord> {nt_string(sense.word)}",
+                  f"{w} <{RS}wordPosition> \"{i}\"^^<{XSD}integer>", f"{w} <{RS}denotes> <{sense.term}>",
+                  f"{w} <{RS}confidence> {nt_double(min(1.0, max(0.0, float(sense.confidence))))}"]
+    return " .\n".join(lines)

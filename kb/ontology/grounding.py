@@ -30,7 +30,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from functools import lru_cache
-from typing import Any, Iterable, Mapping, Sequence
+from typing import Any, Iterable, Iterator, Mapping, Sequence
 
 from rdflib import Graph, URIRef
 
@@ -296,13 +296,13 @@ class GroundedStream:
     the model does not find it familiar, e.g. real camera footage) gets the grounded sentence, a
     WordSense (class and confidence) per word, and the sentence's probability as its confidence; a
     familiar clip keeps the model's words, each linked to the class it names, with its probability.
-    One grounder per run: the action filter follows the run.
     """
 
-    def __init__(self, stream: Any, grounder: Grounder | None = None):
+    def __init__(self, stream: Any):
         self.stream = stream
-        self.grounder = grounder or Grounder.default(hop=_hop(stream))
         self.source, self.fps, self.model = stream.source, stream.fps, stream.model
+        window = getattr(getattr(stream, "settings", None), "window", None) or 30
+        self.step = max(1, window // 2)
 
     @property
     def frames(self) -> int:
@@ -313,17 +313,20 @@ class GroundedStream:
         return int(getattr(self.stream, "dropped", 0))
 
     def __iter__(self):
-        for clip in self.stream:
-            yield ground_observation(clip, self.grounder)
+        yield from ground_clips(self.stream, self.step)
 
     def close(self) -> None:
         self.stream.close()
 
 
-def _hop(stream: Any) -> float:
-    """Seconds between clips (half a window) of a stream: the action filter's step."""
-    window = getattr(getattr(stream, "settings", None), "window", None) or 30
-    return max(1, window // 2) / (float(getattr(stream, "fps", 30.0)) or 30.0)
+def ground_clips(clips: Iterable[Any], step: int = 15) -> Iterator[Any]:
+    """One run's clip observations named through the ontology (one grounder per run: its action filter
+    follows the run); `step`: frames between clips (half the window), the action filter's clock."""
+    grounder = None
+    for clip in clips:
+        if grounder is None:
+            grounder = Grounder.default(hop=step / (clip.fps or 30.0))
+        yield ground_observation(clip, grounder)
 
 
 def ground_observation(clip: Any, grounder: Grounder) -> Any:

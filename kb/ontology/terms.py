@@ -157,6 +157,7 @@ class RS(DefinedNamespace):
     Wok: URIRef
     Wood: URIRef
     WoodenSpoon: URIRef
+    WordSense: URIRef
     XArm: URIRef
     actsOn: URIRef
     attentionFile: URIRef
@@ -179,6 +180,7 @@ class RS(DefinedNamespace):
     commandWord: URIRef
     confidence: URIRef
     contains: URIRef
+    denotes: URIRef
     directlyFollowedBy: URIRef
     endFrame: URIRef
     endSeconds: URIRef
@@ -208,6 +210,7 @@ class RS(DefinedNamespace):
     hasSource: URIRef
     hasStep: URIRef
     hasTemperature: URIRef
+    hasWordSense: URIRef
     heldVia: URIRef
     holds: URIRef
     humanHand1: URIRef
@@ -240,8 +243,10 @@ class RS(DefinedNamespace):
     presents: URIRef
     releases: URIRef
     riceBag1: URIRef
+    senseWord: URIRef
     startFrame: URIRef
     startSeconds: URIRef
     stepIndex: URIRef
     tokenProbabilities: URIRef
     wam1: URIRef
+    wordPosition: URIRef
