@@ -254,7 +254,7 @@ def caption_source(
         from rsk.captioner.perception.hands import load_hand_finder
         from rsk.captioner.perception.scene import SceneWatcher
 
-        watcher = SceneWatcher(synsets=list(perception), hands=load_hand_finder,
+        watcher = SceneWatcher(synsets=list(perception), make_hands=load_hand_finder,
                                fps=float(getattr(src, "fps", 30.0) or 30.0))
     return CaptionedStream(src, model, backbone, settings, spec=source, attention_video=attention_video,
                            progress=progress, watcher=watcher)

@@ -79,7 +79,7 @@ def captioned_clips(source: str | Path, model: CaptionModel, backbone: Backbone,
         from rsk.captioner.perception.hands import load_hand_finder
         from rsk.captioner.perception.scene import SceneWatcher
 
-        watcher = SceneWatcher(synsets=list(perception), hands=load_hand_finder,
+        watcher = SceneWatcher(synsets=list(perception), make_hands=load_hand_finder,
                                fps=float(getattr(src, "fps", 30.0) or 30.0))
     return caption_stream(src, model, backbone=backbone, tail=tail, beam_size=beam_size, watcher=watcher)
 

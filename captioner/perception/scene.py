@@ -22,7 +22,7 @@ depends on it and the clips before it only.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Sequence
+from typing import Any, Callable, Sequence
 
 import numpy as np
 
@@ -124,10 +124,10 @@ class SceneWatcher:
     """Measures each clip of one run; one watcher per run (it keeps the run's tracks)."""
 
     def __init__(self, synsets: Sequence[str] | None = None, scorer: RegionScorer | None = None, hands=None,
-                 fps: float = 30.0, min_mass: float = 0.35):
+                 fps: float = 30.0, min_mass: float = 0.35, make_hands: Callable[[], Any] | None = None):
         """`synsets`: the WordNet 3.0 ids (ImageNet classes) of the objects to look for (all 1000 when
-        None); `hands`: a HandFinder (or a function making one, called when first needed), or None to
-        leave the manipulator's kind to the prior. The networks load at the first clip observed."""
+        None); `hands`: a HandFinder, or `make_hands` a function making one when first needed; neither
+        leaves the manipulator's kind to the prior. The networks load at the first clip observed."""
         from rsk.captioner.imagenet import imagenet_classes, imagenet_index
 
         self._scorer = scorer
@@ -136,6 +136,7 @@ class SceneWatcher:
         self.keep = np.array(sorted(index[w] for w in wanted), dtype=np.int64)
         self.wnids = [imagenet_classes()[i].wnid for i in self.keep]
         self._hands = hands
+        self._make_hands = make_hands
         self.step = max(1, int(round(fps * FLOW_SECONDS)))
         self.step_seconds = self.step / fps
         self.min_mass = min_mass
@@ -154,8 +155,8 @@ class SceneWatcher:
 
     @property
     def hands(self):
-        if callable(self._hands) and not hasattr(self._hands, "palm"):  # a factory, not a HandFinder
-            self._hands = self._hands()
+        if self._hands is None and self._make_hands is not None:
+            self._hands, self._make_hands = self._make_hands(), None
         return self._hands
 
     def observe(self, images: Sequence[np.ndarray], new_from: int = 0) -> Scene:

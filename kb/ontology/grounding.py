@@ -253,7 +253,7 @@ class Grounder:
         human = float(getattr(scene, "human", 0.5))
         agent_term = HUMAN if human >= 0.5 else ROBOT
         agent = Word(self.word(agent_term), "agent", agent_term, max(human, 1.0 - human))
-        obj = scene.acted_on
+        obj = self.acted_on(scene)
         if obj is None:
             belief = self.actions.update(self.actions.likelihoods(0.0, 0.0, math.inf, float(scene.motion)))
         else:
@@ -277,6 +277,22 @@ class Grounder:
         elif action != "empty_move" and named is not None:
             words.append(Word(named.token, "patient", named.term, named.confidence))
         return Grounded(tuple(words), belief)
+
+    @staticmethod
+    def acted_on(scene: Any):
+        """The object this clip's measurements say is being handled: the one that moved most if any
+        was carried, else the one the manipulator is most at, else the run's most handled one."""
+        objects = list(getattr(scene, "objects", ()))
+        if not objects:
+            return None
+
+        def evidence(o) -> tuple[float, float, float]:
+            moved = _sigmoid(o.displacement, MOVED_SIZES)
+            reached = 1.0 - _sigmoid(o.reach, NEAR_SIZES) if math.isfinite(o.reach) else 0.0
+            near = 1.0 - (1.0 - reached) * (1.0 - _sigmoid(o.surroundings, ACTIVE_SHARE))
+            return (round(moved, 1), round(near, 1), o.focus)
+
+        return max(objects, key=evidence)
 
     def grammar_class(self, action: str) -> str:
         iri = self.actions.grammar.classes.get(action, "")
