@@ -11,7 +11,7 @@ the glass cup of seed 2's video 13 for a glass mug). `demo_human.trig`: `example
 human pouring cold water from a glass cup, as `rsk caption examples/pour.mp4` captions it.
 
 Both are captioned by the shipped checkpoint through rsk's own pipeline
-(`rsk.captioner.pipeline.caption_source` -> `rsk.kb.graph.recorder.record`) at the authors' clip
+(`rsk.cli.wiring.caption_clips` -> `rsk.kb.graph.recorder.record`, as `rsk caption` runs) at the authors' clip
 sampling (a 30-frame window, a clip every 15 frames): the captions, confidences and word
 probabilities are the model's, and the graphs name it by its file's hash. Fixed base IRIs, sources
 and run times keep the files stable from one regeneration to the next.
@@ -44,12 +44,12 @@ def render_frames(folder: Path, videos=WAM_VIDEOS) -> Path:
 
 def caption_run(source: str, base: str, used: str, started: datetime) -> bytes:
     """One run captioned by the shipped model into an in-memory graph, as TriG."""
-    from rsk.captioner.pipeline import caption_source
+    from rsk.cli.wiring import caption_clips
     from rsk.kb.graph.dynamic_graph import DynamicGraph
     from rsk.kb.graph.recorder import record
     from rsk.kb.graph.sources import serialize
 
-    clips = caption_source(source)
+    clips = caption_clips(source)  # what `rsk caption` records: word senses and calibrated confidences
     graph = DynamicGraph(None, base=base, source=used, model=clips.model, fps=clips.fps, started=started)
     last = None
     for rec in record(clips, graph):

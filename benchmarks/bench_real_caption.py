@@ -1,0 +1,94 @@
+"""`rsk caption` end to end on 640 x 480 video, with and without real-video perception, in one run.
+
+    .venv/bin/python benchmarks/bench_real_caption.py [--previous OLD.pt] [--real CLIP.mp4]
+
+Each row is the whole `rsk caption VIDEO --emit nquads -o FILE` process (start-up, decoding, backbone,
+model, perception when it runs, graph writes), timed by its wall clock, best of `--repeat`:
+
+- a familiar video (examples/pour.mp4, rendered like the training data, scaled to 640 x 480): the
+  model's own words, perception never runs;
+- an unfamiliar video (a textured 640 x 480 scene with moving shapes, made here; `--real` adds a real
+  camera clip): every clip is measured by perception (the ImageNet head over the frame, the hand
+  detector, optical flow) and named through the ontology;
+- the same two with `--no-perception`, and with `--previous` (the checkpoint shipped before real-video
+  perception, which cannot tell familiar from unfamiliar and always keeps its words).
+Frames/s counts the video's frames over the process's wall time.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+os.environ.setdefault("RSK_CACHE_DIR", str(ROOT / ".rsk-cache"))
+sys.path.insert(0, str(ROOT / "benchmarks"))
+
+from bench_caption import make_video  # noqa: E402  the textured 640 x 480 test scene
+
+
+def scaled(src: Path, dst: Path, size=(640, 480)) -> Path:
+    import cv2
+
+    if dst.exists():
+        return dst
+    cap = cv2.VideoCapture(str(src))
+    fps = cap.get(cv2.CAP_PROP_FPS) or 30.0
+    writer = cv2.VideoWriter(str(dst), cv2.VideoWriter_fourcc(*"mp4v"), fps, size)
+    while True:
+        ok, frame = cap.read()
+        if not ok:
+            break
+        writer.write(cv2.resize(frame, size, interpolation=cv2.INTER_LINEAR))
+    writer.release()
+    return dst
+
+
+def frame_count(path: Path) -> int:
+    import cv2
+
+    return int(cv2.VideoCapture(str(path)).get(cv2.CAP_PROP_FRAME_COUNT))
+
+
+def run(video: Path, out: Path, *extra: str) -> float:
+    rsk = Path(sys.executable).with_name("rsk")
+    started = time.perf_counter()
+    subprocess.run([str(rsk), "caption", str(video), "--emit", "nquads", "-o", str(out), "--no-progress", *extra],
+                   check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    return time.perf_counter() - started
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--previous", type=Path, default=None, help="the checkpoint shipped before (a row of its own)")
+    parser.add_argument("--real", type=Path, default=None, help="a real camera clip to time as well")
+    parser.add_argument("--frames", type=int, default=450, help="frames of the made unfamiliar video")
+    parser.add_argument("--repeat", type=int, default=2)
+    args = parser.parse_args()
+    work = Path(tempfile.mkdtemp(prefix="rsk-bench-real-"))
+    videos = {"familiar (examples/pour.mp4 at 640x480)": scaled(ROOT / "examples" / "pour.mp4", work / "pour640.mp4"),
+              "unfamiliar (made textured scene, 640x480)": make_video(work / "scene.mp4", args.frames)}
+    if args.real is not None:
+        videos[f"real ({args.real.name})"] = args.real
+    rows = []
+    configs = [("default model", ()), ("default model, --no-perception", ("--no-perception",))]
+    if args.previous is not None:
+        configs.append(("previous checkpoint", ("--checkpoint", str(args.previous))))
+    run(videos[next(iter(videos))], work / "warm.nq")  # exports and caches once, outside the timings
+    for name, video in videos.items():
+        n = frame_count(video)
+        for label, extra in configs:
+            best = min(run(video, work / "out.nq", *extra) for _ in range(args.repeat))
+            rows.append((name, label, n, best, n / best))
+    print(f"| video | configuration | frames | wall s (best of {args.repeat}) | frames/s |")
+    print("|---|---|---:|---:|---:|")
+    for name, label, n, seconds, fps in rows:
+        print(f"| {name} | {label} | {n} | {seconds:.1f} | {fps:.0f} |")
+
+
+if __name__ == "__main__":
+    main()
