@@ -1,15 +1,18 @@
 """How familiar a clip looks to a model: the distance of its features from the training frames'.
 
     gauge = familiarity_gauge(model)          # None when the checkpoint cannot tell
-    p = gauge(features)                       # features (L, C, H, W) of one clip -> P(like training), 0..1
+    energy, p = gauge(features)               # features (L, C, H, W) of one clip -> its whitened energy
+                                              # and P(like the training clips), 0..1
 
 The shipped captioner whitens its backbone channels with a PCA of the training frames (the frozen
 `proj` layer: unit variance per component), so the mean squared whitened feature of a training-like
 frame is about 1 per component, and a squared Mahalanobis distance is one matrix product away. The
 checkpoint keeps the distribution of that score over its held-out validation clips (`info
-["familiarity"]`: median and 99th percentile, written by `rsk train`); a clip scoring past the 99th
-percentile is unlike anything the model was trained on, and its words should not be trusted: real
-camera footage scores 1.7-3.3 where the synthetic validation clips stay under 1.3.
+["familiarity"]`: median and 99th percentile, and the whitening itself so that either runtime can
+score a clip; written by `rsk train`); a clip scoring past the 99th percentile is unlike anything the
+model was trained on: real camera footage scores 1.7-3.3 where the synthetic validation clips stay
+under 1.3 (and rendered objects in unseen colours, 1.5-2.0). How much the model's words can still be
+trusted at a given energy is the calibration's business (captioner.calibration).
 """
 from __future__ import annotations
 
@@ -35,24 +38,28 @@ def familiarity(score: float, stats: dict) -> float:
     return 1.0 / (1.0 + math.exp(min(60.0, (score - p99) / width)))
 
 
-def familiarity_gauge(model) -> Callable[[np.ndarray], float] | None:
-    """A function of one clip's (L, C, H, W) features, or None when the model has no whitening
-    projection or its checkpoint no validation statistics."""
-    proj = getattr(getattr(model, "net", None), "proj", None)
+def familiarity_gauge(model) -> Callable[[np.ndarray], tuple[float, float]] | None:
+    """A function of one clip's (L, C, H, W) features -> (whitened energy, P(like the training clips)),
+    or None when the checkpoint keeps no validation statistics and whitening."""
     stats = (getattr(model, "info", None) or {}).get("familiarity")
-    if proj is None or not stats:
+    if not stats or "weight" not in stats:
         return None
-    weight = proj.weight.detach().cpu().numpy().astype(np.float32)
-    bias = proj.bias.detach().cpu().numpy().astype(np.float32)
+    weight = np.asarray(stats["weight"], np.float32)
+    bias = np.asarray(stats["bias"], np.float32)
     stride = max(1, int(getattr(model.train_config, "frame_stride", 1) or 1))
 
-    def gauge(features: np.ndarray) -> float:
-        return familiarity(whitened_energy(np.asarray(features)[::stride], weight, bias), stats)
+    def gauge(features: np.ndarray) -> tuple[float, float]:
+        energy = whitened_energy(np.asarray(features)[::stride], weight, bias)
+        return energy, familiarity(energy, stats)
 
     return gauge
 
 
-def validation_statistics(scores: list[float]) -> dict:
-    """What a checkpoint keeps: the median and 99th percentile of its validation clips' scores."""
+def validation_statistics(scores: list[float], weight: np.ndarray, bias: np.ndarray) -> dict:
+    """What a checkpoint keeps: the median and 99th percentile of its validation clips' scores, and the
+    whitening (D, C) weight and (D,) bias that scores a clip."""
     a = np.asarray(scores, np.float64)
-    return {"p50": float(np.percentile(a, 50)), "p99": float(np.percentile(a, 99)), "clips": int(a.size)}
+    return {"p50": float(np.percentile(a, 50)), "p99": float(np.percentile(a, 99)), "clips": int(a.size),
+            # at the precision of the checkpoint's own weights (best.pt keeps them as float16)
+            "weight": np.asarray(weight, np.float16).astype(np.float32).tolist(),
+            "bias": np.asarray(bias, np.float16).astype(np.float32).tolist()}

@@ -1,6 +1,6 @@
 """Streaming inference: frames -> backbone once per frame -> overlapping clips -> clip observations.
 
-    model = load_checkpoint()
+    model = load_captioner()                          # onnxruntime; load_captioner(runtime="torch") for PyTorch
     for clip in caption_stream(open_source("examples/pour.mp4"), model, tail=True):
         print(clip.start, clip.end, clip.text)        # an rsk.clip.ClipObservation
 
@@ -13,6 +13,7 @@ the next, so a clip's latency is its own, never the stream's.
 """
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import time
 from collections.abc import Callable, Iterable, Iterator
@@ -20,20 +21,19 @@ from pathlib import Path
 from typing import IO, Any, Sequence
 
 import numpy as np
-import torch
 
 from rsk.captioner.attention_video import AttentionVideo
 from rsk.captioner.backbone import Backbone, FeatureFrame, frame_features, load_backbone
 from rsk.captioner.config import InferenceConfig
 from rsk.captioner.calibration import sentence_probability
 from rsk.captioner.familiarity import familiarity_gauge
-from rsk.captioner.model import CaptionModel
+from rsk.captioner.runtime import Captioner
 from rsk.captioner.stream import Frame, clips
 from rsk.clip import ClipObservation
 from rsk.errors import CheckpointError, UsageError, VideoError
 
 
-def check_backbone(model: CaptionModel, backbone: Backbone) -> None:
+def check_backbone(model: Captioner, backbone: Backbone) -> None:
     """CheckpointError when the model was trained on features of another backbone or shape."""
     want_name = model.backbone.get("name")
     want_shape = model.backbone.get("feature_shape")
@@ -51,7 +51,7 @@ def check_backbone(model: CaptionModel, backbone: Backbone) -> None:
 
 def caption_stream(
     source: Iterable[Frame],
-    model: CaptionModel,
+    model: Captioner,
     backbone: Backbone | None = None,
     window: int | None = None,
     tail: bool = False,
@@ -88,10 +88,8 @@ def caption_stream(
             yield item
 
     # The backbone owns the cores (onnxruntime's threads); the small recurrent model runs on one thread.
-    # Under contention torch's own thread pool made an LSTM step of hidden 16 cost 5 ms instead of 0.1.
-    threads = torch.get_num_threads()
-    if backbone.runtime == "onnx":
-        torch.set_num_threads(1)
+    threads = model.use_threads(1) if backbone.runtime == "onnx" else contextlib.nullcontext()
+    threads.__enter__()
     # A model that reads every k-th frame of a clip (frame_stride k) never sees the other frames when
     # every clip starts on a multiple of k (the clip stride floor(L/2) is one): skip them in the CNN.
     k_stride = model.frame_stride
@@ -113,10 +111,10 @@ def caption_stream(
             first, last = window_frames[0], window_frames[-1]
             caption = model.caption(stack, first.index, last.index, beam_size=beam_size)
             new_from = 0 if prev_end is None else sum(1 for f in window_frames if f.index <= prev_end)
-            familiar = gauge(stack) if gauge is not None else None
+            energy, familiar = gauge(stack) if gauge is not None else (None, None)
             sentence = None
-            if calibration is not None:  # P(right | a clip like the training ones) x P(like them)
-                sentence = sentence_probability(caption.probs, calibration) * (1.0 if familiar is None else familiar)
+            if calibration is not None:  # P(the sentence is right | its word probabilities, the clip's energy)
+                sentence = sentence_probability(caption.probs, calibration, energy)
             scene = None
             if watcher is not None and familiar is not None and familiar < 0.5:
                 scene = watcher.observe([f.image for f in window_frames], new_from)
@@ -143,7 +141,7 @@ def caption_stream(
             prev_end = last.index
             k += 1
     finally:
-        torch.set_num_threads(threads)
+        threads.__exit__(None, None, None)
         close = getattr(source, "close", None)
         if close is not None:
             close()
@@ -166,7 +164,7 @@ class CaptionedStream:
     caption), or None.
     """
 
-    def __init__(self, source: Any, model: CaptionModel, backbone: Backbone, settings: InferenceConfig, *,
+    def __init__(self, source: Any, model: Captioner, backbone: Backbone, settings: InferenceConfig, *,
                  spec: str, attention_video: Path | None = None, progress: IO[str] | None = None,
                  watcher: Any = None):
         self.spec = spec
@@ -230,18 +228,20 @@ def caption_source(
     perception: Sequence[str] | None = None,
 ) -> CaptionedStream:
     """Open SOURCE (a video, camera index, frame folder, image glob or bag) for captioning with a
-    checkpoint (the shipped one if None): the source first, so a bad one fails before torch work,
-    then the model and its backbone. The inference settings are the checkpoint's (its window and
-    backbone) unless given. `perception`: the WordNet synsets of the objects to look for in clips the
-    model does not find familiar (real camera footage; see perception/scene.py), or None for none."""
-    from rsk.captioner.model import load_checkpoint
+    checkpoint (the shipped one if None; a .pt or its .onnx.zip): the source first, so a bad one
+    fails before the model loads, then the model and its backbone. The inference settings are the
+    checkpoint's (its window and backbone) unless given; `runtime` ("onnx", the default, or "torch")
+    runs both the captioner and the backbone. `perception`: the WordNet synsets of the objects to look
+    for in clips the model does not find familiar (real camera footage; see perception/scene.py), or
+    None for none."""
+    from rsk.captioner.runtime import load_captioner
     from rsk.captioner.stream import open_source
 
     if window is not None and window < 1:  # before a camera is opened
         raise UsageError(f"--window {window}: must be at least 1 frame")
     src = open_source(source, realtime=realtime, topic=topic)
     try:
-        model = load_checkpoint(checkpoint)
+        model = load_captioner(checkpoint, runtime=runtime or "onnx")
         settings = model.inference(window=window, tail=tail, runtime=runtime, beam_size=beam_size,
                                    backbone_weights=str(backbone_weights) if backbone_weights else None)
         backbone = load_backbone(settings.backbone, runtime=settings.runtime, weights=settings.backbone_weights)

@@ -19,8 +19,8 @@ from pathlib import Path
 import numpy as np
 
 from rsk.captioner.backbone import Backbone, load_backbone
-from rsk.captioner.model import CaptionModel, default_checkpoint, load_checkpoint
 from rsk.captioner.pipeline import caption_stream
+from rsk.captioner.runtime import Captioner, default_checkpoint, load_captioner
 from rsk.captioner.stream import open_source
 from rsk.clip import ClipObservation
 from rsk.errors import CheckpointError, UsageError
@@ -68,7 +68,7 @@ def checkpoint_paths(checkpoints: Sequence[Path] = (), variants_dir: Path | None
     return paths or [default_checkpoint()]
 
 
-def captioned_clips(source: str | Path, model: CaptionModel, backbone: Backbone, tail: bool = True,
+def captioned_clips(source: str | Path, model: Captioner, backbone: Backbone, tail: bool = True,
                     beam_size: int = 1, perception: Sequence[str] | None = None) -> Iterator[ClipObservation]:
     """The clips `rsk caption SOURCE [--tail]` stores, one by one (window: the checkpoint's), with
     `perception` (the synsets to look for) measuring the clips the model finds unfamiliar, as
@@ -84,7 +84,7 @@ def captioned_clips(source: str | Path, model: CaptionModel, backbone: Backbone,
     return caption_stream(src, model, backbone=backbone, tail=tail, beam_size=beam_size, watcher=watcher)
 
 
-def caption_videos(videos: Sequence[Path], model: CaptionModel, backbone: Backbone, name: str = "",
+def caption_videos(videos: Sequence[Path], model: Captioner, backbone: Backbone, name: str = "",
                    tail: bool = True, beam_size: int = 1, progress: bool = False,
                    perception: Sequence[str] | None = None, name_clips: Callable | None = None) -> VideoRun:
     """Caption every clip of every video with one loaded model. `name_clips(clips, hop)`, given, turns
@@ -122,7 +122,7 @@ def caption_checkpoints(videos: Sequence[Path], checkpoints: Sequence[Path], tai
     or `variant (path)` where two files have one name."""
     if beam_size < 1:
         raise UsageError(f"--beam {beam_size}: must be at least 1")
-    models = [load_checkpoint(p) for p in checkpoints]
+    models = [load_captioner(p, runtime=runtime) for p in checkpoints]
     names = [Path(p).name for p in checkpoints]
     backbones: dict[str, Backbone] = {}
     runs = []

@@ -101,6 +101,13 @@ def renamed(new, old, new_flag: str, old_flag: str, default=None):
     return default if new is None else new
 
 
+class Runtime(str, Enum):
+    """What runs the networks: onnxruntime (no torch needed) or PyTorch (the reference)."""
+
+    onnx = "onnx"
+    torch = "torch"
+
+
 def write_output(data: str | bytes, out: Path | None) -> None:
     """Write to a file atomically (a failed run never leaves half a file), or to stdout."""
     if out is None:

@@ -16,7 +16,7 @@ from typing import List, Optional
 
 import typer
 
-from rsk.cli.common import EXIT_CODES_HELP, command, emit_choices, write_output
+from rsk.cli.common import EXIT_CODES_HELP, Runtime, command, emit_choices, write_output
 from rsk.errors import UsageError
 
 EvaluateEmit = emit_choices("EvaluateEmit", "md", "json")
@@ -41,6 +41,7 @@ def evaluate(
     contact_sheet: Optional[Path] = typer.Option(None, "--contact-sheet", help="With --real: write a PNG of a few frames per video with label and captions (keep it out of the repository when the clips' licences forbid copies)."),
     emit: EvaluateEmit = typer.Option(EvaluateEmit.md, "--emit", help="md (the markdown table) or json (every split's scores; not with --real)."),
     out: Optional[Path] = typer.Option(None, "-o", "--out", help="Write the table (or JSON) to FILE instead of stdout."),
+    runtime: Runtime = typer.Option(Runtime.onnx, "--runtime", help="onnx: the captioner on onnxruntime, no torch needed (a .pt is exported once, cached); torch: in PyTorch."),
 ) -> None:
     """Score captions against the ground truth per split, and the attention pointing game against the boxes.
 
@@ -66,7 +67,7 @@ def evaluate(
 
     reports = evaluate_dataset(data, checkpoints=list(checkpoint or []), variants_dir=all_variants,
                                splits=list(split or []), beam_size=beam, meteor=meteor, features_dir=features,
-                               progress=not quiet)
+                               progress=not quiet, runtime=runtime.value)
     if emit.value == "json":
         import dataclasses
         import json

@@ -310,8 +310,9 @@ class GroundedStream:
 
     Wraps an `rsk.clip.ClipStream`: a clip that comes with a scene (the captioner measured it because
     the model does not find it familiar, e.g. real camera footage) gets the grounded sentence, a
-    WordSense (class and confidence) per word, and the sentence's probability as its confidence; a
-    familiar clip keeps the model's words, each linked to the class it names, with its probability.
+    WordSense (class and confidence) per word, and the sentence's probability as its confidence, unless
+    the model's calibrated confidence in its own sentence (which falls with the clip's unfamiliarity)
+    is higher; every other clip keeps the model's words, each linked to the class it names.
     """
 
     def __init__(self, stream: Any):
@@ -351,14 +352,16 @@ def ground_observation(clip: Any, grounder: Grounder) -> Any:
 
     from rsk.clip import WordSense
 
-    if clip.scene is None:
+    said = grounder.ground(clip.scene) if clip.scene is not None else None
+    decoder = clip.sentence_confidence
+    if said is None or (decoder is not None and decoder >= said.confidence):
+        # the model's own words: familiar clips, and unfamiliar ones its calibration still trusts more
         linker = grounder.linker
         senses = []
         for token, p in zip(clip.tokens, clip.probs):
             term = linker.link(token).term if token not in _RELATIONS else None
             senses.append(WordSense(token, str(term) if term is not None else None, float(p)))
         return dataclasses.replace(clip, words=tuple(senses))
-    said = grounder.ground(clip.scene)
     return dataclasses.replace(
         clip, tokens=tuple(said.tokens), probs=tuple(float(w.confidence) for w in said.words),
         words=tuple(WordSense(w.token, str(w.term) if w.term is not None else None, float(w.confidence))
