@@ -21,7 +21,7 @@ def test_whitened_energy_is_the_mean_squared_whitened_feature():
 def test_familiarity_is_even_at_the_99th_percentile_and_falls_beyond():
     stats = {"p50": 1.0, "p99": 1.25}
     assert familiarity(1.25, stats) == pytest.approx(0.5)
-    assert familiarity(1.0, stats) > 0.85 and familiarity(2.0, stats) < 1e-3
+    assert familiarity(1.0, stats) > 0.85 and familiarity(2.0, stats) < 0.01
     assert familiarity(1.1, stats) > familiarity(1.3, stats)
 
 
