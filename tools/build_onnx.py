@@ -5,7 +5,10 @@
 Writes into captioner/checkpoints/:
 - the ONNX form of the shipped checkpoint (`rsk-seq2seq-concat-att.onnx.zip`, see rsk.captioner.runtime);
 - the ONNX file of each backbone in BUNDLED_BACKBONES (named by the weights' hash, as the cache
-  names it), EfficientNet-Lite0 ImageNet weights under the Apache License 2.0 (captioner/checkpoints/NOTICE).
+  names it), EfficientNet-Lite0 ImageNet weights under the Apache License 2.0 (captioner/checkpoints/NOTICE);
+- the ImageNet region scorer of real-video perception (rsk.captioner.perception.regions: the whole
+  network and its classifier as a 1x1 convolution), its weights stored as float16 (9 MB instead of 19;
+  onnxruntime computes in float32 as before).
 Files of other weights or of backbones no longer listed are removed. Run it after replacing the
 shipped checkpoint or changing a backbone's export; tests/captioner/test_runtime.py checks that the
 shipped files are those this script writes now.
@@ -37,6 +40,11 @@ def main() -> None:
         path = bb.export_onnx(module, CHECKPOINTS / bb.onnx_file_name(name, sha))
         keep.add(path.name)
         print(f"wrote {path.relative_to(ROOT)} ({path.stat().st_size:,} bytes)")
+    from rsk.captioner.perception.regions import REGION_MODEL, export_region_scorer
+
+    path = export_region_scorer(CHECKPOINTS / bb.onnx_file_name(REGION_MODEL, sha), weights, half_weights=True)
+    keep.add(path.name)
+    print(f"wrote {path.relative_to(ROOT)} ({path.stat().st_size:,} bytes)")
     for stale in CHECKPOINTS.glob("*-u8nhwc-opset*.onnx"):
         if stale.name not in keep:
             stale.unlink()

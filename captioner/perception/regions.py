@@ -162,21 +162,46 @@ def _region_module(weights: Path):
     return CellLogits().eval()
 
 
+REGION_MODEL = "efficientnet-lite0-cells"  # the ONNX file's name, beside the backbones' (backbone.onnx_file_name)
+
+
 def load_region_scorer(threads: int | None = None) -> RegionScorer:
-    """The region scorer of the packaged EfficientNet-Lite0 ImageNet weights, exported to ONNX once."""
-    weights = efficientnet_weights()
+    """The region scorer of EfficientNet-Lite0's ImageNet weights, as ONNX: from the cache, else the
+    file the package ships (an install without torch runs it), else exported once from PyTorch."""
+    from rsk.captioner.backbone import _torch_available, bundled_onnx, onnx_file_name
+
+    try:
+        weights = efficientnet_weights()
+    except CheckpointError:
+        weights = None  # no weights package: only a shipped file can run
+    if weights is None:
+        path = bundled_onnx(REGION_MODEL)
+        if path is None:
+            raise CheckpointError("the ImageNet region scorer is neither shipped nor exportable here: "
+                                  "pip install 'rsk[train]' once (or caption with --no-perception)")
+        return RegionScorer(path, threads=threads)
     sha = file_sha256(weights)
-    path = cache_dir() / f"efficientnet-lite0-cells-{sha[:16]}-u8nhwc-opset{ONNX_OPSET}.onnx"
+    path = cache_dir() / onnx_file_name(REGION_MODEL, sha)
     if not path.is_file():
-        _export(path, weights)
+        path = bundled_onnx(REGION_MODEL, sha) or path
+    if not path.is_file():
+        if not _torch_available():
+            raise CheckpointError("the ImageNet region scorer has no ONNX file for these weights and torch is not "
+                                  "installed to export one: pip install 'rsk[train]' once")
+        export_region_scorer(path, weights)
     try:
         return RegionScorer(path, threads=threads)
     except Exception:  # a damaged or foreign cache file: export again, once
-        _export(path, weights)
+        if not _torch_available() or path.parent != cache_dir():
+            raise CheckpointError(f"{path}: onnxruntime cannot load it; delete it (it is made again)") from None
+        export_region_scorer(path, weights)
         return RegionScorer(path, threads=threads)
 
 
-def _export(path: Path, weights: Path) -> None:
+def export_region_scorer(path: Path, weights: Path, half_weights: bool = False) -> Path:
+    """Export the region scorer to ONNX, atomically. `half_weights` stores the larger weights as
+    float16 with a cast back to float32 (half the file; onnxruntime folds the casts when it loads the
+    graph, so it computes in float32 as before): how the package ships it."""
     import torch
 
     module = _region_module(weights)
@@ -189,4 +214,27 @@ def _export(path: Path, weights: Path) -> None:
                           dynamic_axes={"images": {0: "batch", 1: "height", 2: "width"},
                                         "logits": {0: "batch", 2: "rows", 3: "cols"}},
                           opset_version=ONNX_OPSET, dynamo=False)
+    if half_weights:
+        _halve_initializers(tmp)
     tmp.replace(path)
+    return path
+
+
+def _halve_initializers(path: Path, smallest: int = 4096) -> None:
+    """Every float32 initializer of at least `smallest` values as float16 plus a Cast node to float32."""
+    import onnx
+    from onnx import TensorProto, helper, numpy_helper
+
+    model = onnx.load(str(path))
+    graph = model.graph
+    casts = []
+    for init in list(graph.initializer):
+        if init.data_type != TensorProto.FLOAT or int(np.prod(init.dims)) < smallest:
+            continue
+        half = numpy_helper.from_array(numpy_helper.to_array(init).astype(np.float16), init.name + "_f16")
+        graph.initializer.remove(init)
+        graph.initializer.append(half)
+        casts.append(helper.make_node("Cast", [half.name], [init.name], to=TensorProto.FLOAT))
+    for node in reversed(casts):
+        graph.node.insert(0, node)
+    onnx.save(model, str(path))
