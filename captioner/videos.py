@@ -39,6 +39,7 @@ class VideoClip:
     text: str
     confidence: float
     probs: tuple[float, ...]
+    grounded: bool = False  # the words came from perception, named through the ontology
 
 
 @dataclass
@@ -105,7 +106,8 @@ def caption_videos(videos: Sequence[Path], model: Captioner, backbone: Backbone,
             clips = name_clips(clips, max(1, model.clip_len // 2))
         for clip in clips:
             run.clips.append(VideoClip(str(video), clip.index, clip.start_frame, clip.end_frame, clip.start,
-                                       clip.end, clip.text, clip.confidence, tuple(clip.probs)))
+                                       clip.end, clip.text, clip.confidence, tuple(clip.probs),
+                                       clip.named_by == "perception"))
             last = max(last, clip.end_frame)
         run.frames += last + 1
         bar.update(1)

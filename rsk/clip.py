@@ -52,6 +52,9 @@ class ClipObservation:
     # The probability that the whole caption is right, when something estimated it (grounding); else
     # `confidence` is the geometric mean of the word probabilities.
     sentence_confidence: float | None = None
+    # Who chose the words: "model" (the captioner's own) or "perception" (measured, named by the
+    # ontology: rsk.kb.ontology.grounding); None before grounding.
+    named_by: str | None = None
     # In-process only, never recorded: perf_counter times for latency, the attention maps
     # ((T, H, W) numpy array) and, when asked for, the window's frames with their images.
     captured: float | None = field(default=None, compare=False)  # when the last frame was decoded

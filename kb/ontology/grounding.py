@@ -361,12 +361,12 @@ def ground_observation(clip: Any, grounder: Grounder) -> Any:
         for token, p in zip(clip.tokens, clip.probs):
             term = linker.link(token).term if token not in _RELATIONS else None
             senses.append(WordSense(token, str(term) if term is not None else None, float(p)))
-        return dataclasses.replace(clip, words=tuple(senses))
+        return dataclasses.replace(clip, words=tuple(senses), named_by="model")
     return dataclasses.replace(
         clip, tokens=tuple(said.tokens), probs=tuple(float(w.confidence) for w in said.words),
         words=tuple(WordSense(w.token, str(w.term) if w.term is not None else None, float(w.confidence))
                     for w in said.words),
-        sentence_confidence=float(said.confidence))
+        sentence_confidence=float(said.confidence), named_by="perception")
 
 
 _RELATIONS = {"from", "to", "with", "at"}

@@ -60,6 +60,10 @@ def test_an_unfamiliar_clip_is_named_from_perception_through_the_ontology(media)
     assert {c["caption"] for c in clips} == {"robot empty_move"}
     assert all(0 < c["confidence"] < 1 for c in clips)
     assert clips[0]["entities"]["robot"]["class"] == RS + "RobotArm"
+    assert {c["named_by"] for c in clips} == {"perception"}
+    assert all(c["familiarity"] is not None and c["familiarity"] < 0.5 for c in clips)
+    assert [w["word"] for w in clips[0]["words"]] == ["robot", "empty_move"]
+    assert clips[0]["words"][0]["class"] == RS + "RobotArm"
 
 
 def test_the_model_keeps_its_words_where_its_calibration_trusts_them_more(media):
@@ -67,6 +71,7 @@ def test_the_model_keeps_its_words_where_its_calibration_trusts_them_more(media)
     familiar = jsonl(media["video"], "--checkpoint", media["familiar"])
     assert {c["caption"] for c in familiar} == {"wam grasp glass_cup"}
     assert all(c["confidence"] == pytest.approx(1 / (1 + np.exp(-3.0))) for c in familiar)  # calibrated
+    assert {c["named_by"] for c in familiar} == {"model"}
     assert {c["caption"] for c in jsonl(media["video"], "--checkpoint", media["unfamiliar"], "--no-perception")} \
         == {"wam grasp glass_cup"}
     # a checkpoint that cannot tell familiar from unfamiliar keeps its words, as before
