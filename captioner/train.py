@@ -24,6 +24,7 @@ from tqdm import tqdm
 
 from rsk.captioner.config import ModelConfig, TrainConfig, check_extra
 from rsk.captioner.distributed import World, autocast
+from rsk.captioner.familiarity import validation_statistics
 from rsk.captioner.features import FeatureStore, parent_key
 from rsk.captioner.model import Seq2Seq, checkpoint_dict, read_checkpoint, save_checkpoint
 from rsk.captioner.vocab import BOS_ID, PAD_ID, Vocabulary
@@ -335,6 +336,12 @@ def train(store: FeatureStore, clips: list[ClipRecord], model_cfg: ModelConfig, 
 
     data_tr = _Batches(store, tr, vocab, model_cfg, train_cfg, projected)
     data_va = _Batches(store, va, vocab, model_cfg, train_cfg, projected)
+    # How training-like a clip looks (captioner.familiarity): the validation clips' whitened energy.
+    familiar = None
+    if frozen_proj and va:
+        familiar = validation_statistics([float(projected[c.video][data_va.frame_rows(i)].float().pow(2).mean())
+                                          for i, c in enumerate(va)], net_forward_proj.weight.detach().numpy(),
+                                         net_forward_proj.bias.detach().numpy())
     # The masked loss: PAD positions count for nothing. One process averages over its batch's tokens as
     # it always has (bit for bit the same models); several sum their part and divide by the global
     # batch's tokens, the same average in another order of additions.
@@ -354,6 +361,8 @@ def train(store: FeatureStore, clips: list[ClipRecord], model_cfg: ModelConfig, 
             net.proj = net_forward_proj
         meta = {"epoch": epoch, "best_epoch": best_epoch, "best_val_loss": best_val, "history": history,
                 "train_videos": train_keys, "val_videos": val_keys, "train_clips": len(tr), "val_clips": len(va)}
+        if familiar is not None:
+            meta["familiarity"] = familiar
         ckpt = checkpoint_dict(net, vocab, train_cfg, backbone, meta, fp16=fp16,
                                optimizer=optimizer.state_dict() if with_optimizer else None)
         if frozen_proj:
@@ -483,7 +492,7 @@ def _train_videos(videos, data, out, model_cfg, train_cfg, names, step, features
                   world: World) -> dict[str, TrainResult]:
     """Features (computed by rank 0 where missing), clips, then one model per variant name."""
     from rsk.captioner.config import variant_config
-    from rsk.captioner.features import clip_box, dataset_features, sample_clips
+    from rsk.captioner.features import clip_box, dataset_features, recoloured, sample_clips
 
     def features():
         return dataset_features(videos, train_cfg.backbone, train_cfg.frame_stride, Path(data), features_dir,
@@ -500,7 +509,57 @@ def _train_videos(videos, data, out, model_cfg, train_cfg, names, step, features
             clips.append(ClipRecord(v.key, s, e, text, box=box, frame_size=tuple(v.frame_size) if box else None))
     if not clips:
         raise DatasetError(f"{data}: no annotated clip of {train_cfg.clip_len} frames in the training videos")
-    if not names:
-        return {model_cfg.variant: train(store, clips, model_cfg, train_cfg, Path(out), resume, progress, world)}
-    return {name: train(store, clips, variant_config(name, model_cfg), train_cfg, Path(out) / name, resume, progress,
-                        world) for name in names}
+    jobs = [(model_cfg.variant, model_cfg, Path(out))] if not names else \
+        [(name, variant_config(name, model_cfg), Path(out) / name) for name in names]
+    results = {}
+    for name, cfg, where in jobs:
+        results[name] = train(store, clips, cfg, train_cfg, where, resume, progress, world)
+        if world.primary and results[name].best.is_file():
+            held = set(results[name].val_videos)
+            # the held-out videos once more in a look of their own, for the calibration (never trained on)
+            copies = [dataclasses.replace(v, key=f.key, frames=f) for v in videos if v.key in held
+                      for f in [recoloured(v.frames, 1, train_cfg.seed)]]
+            again = dataset_features(copies, train_cfg.backbone, train_cfg.frame_stride, Path(data), features_dir,
+                                     threads=train_cfg.threads, progress=progress) if copies else None
+            calibrate_checkpoint(results[name].best, store, [c for c in clips if c.video in held], again)
+    return results
+
+
+def calibrate_checkpoint(path: Path, store: FeatureStore, val_clips: list[ClipRecord],
+                         recoloured_store: FeatureStore | None = None, batch: int = 64) -> dict | None:
+    """Fit the sentence-confidence calibration (captioner.calibration) of a trained checkpoint on its
+    held-out validation clips, greedy as `rsk caption` decodes: the clips as they are and, with
+    `recoloured_store` (the same videos as recoloured copies, features.recoloured, key `<video>~look1`),
+    in a look never trained on, each with its whitened energy (captioner.familiarity). Kept in the
+    checkpoint and its ONNX form."""
+    from rsk.captioner.calibration import fit_calibration
+    from rsk.captioner.familiarity import whitened_energy
+    from rsk.captioner.features import LOOK
+    from rsk.captioner.model import model_from_checkpoint
+
+    if not val_clips:
+        return None
+    ckpt = read_checkpoint(path)
+    model = model_from_checkpoint(ckpt, path)
+    stride = model.train_config.frame_stride
+    whitening = ckpt["info"].get("familiarity") or {}
+    weight = np.asarray(whitening.get("weight", []), np.float32)
+    bias = np.asarray(whitening.get("bias", []), np.float32)
+    sources = [(store, "")] + ([(recoloured_store, f"{LOOK}1")] if recoloured_store is not None else [])
+    probs, right, energies = [], [], []
+    for source, suffix in sources:
+        for b in range(0, len(val_clips), batch):
+            chunk = val_clips[b : b + batch]
+            feats = np.stack([source.clip(c.video + suffix, c.start, c.end, stride) for c in chunk])  # (B, T, C, H, W)
+            for c, f, cap in zip(chunk, feats, model.caption_batch(feats, [(c.start, c.end) for c in chunk], sampled=True)):
+                probs.append(cap.probs)
+                right.append(cap.text == c.caption)
+                energies.append(whitened_energy(np.asarray(f, np.float32), weight, bias) if weight.size else 0.0)
+    ckpt["info"]["calibration"] = fit_calibration(probs, right, energies if weight.size else None)
+    save_checkpoint(path, ckpt)
+    from rsk.captioner.export import export_captioner
+    from rsk.captioner.model import load_checkpoint
+    from rsk.captioner.runtime import export_path
+
+    export_captioner(load_checkpoint(path), export_path(path))  # the ONNX form carries what the .pt says
+    return ckpt["info"]["calibration"]

@@ -109,6 +109,9 @@ def clip_json(rec: ClipRecord, base: str) -> dict:
         "caption": clip.text,
         "confidence": clip.confidence,
         "token_probs": [float(p) for p in clip.probs],
+        "named_by": clip.named_by,
+        "familiarity": clip.familiarity,
+        "words": [{"word": w.word, "class": w.term, "confidence": w.confidence} for w in clip.words or ()],
         "event": f"{write.iri}/event" if cmd is not None else None,
         "action": str(cmd.action.term) if cmd is not None and cmd.action.term is not None else None,
         "roles": roles,
@@ -158,6 +161,8 @@ class RunReport:
     dropped: int = 0
     interrupted: bool = False
     out: str | None = None
+    withheld: int = 0  # clips left out for a confidence below min_confidence
+    min_confidence: float | None = None
 
     @property
     def fps(self) -> float:
@@ -170,6 +175,8 @@ class RunReport:
                 f"{self.fps:.0f} frames/s, clip latency p50 {p50:.0f} ms")
         if self.dropped:
             text += f", {self.dropped} frames dropped to keep real time"
+        if self.withheld:
+            text += f", {self.withheld} clips below confidence {self.min_confidence:g} left out"
         if self.out:
             text += f"; wrote {self.out}"
         return text
@@ -217,6 +224,7 @@ def record_run(
     sink: IO[str] | None = None,
     on_result: Callable[[Any], Any] | None = None,
     expect: bool = False,
+    min_confidence: float | None = None,
 ) -> RunReport:
     """Record a caption run into a file, stdout (`sink`) or a store; returns what was done.
 
@@ -229,7 +237,10 @@ def record_run(
     JSON line (rsk.kb.episodes.expectation). Nothing is opened
     for writing before the stream is open, so a bad input never clobbers an earlier output;
     Ctrl-C stops cleanly, with every clip recorded so far in the output (`interrupted`).
+    min_confidence: clips whose confidence is below it are not recorded, only counted (`withheld`).
     """
+    if min_confidence is not None and not 0.0 <= min_confidence <= 1.0:
+        raise UsageError(f"--min-confidence {min_confidence:g}: a probability, 0 to 1")
     emit = output_format(emit, out, store)
     if emit is not None and out is None and sink is None:
         raise UsageError("nowhere to write the run: give out (a file) or sink (a text stream)")
@@ -249,7 +260,8 @@ def record_run(
         if target is not None:
             target.close()
         raise
-    report = RunReport(source=stream.source, base=graph.base, out=str(out) if out is not None else store)
+    report = RunReport(source=stream.source, base=graph.base, out=str(out) if out is not None else store,
+                       min_confidence=min_confidence)
     streaming = emit in STREAMED
     # Streamed under a name of this run's own: a killed run's clips are never overwritten by the next.
     partial = out.with_name(f".{out.name}.{os.getpid()}.partial") if out is not None and streaming else None
@@ -266,8 +278,16 @@ def record_run(
     if emit == "nquads":
         graph.on_write.append(NQuadsEcho(text_sink))
     started = time.perf_counter()
+
+    def confident(clips: Iterable[ClipObservation]) -> Iterator[ClipObservation]:
+        for clip in clips:
+            if min_confidence is not None and clip.confidence < min_confidence:
+                report.withheld += 1
+                continue
+            yield clip
+
     try:
-        for rec in record(stream, graph, consumers):
+        for rec in record(confident(stream), graph, consumers):
             captured = rec.observation.captured
             report.latencies.append(time.perf_counter() - captured if captured is not None else 0.0)
             report.clips += 1

@@ -1,0 +1,104 @@
+"""`rsk caption` on what its model finds unfamiliar: perception measures, the ontology names, the
+calibrated confidences decide, every word is recorded with its class and confidence."""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from rdflib import Dataset, Literal, URIRef
+from typer.testing import CliRunner
+
+from rsk.captioner.familiarity import validation_statistics
+from rsk.cli.main import app
+from tests.captioner._media import sentence_checkpoint, write_video
+
+RS = "https://w3id.org/rsk/onto#"
+runner = CliRunner()
+
+
+def with_measurements(src: Path, dst: Path, p99: float, bias: float) -> Path:
+    """A copy of a checkpoint that knows its training clips: familiar below energy `p99`, and a
+    calibration whose confidence in its own sentence is sigmoid(bias)."""
+    ckpt = torch.load(src, weights_only=True)
+    weight = np.zeros((4, 1280), np.float32)
+    weight[:, :4] = np.eye(4)  # energy: the mean square of the first four channels
+    ckpt["info"]["familiarity"] = validation_statistics([0.0, 0.0, 0.0], weight, np.zeros(4))
+    ckpt["info"]["familiarity"].update(p50=p99 - 1.0, p99=p99)
+    ckpt["info"]["calibration"] = {"a": 0.0, "c": 0.0, "b": bias, "clips": 1, "right": 1}
+    torch.save(ckpt, dst)
+    return dst
+
+
+@pytest.fixture(scope="module")
+def media(tmp_path_factory) -> dict[str, Path]:
+    root = tmp_path_factory.mktemp("real")
+    plain = sentence_checkpoint(root / "grasp.pt", "wam grasp glass_cup")
+    return {
+        "plain": plain,
+        # every clip unfamiliar (no energy is below -1), the model's own sentence trusted at 1e-9
+        "unfamiliar": with_measurements(plain, root / "unfamiliar.pt", p99=-1.0, bias=-20.0),
+        # every clip unfamiliar, but its own sentence still trusted at 0.99999
+        "trusted": with_measurements(plain, root / "trusted.pt", p99=-1.0, bias=12.0),
+        # every clip familiar
+        "familiar": with_measurements(plain, root / "familiar.pt", p99=1e9, bias=3.0),
+        "video": write_video(root / "v.mp4", n=75),
+    }
+
+
+def jsonl(*args) -> list[dict]:
+    result = runner.invoke(app, ["caption", *map(str, args), "--emit", "jsonl", "--no-progress"])
+    assert result.exit_code == 0, result.output
+    return [json.loads(line) for line in result.stdout.splitlines() if line.startswith("{")]
+
+
+def test_an_unfamiliar_clip_is_named_from_perception_through_the_ontology(media):
+    clips = jsonl(media["video"], "--checkpoint", media["unfamiliar"])
+    # a synthetic frame of coloured shapes holds no object the ImageNet head knows, and no hand
+    assert {c["caption"] for c in clips} == {"robot empty_move"}
+    assert all(0 < c["confidence"] < 1 for c in clips)
+    assert clips[0]["entities"]["robot"]["class"] == RS + "RobotArm"
+    assert {c["named_by"] for c in clips} == {"perception"}
+    assert all(c["familiarity"] is not None and c["familiarity"] < 0.5 for c in clips)
+    assert [w["word"] for w in clips[0]["words"]] == ["robot", "empty_move"]
+    assert clips[0]["words"][0]["class"] == RS + "RobotArm"
+
+
+def test_the_model_keeps_its_words_where_its_calibration_trusts_them_more(media):
+    assert {c["caption"] for c in jsonl(media["video"], "--checkpoint", media["trusted"])} == {"wam grasp glass_cup"}
+    familiar = jsonl(media["video"], "--checkpoint", media["familiar"])
+    assert {c["caption"] for c in familiar} == {"wam grasp glass_cup"}
+    assert all(c["confidence"] == pytest.approx(1 / (1 + np.exp(-3.0))) for c in familiar)  # calibrated
+    assert {c["named_by"] for c in familiar} == {"model"}
+    assert {c["caption"] for c in jsonl(media["video"], "--checkpoint", media["unfamiliar"], "--no-perception")} \
+        == {"wam grasp glass_cup"}
+    # a checkpoint that cannot tell familiar from unfamiliar keeps its words, as before
+    assert {c["caption"] for c in jsonl(media["video"], "--checkpoint", media["plain"])} == {"wam grasp glass_cup"}
+
+
+def test_every_word_is_recorded_with_the_class_it_stands_for(media, tmp_path):
+    out = tmp_path / "run.trig"
+    result = runner.invoke(app, ["caption", str(media["video"]), "--checkpoint", str(media["familiar"]),
+                                 "-o", str(out), "--no-progress"])
+    assert result.exit_code == 0, result.output
+    ds = Dataset()
+    ds.parse(out, format="trig")
+    rows = list(ds.query("""
+        PREFIX rs: <https://w3id.org/rsk/onto#>
+        SELECT ?word ?class ?confidence WHERE { GRAPH ?g {
+            ?clip rs:hasWordSense ?s . ?s rs:senseWord ?word ; rs:denotes ?class ; rs:confidence ?confidence } }"""))
+    words = {(str(r.word), str(r["class"])) for r in rows}
+    assert words == {("wam", RS + "WAMArm"), ("grasp", RS + "Grasping"), ("glass_cup", RS + "GlassCup")}
+    assert all(0 <= float(r.confidence) <= 1 for r in rows)
+
+
+def test_min_confidence_leaves_clips_out_and_counts_them(media):
+    result = runner.invoke(app, ["caption", str(media["video"]), "--checkpoint", str(media["familiar"]),
+                                 "--emit", "jsonl", "--no-progress", "--min-confidence", "0.99"])
+    assert result.exit_code == 0
+    assert not [line for line in result.stdout.splitlines() if line.startswith("{")]
+    assert "4 clips below confidence 0.99 left out" in result.stderr
+    bad = runner.invoke(app, ["caption", str(media["video"]), "--min-confidence", "1.5"])
+    assert bad.exit_code == 2 and "--min-confidence 1.5" in bad.stderr
