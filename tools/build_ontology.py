@@ -581,6 +581,80 @@ for action in (Grasping, Releasing, Holding, Pouring, Moving, Pointing, Intendin
 disjoint(Grasping, Releasing, Holding, Pouring, Moving, Pointing, Intending, NoAction)
 
 
+# --- action signatures ----------------------------------------------------------------------------
+# What rsk reads of an action (kb/ontology/index.py): the roles it takes are the role properties its
+# restrictions name (inherited ones included), the roles it needs are its `some` restrictions, and the
+# binary edges it yields are the annotations below. Adding an action is a class above with its
+# restrictions, a row here, and one grammar entry in kb/ontology/command.py (docs/ontology.md).
+
+def aprop(name, label, comment) -> URIRef:
+    term = RS[name]
+    g.add((term, RDF.type, OWL.AnnotationProperty))
+    annotate(term, label, comment)
+    return term
+
+
+agentEdge = aprop("agentEdge", "agent edge",
+    "Action signature: the paper's binary edge the action yields from its agent to its patient "
+    "(grasping yields grasps).")
+sourceEdge = aprop("sourceEdge", "source edge",
+    "Action signature: the edge the action yields from its patient to its source (pouring yields poured from).")
+destinationEdge = aprop("destinationEdge", "destination edge",
+    "Action signature: the edge the action yields from its patient to its destination (pouring yields "
+    "poured into).")
+
+# every pour has a pourable patient, a source and a destination container; a move moves a thing or nothing
+sub(Pouring, some(hasPatient, Pourable), some(hasSource, Container), some(hasDestination, Container))
+sub(Moving, only(hasPatient, or_(PhysicalThing, Empty)))
+
+SIGNATURES = [  # action, its agent -> patient edge, {annotation: edge from the patient to that role}
+    (Grasping, grasps, {}),
+    (Releasing, releases, {}),
+    (Holding, holds, {}),
+    (Pouring, pours, {sourceEdge: pouredFrom, destinationEdge: pouredInto}),
+    (Moving, moves, {}),
+    (Pointing, pointsAt, {}),
+    (Intending, intends, {}),
+]
+for action, edge, role_edges in SIGNATURES:
+    g.add((action, agentEdge, edge))
+    for annotation, role_edge in role_edges.items():
+        g.add((action, annotation, role_edge))
+
+
+# --- the state a temporal rule reads ----------------------------------------------------------------
+# Written into every clip by rsk.kb.graph.state, so each commonsense rule over time is a local SHACL
+# constraint on one clip and its state (shapes/commonsense.ttl).
+
+ClipState = cls("ClipState", [], "clip state",
+    "What the manipulators of a run held, and what they had last done to each thing, when a clip "
+    "started: the state the commonsense rules over time read.")
+GripState = cls("GripState", [], "grip state",
+    "One manipulator's history with one thing before a clip: the clip indices of its last grasp, "
+    "hold and release of it in the same run, and whether it held the thing when the clip started.")
+disjoint(ClipState, GripState, PhysicalThing, Event, Clip, Run)
+startState = oprop("startState", Clip, ClipState, "start state",
+    "The state of the clip's run when the clip started.", characteristics=[OWL.FunctionalProperty])
+grip = oprop("grip", ClipState, GripState, "grip",
+    "One manipulator's history with one thing, part of a clip's start state.")
+gripAgent = oprop("gripAgent", GripState, Manipulator, "grip agent",
+    "The manipulator a grip state is about.", characteristics=[OWL.FunctionalProperty])
+gripObject = oprop("gripObject", GripState, PhysicalThing, "grip object",
+    "The thing a grip state is about.", characteristics=[OWL.FunctionalProperty])
+lastGraspIndex = dprop("lastGraspIndex", GripState, XSD.integer, "last grasp index",
+    "The clip index of the manipulator's last grasp of the thing before the clip (absent: none).",
+    functional=True)
+lastHoldIndex = dprop("lastHoldIndex", GripState, XSD.integer, "last hold index",
+    "The clip index of the manipulator's last hold of the thing before the clip (absent: none).",
+    functional=True)
+lastReleaseIndex = dprop("lastReleaseIndex", GripState, XSD.integer, "last release index",
+    "The clip index of the manipulator's last release of the thing before the clip (absent: none).",
+    functional=True)
+held = dprop("held", GripState, XSD.boolean, "held at start",
+    "True when the manipulator held the thing as the clip started: grasped or held and not "
+    "released since.", functional=True)
+
+
 # --- contexts -------------------------------------------------------------------------------------
 
 PourContext = cls("PourContext", Context, "pour context",

@@ -9,8 +9,11 @@ the named parts of an intersection or union, with `operator`), its restrictions 
 filler labelled with the property, with `quantifier` some/only/value/self/min/max/exactly and
 `cardinality`), its disjoint classes (`disjointWith`, including owl:AllDisjointClasses); for the
 entity alone its direct subclasses, classes defined from it (`HotWater ≡ Water ⊓ ...` is an edge
-into Water) and, on request, its individuals. With `inferred=True` HermiT runs once per ontology and
-the superclasses it infers beyond the told ones come in as edges with `inferred=True`.
+into Water) and, on request, its individuals. With `inferred=True` the superclasses HermiT infers
+beyond the told ones come in as edges with `inferred=True`, read from the cached `rsk reason`
+report of the same ontology (rsk.kb.ontology.reasoner; HermiT runs only when the file changed).
+An action's node carries its signature annotations (rs:agentEdge, ...), so a saved G_e still says
+which edges the action yields.
 
 A named part of an equivalent intersection counts as a parent for the recursion (it is a told
 superclass, just written as a definition). Anonymous class expressions inside a filler become
@@ -20,20 +23,17 @@ caches assume an ontology graph is not changed after its first use (a change of 
 """
 from __future__ import annotations
 
-import os
 import subprocess
-import tempfile
 import weakref
-from functools import lru_cache
 from pathlib import Path
 from typing import Iterable
 
 import networkx as nx
 from rdflib import OWL, RDF, RDFS, SKOS, BNode, Graph, Literal, URIRef
-from rdflib.util import guess_format
 
-from rsk.errors import OntologyLoadError, ReasonerError, RenderError, UnknownEntityError, UsageError
-from rsk.kb.ontology.linking import local_name
+from rsk.errors import RenderError, UnknownEntityError, UsageError
+from rsk.kb.ontology.index import EDGE_ANNOTATIONS, Ontology, load_graph
+from rsk.kb.ontology.names import local_name
 
 __all__ = ["load_graph", "entity_graph", "entity_rdf", "entity_triples", "entity_dot", "entity_json",
            "entity_text", "render_dot", "resolve_entity", "query", "edge_text", "iter_edges"]
@@ -48,65 +48,8 @@ _QUANTIFIERS = [
 _OPERATORS = {OWL.intersectionOf: "intersection", OWL.unionOf: "union"}
 _DECLARATIONS = {OWL.Class, RDFS.Class, OWL.NamedIndividual, OWL.ObjectProperty,
                  OWL.DatatypeProperty, OWL.AnnotationProperty, OWL.Restriction}
-_ANNOTATIONS = (RDFS.label, SKOS.prefLabel, SKOS.altLabel)
-
-
-# ---------------------------------------------------------------------------------------------
-# loading
-
-
-def load_graph(path: str | Path | None = None) -> Graph:
-    """The ontology at `path` (RDF/XML, Turtle, N-Triples, ...) or the bundled one when None.
-
-    Cached by path and modification time; the graph is shared, so do not change it.
-    """
-    if path is None:
-        from rsk.kb.resources import ontology_file
-
-        with ontology_file() as bundled:
-            return load_graph(bundled)
-    path = Path(path)
-    try:
-        stat = path.stat()
-    except OSError as exc:
-        raise OntologyLoadError(f"{path}: cannot read ontology ({exc.strerror}); check the path") from None
-    return _load(str(path.resolve()), stat.st_mtime_ns, stat.st_size)
-
-
-@lru_cache(maxsize=16)
-def _load(path: str, mtime_ns: int, size: int) -> Graph:
-    fmt = guess_format(path) or "xml"
-    if path.endswith((".owl", ".rdf")):
-        fmt = "xml"
-    graph = Graph()
-    try:
-        graph.parse(path, format=fmt)
-    except Exception as exc:  # rdflib raises parser-specific types; all mean "not loadable"
-        line = _error_line(exc)
-        where = f"{path}:{line}" if line else path
-        reason = getattr(exc, "_why", None) or (str(exc).splitlines()[0] if str(exc) else type(exc).__name__)
-        raise OntologyLoadError(
-            f"{where}: not a well-formed {fmt} ontology ({reason[:160]}); fix the file or re-export it"
-        ) from None
-    if len(graph) == 0:
-        raise OntologyLoadError(f"{path}: no triples in the file; is it an ontology?")
-    return graph
-
-
-def _error_line(exc: Exception) -> int | None:
-    text, index = getattr(exc, "_str", None), getattr(exc, "_i", None)
-    if isinstance(text, (bytes, str)) and isinstance(index, int):  # rdflib's Turtle BadSyntax
-        return text[:index].count(b"\n" if isinstance(text, bytes) else "\n") + 1
-    for attr in ("getLineNumber", "lineno", "line"):
-        value = getattr(exc, attr, None)
-        if callable(value):
-            try:
-                value = value()
-            except Exception:
-                value = None
-        if isinstance(value, int) and value > 0:
-            return value
-    return None
+_ANNOTATIONS = (RDFS.label, SKOS.prefLabel, SKOS.altLabel,
+                *(URIRef(a) for a in EDGE_ANNOTATIONS))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -217,14 +160,14 @@ def _items(g, node) -> list:
 
 
 class _Index:
-    """Per-ontology caches: G_e per entity, and HermiT's inferred hierarchy (computed once)."""
+    """Per-ontology caches: G_e per entity; the hierarchy is the shared `Ontology` index's."""
 
     def __init__(self, graph: Graph):
         self.graph = graph
         self.size = len(graph)
         self.fast = _Triples(graph)
+        self.onto = Ontology.of(graph)
         self._descriptions: dict[URIRef, tuple] = {}
-        self._told: dict[URIRef, frozenset] = {}
         self.cache: dict[tuple, tuple[nx.MultiDiGraph, frozenset]] = {}
         self._inferred: dict[URIRef, set[URIRef]] | None = None
         self.all_disjoint: dict[URIRef, list[BNode]] = {}
@@ -260,27 +203,12 @@ class _Index:
 
     def told_ancestors(self, cls: URIRef) -> frozenset:
         """Named classes a class is told to be under: subClassOf, equivalents, intersection parts."""
-        found = self._told.get(cls)
-        if found is None:
-            g, seen, stack = self.fast, set(), [cls]
-            while stack:
-                current = stack.pop()
-                ups = [o for o in g.objects(current, RDFS.subClassOf)]
-                ups += [o for o in g.objects(current, OWL.equivalentClass)]
-                ups += [s for s in g.subjects(OWL.equivalentClass, current)]
-                for up in ups:
-                    if isinstance(up, BNode):
-                        for members in g.objects(up, OWL.intersectionOf):
-                            ups.extend(_items(g, members))
-                    elif up not in seen and up != cls:
-                        seen.add(up)
-                        stack.append(up)
-            found = self._told[cls] = frozenset(seen)
-        return found
+        return self.onto.ancestors(cls)
 
     def inferred_parents(self) -> dict[URIRef, set[URIRef]]:
+        """HermiT's inferred direct superclasses beyond the told ones (the cached reasoner's)."""
         if self._inferred is None:
-            self._inferred = _hermit_hierarchy(self.graph)
+            self._inferred = {URIRef(c): set(map(URIRef, ups)) for c, ups in self.onto.inferred_parents().items()}
         return self._inferred
 
 
@@ -577,55 +505,6 @@ def _render(g: Graph, expr) -> str:
     if inverse is not None:
         return f"inverse({_render(g, inverse)})"
     return "_:" + str(expr)[:8]
-
-
-# ---------------------------------------------------------------------------------------------
-# HermiT
-
-
-def _hermit_hierarchy(graph: Graph) -> dict[URIRef, set[URIRef]]:
-    """Named class -> its named superclasses after HermiT classification (direct and told)."""
-    import owlready2  # heavy, and needs Java: only here
-
-    with tempfile.TemporaryDirectory(prefix="rsk-hermit-") as tmp:
-        path = Path(tmp) / "ontology.owl"
-        local = Graph()
-        for triple in graph:
-            if triple[1] != OWL.imports:  # reason over what was loaded, never fetch imports
-                local.add(triple)
-        local.serialize(path, format="xml")
-        world = owlready2.World()
-        try:
-            onto = world.get_ontology(path.as_uri()).load()
-            with open(os.devnull, "w") as devnull:
-                _run_quietly(lambda: owlready2.sync_reasoner_hermit(
-                    world, infer_property_values=False, debug=0), devnull)
-        except owlready2.OwlReadyInconsistentOntologyError:
-            raise ReasonerError("HermiT: the ontology is inconsistent, so no hierarchy can be "
-                                "inferred; run `rsk reason` to see why") from None
-        except FileNotFoundError as exc:
-            raise ReasonerError(f"HermiT needs Java ({exc}); install a Java runtime "
-                                "(apt-get install default-jre-headless)") from None
-        except Exception as exc:  # owlready2 wraps Java failures in plain exceptions
-            raise ReasonerError(f"HermiT failed: {str(exc).splitlines()[0][:200]}") from None
-        hierarchy: dict[URIRef, set[URIRef]] = {}
-        for cls in world.classes():
-            supers = {URIRef(s.iri) for s in cls.is_a if isinstance(s, owlready2.ThingClass)}
-            supers |= {URIRef(s.iri) for s in cls.equivalent_to if isinstance(s, owlready2.ThingClass)}
-            supers.discard(URIRef(cls.iri))
-            supers.discard(OWL.Thing)
-            if supers:
-                hierarchy[URIRef(cls.iri)] = supers
-        del onto
-        world.close()
-    return hierarchy
-
-
-def _run_quietly(fn, devnull) -> None:
-    import contextlib
-
-    with contextlib.redirect_stdout(devnull), contextlib.redirect_stderr(devnull):
-        fn()
 
 
 # ---------------------------------------------------------------------------------------------

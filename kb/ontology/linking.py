@@ -2,8 +2,9 @@
 
     Linker.default().link("centric_mugg")   # Link(token='centric_mugg', term=rs:CentricMug, score=0.96, method='close')
 
-An index of normalised names is built once per ontology graph: every rdfs:label, skos:prefLabel and
-skos:altLabel, then every local name split on CamelCase (`WAMArm` -> `wam arm`), so a foreign ontology
+An index of normalised names is built once per ontology (from its `Ontology` index, so linking the
+bundled ontology reads a JSON cache instead of parsing the RDF/XML): every rdfs:label, skos:prefLabel
+and skos:altLabel, then every local name split on CamelCase (`WAMArm` -> `wam arm`), so a foreign ontology
 without labels (the authors' file) links too. Normalising lower-cases and treats `_`, `-` and spaces
 alike. A token equal to a label is an `exact` link (score 1.0); otherwise the closest name by
 difflib's ratio (the paper's close matching) is a `close` link when its score reaches the threshold
@@ -13,22 +14,18 @@ never a silent guess.
 from __future__ import annotations
 
 import difflib
-import re
 import weakref
 from dataclasses import dataclass
 
-from rdflib import OWL, RDF, RDFS, SKOS, Graph, URIRef
+from rdflib import Graph, URIRef
+
+from rsk.kb.ontology.index import Ontology
+from rsk.kb.ontology.names import local_name, normalise, split_name
+
+__all__ = ["Link", "Linker", "normalise", "split_name", "local_name", "DEFAULT_THRESHOLD"]
 
 DEFAULT_THRESHOLD = 0.8
 _CACHE_SIZE = 65536
-
-_CAMEL = re.compile(r"(?<=[a-z0-9])(?=[A-Z])|(?<=[A-Z])(?=[A-Z][a-z])")
-_SEPARATORS = re.compile(r"[\s_\-]+")
-
-# Which kind of term wins when one name belongs to several: classes are what tokens denote.
-_RANK = {OWL.Class: 0, RDFS.Class: 0, OWL.NamedIndividual: 1, OWL.ObjectProperty: 2,
-         OWL.DatatypeProperty: 2, OWL.AnnotationProperty: 3, RDF.Property: 3}
-_LABELS = (RDFS.label, SKOS.prefLabel, SKOS.altLabel)
 
 
 @dataclass(frozen=True)
@@ -45,82 +42,59 @@ class Link:
         return self.term is not None
 
 
-def normalise(text: str) -> str:
-    """`Centric_Mug`, `centric mug`, `centric-mug` -> `centric mug`; CamelCase is NOT split here."""
-    return _SEPARATORS.sub(" ", text.strip()).lower()
-
-
-def split_name(name: str) -> str:
-    """A local name as words: `CentricMug` -> `centric mug`, `WAMArm` -> `wam arm`."""
-    return normalise(_CAMEL.sub(" ", name))
-
-
-def local_name(term: URIRef) -> str:
-    text = str(term)
-    for sep in ("#", "/", ":"):
-        if sep in text:
-            text = text.rsplit(sep, 1)[1] or text
-            break
-    return text
-
-
 class Linker:
-    """Links tokens to the terms of one ontology graph; build it once, link many times."""
+    """Links tokens to the terms of one ontology; build it once, link many times."""
 
-    def __init__(self, graph: Graph, threshold: float = DEFAULT_THRESHOLD):
+    def __init__(self, ontology: Ontology | Graph, threshold: float = DEFAULT_THRESHOLD):
         if not 0.0 < threshold <= 1.0:
             raise ValueError(f"threshold must be in (0, 1], got {threshold}")
-        self.graph = graph
+        self.ontology = ontology if isinstance(ontology, Ontology) else Ontology.of(ontology)
         self.threshold = threshold
         self._labels: dict[str, URIRef] = {}  # normalised label -> term (labels beat names)
         self._names: dict[str, URIRef] = {}  # split local name -> term
-        self._terms: set[URIRef] = set()
+        self._terms: set[str] = set()
         self._build()
         self._keys = sorted(set(self._labels) | set(self._names))
         self._cache: dict[str, Link] = {}
 
     @classmethod
     def default(cls) -> "Linker":
-        """The linker of the bundled ontology, built once per process."""
-        from rsk.kb.ontology.knowledge import load_graph
-
-        return cls.for_graph(load_graph(None))
+        """The linker of the bundled ontology, built once per process (from the index's cache)."""
+        return cls.for_ontology(Ontology.load())
 
     @classmethod
     def for_graph(cls, graph: Graph) -> "Linker":
         """One shared linker per graph object (rebuilt if the graph changed size)."""
-        key = id(graph)
-        entry = _LINKERS.get(key)
-        if entry is not None and entry[0] == len(graph):
-            return entry[1]
-        linker = cls(graph)
-        if entry is None:
-            weakref.finalize(graph, _LINKERS.pop, key, None)
-        _LINKERS[key] = (len(graph), linker)
-        return linker
+        return cls.for_ontology(Ontology.of(graph))
+
+    @classmethod
+    def for_ontology(cls, ontology: Ontology) -> "Linker":
+        """One shared linker per Ontology index."""
+        key = id(ontology)
+        hit = _LINKERS.get(key)
+        if hit is None:
+            hit = _LINKERS[key] = cls(ontology)
+            weakref.finalize(ontology, _LINKERS.pop, key, None)
+        return hit
 
     def _rank(self, term: URIRef) -> tuple[int, str]:
-        kinds = [_RANK.get(t, 4) for t in self.graph.objects(term, RDF.type)]
-        return (min(kinds, default=5), str(term))
+        return (self.ontology.rank(term), str(term))
 
     def _build(self) -> None:
-        candidates: dict[str, dict[str, list[URIRef]]] = {"label": {}, "name": {}}
-        for prop in _LABELS:
-            for subject, label in self.graph.subject_objects(prop):
-                if isinstance(subject, URIRef):
-                    candidates["label"].setdefault(normalise(str(label)), []).append(subject)
-                    self._terms.add(subject)
-        declared = set()
-        for kind in _RANK:
-            declared.update(s for s in self.graph.subjects(RDF.type, kind) if isinstance(s, URIRef))
-        self._terms |= declared
+        onto = self.ontology
+        candidates: dict[str, dict[str, set[URIRef]]] = {"label": {}, "name": {}}
+        for term, _, text, _ in onto.labels():
+            candidates["label"].setdefault(normalise(text), set()).add(term)
+            self._terms.add(str(term))
+        declared = [t for t in onto.terms() if onto.rank(t) <= 3]
+        self._terms.update(map(str, declared))
         for term in declared:
             name = split_name(local_name(term))
             if name:
-                candidates["name"].setdefault(name, []).append(term)
+                candidates["name"].setdefault(name, set()).add(term)
         for kind, target in (("label", self._labels), ("name", self._names)):
             for key, terms in candidates[kind].items():
-                target[key] = min(set(terms), key=self._rank)
+                target[key] = min(terms, key=self._rank)
 
     def _exact(self, key: str) -> URIRef | None:
         return self._labels.get(key) or self._names.get(key)
@@ -132,13 +106,13 @@ class Linker:
             term = URIRef(text)
         elif ":" in text:
             prefix, _, name = text.partition(":")
-            namespace = dict(self.graph.namespaces()).get(prefix)
+            namespace = self.ontology.namespaces.get(prefix)
             if namespace is None:
                 return None
             term = URIRef(str(namespace) + name)
         else:
             return None
-        return term if term in self._terms else None
+        return term if str(term) in self._terms else None
 
     def _link(self, token: str) -> Link:
         term = self._resolve_iri(token)
@@ -187,4 +161,4 @@ class Linker:
         self._cache.clear()
 
 
-_LINKERS: dict[int, tuple[int, Linker]] = {}
+_LINKERS: dict[int, Linker] = {}

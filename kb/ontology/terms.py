@@ -33,6 +33,7 @@ class RS(DefinedNamespace):
     Cereal: URIRef
     CerealBox: URIRef
     Clip: URIRef
+    ClipState: URIRef
     Cold: URIRef
     ColdMilk: URIRef
     ColdOil: URIRef
@@ -51,6 +52,7 @@ class RS(DefinedNamespace):
     GlassWaterKettle: URIRef
     GranularFood: URIRef
     Grasping: URIRef
+    GripState: URIRef
     Hard: URIRef
     HardBottle: URIRef
     HardWaterKettle: URIRef
@@ -108,6 +110,7 @@ class RS(DefinedNamespace):
     Water: URIRef
     WaterKettle: URIRef
     actsOn: URIRef
+    agentEdge: URIRef
     attentionFile: URIRef
     blenderCup1: URIRef
     canBeHeldIn: URIRef
@@ -127,6 +130,7 @@ class RS(DefinedNamespace):
     clipIndex: URIRef
     confidence: URIRef
     contains: URIRef
+    destinationEdge: URIRef
     endFrame: URIRef
     endSeconds: URIRef
     fps: URIRef
@@ -135,6 +139,9 @@ class RS(DefinedNamespace):
     glassMug1: URIRef
     glassWaterKettle1: URIRef
     grasps: URIRef
+    grip: URIRef
+    gripAgent: URIRef
+    gripObject: URIRef
     hardBottle1: URIRef
     hardWaterKettle1: URIRef
     hasAgent: URIRef
@@ -146,6 +153,7 @@ class RS(DefinedNamespace):
     hasQuality: URIRef
     hasSource: URIRef
     hasTemperature: URIRef
+    held: URIRef
     holds: URIRef
     humanHand1: URIRef
     inRun: URIRef
@@ -155,6 +163,9 @@ class RS(DefinedNamespace):
     isGraspableBy: URIRef
     isTemperatureOf: URIRef
     kinova1: URIRef
+    lastGraspIndex: URIRef
+    lastHoldIndex: URIRef
+    lastReleaseIndex: URIRef
     linkScore: URIRef
     milkCan1: URIRef
     moves: URIRef
@@ -175,7 +186,9 @@ class RS(DefinedNamespace):
     presents: URIRef
     releases: URIRef
     riceBag1: URIRef
+    sourceEdge: URIRef
     startFrame: URIRef
     startSeconds: URIRef
+    startState: URIRef
     tokenProbabilities: URIRef
     wam1: URIRef
