@@ -16,10 +16,17 @@ Grammar (one sentence, words separated by spaces; M a manipulator word, O/S/C ob
     M intend [to] ACTION ...              Intending of that action (any form above after M):
                                           its roles, `intended` = the action; only M intends O
 
+What an action means comes from the ontology, not from here: its class is the action class whose
+command word (skos:altLabel) it is, the roles it takes and the edges it yields are its signature
+(`Ontology.signature`: restrictions and the rs:agentEdge / rs:sourceEdge / rs:destinationEdge
+annotations), and the words before a role's filler are the role properties' own words (`from` is
+rs:hasSource's, `to` rs:hasDestination's). GRAMMAR below only says which form of words follows each
+action word, so adding an action is the ontology plus one entry there (docs/ontology.md).
+
 `with S` says what the object holds: the binary edge O rs:contains S, not a role of the event
 (rs:contains is a Container -> Substance relation, so an event cannot be its subject).
-Manipulator and object words are linked by a `Linker`; action words are grammar words, linked to
-the ontology when it has them and to the rs: action classes otherwise.
+Manipulator and object words are linked by a `Linker`; action words are grammar words, whose class
+and signature come from the linked ontology when it has them and from the bundled one otherwise.
 """
 from __future__ import annotations
 
@@ -31,29 +38,31 @@ from rdflib import DCTERMS, RDF, RDFS, Graph, Literal, URIRef
 from rdflib.namespace import XSD
 
 from rsk.errors import ParseError
+from rsk.kb.ontology.index import ActionSignature, Ontology
 from rsk.kb.ontology.linking import Link, Linker
 from rsk.kb.ontology.terms import RS
 from rsk.kb.resources import ONTOLOGY_NS
 
 __all__ = ["Command", "Link", "Linker", "parse", "command_graph", "sentence_graph", "knowledge_terms",
-           "command_json", "command_text", "ACTIONS", "PARSE_BASE"]
+           "command_json", "command_text", "GRAMMAR", "FORMS", "PARSE_BASE", "signature_of"]
 
 PARSE_BASE = "urn:rsk:parse/"
 
-# action word -> (event class, binary edge property agent -> patient)
-ACTIONS: dict[str, tuple[URIRef, URIRef | None]] = {
-    "grasp": (RS.Grasping, RS.grasps),
-    "release": (RS.Releasing, RS.releases),
-    "hold": (RS.Holding, RS.holds),
-    "move": (RS.Moving, RS.moves),
-    "pour": (RS.Pouring, RS.pours),
-    "point": (RS.Pointing, RS.pointsAt),
-    "intend": (RS.Intending, RS.intends),
-    "empty_move": (RS.EmptyMoving, None),
-    "none": (RS.NoAction, None),
+# action word -> the form of the words after it (FORMS); the action's class, roles and edges are the
+# ontology's. Adding an action: its class and signature in the ontology, and one entry here.
+GRAMMAR: dict[str, str] = {
+    "grasp": "object", "release": "object", "hold": "object", "move": "object",
+    "pour": "substance", "point": "target", "intend": "intention",
+    "empty_move": "nothing", "none": "nothing",
 }
-RELATIONS = {"from", "to", "with", "at", "empty"}
-KEYWORDS = set(ACTIONS) | RELATIONS
+FORMS = {
+    "object": "O [ROLE-WORD X]... [with S]",  # a patient; role words of the roles the action takes
+    "substance": "S [ROLE-WORD X]...",  # a poured patient, then e.g. `from C1 to C2`
+    "target": "[to|at] O",
+    "intention": "[to] O  |  [to] ACTION ...",
+    "nothing": "",
+}
+GRAMMAR_WORDS = {"with", "at", "empty", "to"}  # words of the forms themselves
 _CLOSE_ACTION = 0.8
 _UNSAFE = re.compile(r'[<>"{}|\\^`/#?%\x00-\x20]')
 
@@ -83,12 +92,30 @@ class Command:
         return tuple(link for link in self.entities if link.term is None)
 
 
+def signature_of(word: str, linker: Linker | None = None) -> tuple[ActionSignature, Ontology]:
+    """The signature of a grammar's action word, from the linker's ontology when it has that
+    action and from the bundled ontology otherwise (with the ontology it came from)."""
+    ontologies = [linker.ontology] if linker is not None else []
+    ontologies.append(Ontology.load())
+    for onto in ontologies:
+        action = onto.action_for_word(word)
+        sig = onto.signature(action) if action is not None else None
+        if sig is not None:
+            return sig, onto
+    raise ParseError(f"action word {word!r} is in the grammar, but no action class of the ontology has it "
+                     "as its command word (skos:altLabel); add the action to the ontology (docs/ontology.md)")
+
+
 class _Reader:
     def __init__(self, sentence: str, linker: Linker):
         self.sentence = sentence
         self.words = sentence.split()
         self.pos = 0
         self.linker = linker
+        self.role_words = dict(linker.ontology.role_words())
+        for word, role in Ontology.load().role_words().items():
+            self.role_words.setdefault(word, role)
+        self.keywords = set(GRAMMAR) | GRAMMAR_WORDS | set(self.role_words)
 
     def peek(self) -> str | None:
         return self.words[self.pos] if self.pos < len(self.words) else None
@@ -100,7 +127,7 @@ class _Reader:
 
     def entity(self, expected: str) -> Link:
         word = self.peek()
-        if word is None or word in KEYWORDS:
+        if word is None or word in self.keywords:
             raise self.fail(expected)
         bad = _UNSAFE.search(word)
         if bad:  # the word becomes part of an IRI (<base>entity/<word>)
@@ -115,28 +142,24 @@ class _Reader:
             return self.words[self.pos - 1]
         return None
 
-    def action(self) -> tuple[str, Link]:
+    def action(self) -> tuple[str, Link, ActionSignature, Ontology]:
         word = self.peek()
         if word is None:
-            raise self.fail("an action (" + ", ".join(ACTIONS) + ")")
-        if word in ACTIONS:
+            raise self.fail("an action (" + ", ".join(GRAMMAR) + ")")
+        if word in GRAMMAR:
             canonical, score, method = word, 1.0, "exact"
         else:
-            scored = sorted(((difflib.SequenceMatcher(None, word, a).ratio(), a) for a in ACTIONS),
+            scored = sorted(((difflib.SequenceMatcher(None, word, a).ratio(), a) for a in GRAMMAR),
                             reverse=True)
             (score, canonical), (second, _) = scored[0], scored[1]
             if score < _CLOSE_ACTION or score == second:  # a typo of no action, or of two
-                raise self.fail("an action (" + ", ".join(ACTIONS) + ")")
+                raise self.fail("an action (" + ", ".join(GRAMMAR) + ")")
             score, method = round(score, 4), "close"
         self.pos += 1
         if canonical == "move" and self.accept("empty"):
             canonical = "empty_move"
-        return canonical, self._action_link(word, canonical, score, method)
-
-    def _action_link(self, word: str, canonical: str, score: float, method: str) -> Link:
-        found = self.linker.link(canonical)
-        term = found.term if found.method == "exact" else ACTIONS[canonical][0]
-        return Link(word, term, score, method)
+        sig, onto = signature_of(canonical, self.linker)
+        return canonical, Link(word, sig.action, score, method), sig, onto
 
     def end(self, expected: str) -> None:
         if self.peek() is not None:
@@ -152,70 +175,87 @@ def parse(sentence: str, linker: Linker | None = None) -> Command:
     tokens = tuple(reader.words)
     if reader.peek() == "none":
         reader.pos += 1
-        action = reader._action_link("none", "none", 1.0, "exact")
+        sig, _ = signature_of("none", linker)
         reader.end("nothing after 'none'")
-        return Command(reader.sentence, tokens, action, {}, ())
+        return Command(reader.sentence, tokens, Link("none", sig.action, 1.0, "exact"), {}, ())
     agent = reader.entity("a manipulator (e.g. human, wam) or 'none'")
-    canonical, action = reader.action()
+    canonical, action, sig, onto = reader.action()
     roles: dict[URIRef, Link] = {RS.hasAgent: agent}
     edges: list[tuple[Link, URIRef, Link]] = []
     contents: list[tuple[Link, Link]] = []
     intended = None
-    if canonical == "intend":
+    if GRAMMAR[canonical] == "intention":
         reader.accept("to")
-        if reader.peek() in ACTIONS and reader.peek() not in ("none", "intend"):
-            inner, intended = reader.action()
+        if reader.peek() in GRAMMAR and GRAMMAR[reader.peek()] not in ("intention",) \
+                and reader.peek() != "none":
+            inner, intended, inner_sig, inner_onto = reader.action()
             # The intended action has not happened: keep its roles, not its edges, except what
             # the objects hold (`with`), which is true either way.
-            inner_roles, _, inner_contents = _arguments(reader, inner, agent)
+            inner_roles, _, inner_contents = _arguments(reader, inner, inner_sig, inner_onto, agent)
             roles.update(inner_roles)
             contents.extend(inner_contents)
             target = inner_roles.get(RS.hasPatient)
-            if target is not None:
-                edges.append((agent, RS.intends, target))
+            if target is not None and sig.agent_edge is not None:
+                edges.append((agent, sig.agent_edge, target))
             edges.extend((c, RS.contains, s) for c, s in inner_contents)
             reader.end("the end of the sentence")
             return Command(reader.sentence, tokens, action, roles, tuple(edges), intended,
                            tuple(contents))
-    more_roles, edges, contents = _arguments(reader, canonical, agent)
+    more_roles, edges, contents = _arguments(reader, canonical, sig, onto, agent)
     roles.update(more_roles)
     reader.end("the end of the sentence")
     return Command(reader.sentence, tokens, action, roles, tuple(edges), intended, tuple(contents))
 
 
-def _arguments(reader: _Reader, canonical: str, agent: Link):
+def _noun(onto: Ontology, cls: URIRef | None) -> str:
+    """`a container`, `an object`: the label of a role's filler class, with its article."""
+    label = onto.label(cls) if cls is not None else None
+    label = label or "something"
+    return label if label == "something" else ("an " if label[0] in "aeiou" else "a ") + label
+
+
+def _arguments(reader: _Reader, canonical: str, sig: ActionSignature, onto: Ontology, agent: Link):
     """Roles, binary edges and contents of the words after the action word."""
     roles: dict[URIRef, Link] = {}
     edges: list[tuple[Link, URIRef, Link]] = []
     contents: list[tuple[Link, Link]] = []
-    prop = ACTIONS[canonical][1]
+    form = GRAMMAR[canonical]
     after = f"after '{reader.words[reader.pos - 1]}'"
-    if canonical in ("empty_move", "none"):
+    if form == "nothing":
         return roles, edges, contents
-    if canonical in ("point", "intend"):
+    if form in ("target", "intention"):
         reader.accept("to", "at")
-    noun = "a substance" if canonical == "pour" else "an object"
+    noun = "a substance" if form == "substance" else "an object"
     patient = reader.entity(f"{noun} {after}")
     roles[RS.hasPatient] = patient
-    edges.append((agent, prop, patient))
-    if canonical == "pour":
-        if reader.accept("from"):
-            source = reader.entity("a container after 'from'")
-            roles[RS.hasSource] = source
-            edges.append((patient, RS.pouredFrom, source))
-        if reader.accept("to"):
-            destination = reader.entity("a container after 'to'")
-            roles[RS.hasDestination] = destination
-            edges.append((patient, RS.pouredInto, destination))
-        reader.end("'from', 'to' or the end of the sentence")
-    elif canonical not in ("point", "intend") and reader.accept("with"):
+    if sig.agent_edge is not None:
+        edges.append((agent, sig.agent_edge, patient))
+    # role words the action takes (pour: `from`, `to`), each at most once, in the roles' order
+    required = dict(sig.required)
+    words = [(w, r) for r in sig.roles if r not in (RS.hasAgent, RS.hasPatient)
+             for w, role in reader.role_words.items() if role == r] if form in ("object", "substance") else []
+    position = 0
+    while True:
+        word = reader.peek()
+        found = next((i for i, (w, _) in enumerate(words) if w == word and i >= position), None)
+        if found is None:
+            break
+        reader.pos += 1
+        role = words[found][1]
+        position = found + 1
+        filler = reader.entity(f"{_noun(onto, required.get(role))} after '{word}'")
+        roles[role] = filler
+        edge = sig.edge_for(role)
+        if edge is not None:
+            edges.append((patient, edge, filler))
+    options = [f"'{w}'" for w, _ in words] + (["'with'"] if form == "object" else [])
+    if form == "object" and reader.accept("with"):
         substance = reader.entity("a substance after 'with'")
         edges.append((patient, RS.contains, substance))
         contents.append((patient, substance))
         reader.end("the end of the sentence after the substance")
     else:
-        reader.end("'with' or the end of the sentence" if canonical not in ("point", "intend")
-                   else "the end of the sentence")
+        reader.end(", ".join(options) + " or the end of the sentence" if options else "the end of the sentence")
     return roles, edges, contents
 
 

@@ -271,6 +271,7 @@ class Ontology:
         self._by_label: dict[str, set[str]] | None = None
         self._children: dict[str, set[str]] | None = None
         self._signatures: dict[str, ActionSignature | None] = {}
+        self._action_words: dict[str, URIRef] | None = None
         self._data = data
 
     # --- construction --------------------------------------------------------------------------
@@ -542,10 +543,13 @@ class Ontology:
 
     def action_for_word(self, word: str) -> URIRef | None:
         """The action class whose command word is `word` (`grasp` -> rs:Grasping), or None."""
-        for action in self.actions():
-            if word in self.words(action):
-                return action
-        return None
+        if self._action_words is None:
+            found: dict[str, URIRef] = {}
+            for action in self.actions():
+                for w in self.words(action):
+                    found.setdefault(w, action)
+            self._action_words = found
+        return self._action_words.get(word)
 
     def signature(self, action) -> ActionSignature | None:
         """The signature of an action class (None for a class that is not under rs:Action)."""
