@@ -14,6 +14,8 @@ from enum import Enum
 from rdflib import OWL, RDF, RDFS, BNode, Graph, Literal, URIRef
 from rdflib.namespace import DCTERMS, XSD
 
+from rsk.kb.ontology.index import Ontology
+
 BUILTIN_PREFIXES = (str(OWL), str(RDF), str(RDFS), str(XSD))
 DC_ELEMENTS = "http://purl.org/dc/elements/1.1/"
 
@@ -91,6 +93,7 @@ def lint(graph: Graph) -> LintReport:
 
     _check_metadata(graph, add)
     entities = _entities(graph)
+    onto = Ontology.of(graph)
     labels_by_text: dict[tuple[str, str], list[URIRef]] = defaultdict(list)
     for term, kind in sorted(entities.items()):
         labels = [o for o in graph.objects(term, RDFS.label) if isinstance(o, Literal)]
@@ -113,9 +116,7 @@ def lint(graph: Graph) -> LintReport:
             if not _inherited(graph, term, RDFS.range):
                 add("missing_range", term, f"{kind} {_short(graph, term)} has no rdfs:range")
         elif kind == "class":
-            parents = [o for o in graph.objects(term, RDFS.subClassOf) if isinstance(o, URIRef)]
-            parents += _named_parts_of_definitions(graph, term)
-            if not [p for p in parents if p != OWL.Thing]:
+            if not [p for p in onto.parents(term) if p != OWL.Thing]:
                 add("missing_superclass", term, f"class {_short(graph, term)} has no named superclass")
         elif kind == "individual":
             types = [t for t in graph.objects(term, RDF.type) if t != OWL.NamedIndividual]
@@ -177,19 +178,6 @@ def _inherited(graph: Graph, prop: URIRef, axiom: URIRef) -> bool:
                 return True
         todo += [s for s in graph.objects(p, RDFS.subPropertyOf) if isinstance(s, URIRef)]
     return False
-
-
-def _named_parts_of_definitions(graph: Graph, term: URIRef) -> list[URIRef]:
-    """`A ≡ B ⊓ ∃p.C` makes B a (told) superclass of A."""
-    parts: list[URIRef] = []
-    for definition in graph.objects(term, OWL.equivalentClass):
-        if isinstance(definition, URIRef):
-            parts.append(definition)
-            continue
-        members = graph.value(definition, OWL.intersectionOf)
-        if members is not None:
-            parts += [m for m in graph.items(members) if isinstance(m, URIRef)]
-    return parts
 
 
 def _short(graph: Graph, term) -> str:

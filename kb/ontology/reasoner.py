@@ -27,6 +27,7 @@ from typing import Iterator
 
 from rsk.errors import OntologyLoadError, ReasonerError
 from rsk.kb import resources
+from rsk.kb.ontology.names import local_name  # noqa: F401 - re-exported for the fast `rsk reason` path
 
 # Bumped whenever the report's meaning or the axioms fed to HermiT change, so old cache entries die.
 CACHE_VERSION = "reason-3"
@@ -90,11 +91,6 @@ class ReasonerReport:
             data[key] = tuple(data.get(key, ()))
         data["inferred"] = tuple(tuple(pair) for pair in data.get("inferred", ()))
         return cls(**data)
-
-
-def local_name(iri: str) -> str:
-    """`https://w3id.org/rsk/onto#GlassCup` -> `GlassCup` (for people; reports keep full IRIs)."""
-    return re.split(r"[#/]", iri.rstrip("#/"))[-1] or iri
 
 
 def cache_dir() -> Path:

@@ -6,11 +6,12 @@ A *scene* is what a window of clips asserts, merged: one node per entity (the sa
 throughout a run), one node per action class, and one edge per distinct triple, labelled with how
 many clips asserted it and over which time span, so a 100-clip window stays readable. Entities are
 told apart by kind (manipulator, object, substance) from their rdf:type against the ontology's class
-hierarchy: the run's `<base>ontology` graph, plus the bundled ontology when it can be found.
+hierarchy, and edges by what the ontology says they are (the binary command edges, the edges an
+action yields between its roles, the role properties): one `Ontology` index of the run's
+`<base>ontology` graph (G_e, which carries each action's signature) over the bundled ontology.
 """
 from __future__ import annotations
 
-import functools
 import gc
 import html
 import math
@@ -22,21 +23,17 @@ from typing import Iterable, Iterator
 
 from rdflib import BNode, Dataset, Graph, Literal, URIRef
 from rdflib.graph import DATASET_DEFAULT_GRAPH_ID
-from rdflib.collection import Collection
 from rdflib.namespace import OWL, RDF, RDFS, SKOS
 
 from rsk.errors import GraphLoadError, RenderError, UsageError
+from rsk.kb.ontology.index import Ontology
+from rsk.kb.ontology.names import local_name
 from rsk.kb.resources import ONTOLOGY_NS
 
 _NS = ONTOLOGY_NS
 
-# The paper's binary edges (agent -> object) and the pour edges (substance -> container).
-COMMAND_EDGES = ("grasps", "holds", "pours", "moves", "releases", "pointsAt", "intends")
-POUR_EDGES = ("pouredFrom", "pouredInto")
-ROLE_EDGES = ("hasAgent", "hasPatient", "hasSource", "hasDestination", "hasInstrument")
-KNOWLEDGE_EDGES = ("contains", "canHold", "hasMaterial", "hasTemperature", "canGrasp", "isGraspableBy", "canPour")
-
-# Kinds of node, checked in this order against an entity's superclasses.
+# Kinds of node, checked in this order against the local names of an entity's classes and their
+# ancestors (local names, so a foreign ontology's `Operator` or `Food` is told apart too).
 KIND_ROOTS = (
     ("manipulator", ("Manipulator", "Operator")),
     ("action", ("Action", "Event")),
@@ -76,7 +73,20 @@ EDGE_LEGEND = (
 UNDRAWN_RESTRICTIONS = {"canGrasp", "isGraspableBy"}
 FORMATS = ("svg", "png", "dot")
 LAYOUTS = ("dot", "sfdp")
-_RS_NAMES = set(COMMAND_EDGES + POUR_EDGES + ROLE_EDGES + KNOWLEDGE_EDGES)
+
+
+@dataclass(frozen=True)
+class Vocabulary:
+    """What the ontology says the edges of a clip are, by IRI and by local name."""
+
+    roles: frozenset[str]  # role property IRIs (rs:hasAgent, ...)
+    command: frozenset[str]  # local names of the binary command edges (grasps, pours, ...)
+    pour: frozenset[str]  # local names of the edges actions yield between roles (pouredFrom, ...)
+
+    @classmethod
+    def of(cls, onto: Ontology) -> "Vocabulary":
+        return cls(frozenset(map(str, onto.roles())), frozenset(map(local_name, onto.command_edges())),
+                   frozenset(map(local_name, onto.role_edges())))
 
 
 @dataclass(frozen=True)
@@ -131,7 +141,7 @@ class Scene:
         key = (prefix, iri)
         nid = self.ids.get(key)
         if nid is None:
-            base = prefix + _safe(_local(iri))
+            base = prefix + _safe(local_name(iri))
             nid, n = base, 1
             while nid in self.taken:
                 n += 1
@@ -199,6 +209,15 @@ class Quads:
         self.graphs: dict[str | None, list[tuple]] = {}
         self.store = store
         self.dataset = dataset
+        self._ontology: Ontology | None = None
+
+    def ontology(self) -> Ontology:
+        """The run's own ontology graphs (G_e) over the bundled ontology, as one index."""
+        if self._ontology is None:
+            parts = [Ontology.of(self.graph(name)) for name in self.graphs if self.is_ontology(name)]
+            parts.append(Ontology.load())
+            self._ontology = parts[0] if len(parts) == 1 else Ontology.merged(parts)
+        return self._ontology
 
     @classmethod
     def from_store(cls, store) -> "Quads":
@@ -298,15 +317,6 @@ def load_source(source: "str | Path | Dataset | Graph | Quads") -> Quads:
     return Quads.from_store(store)
 
 
-def _local(iri: str) -> str:
-    for sep in ("#", "/", ":"):
-        if sep in iri:
-            tail = iri.rsplit(sep, 1)[1]
-            if tail:
-                return tail
-    return iri
-
-
 # --------------------------------------------------------------------------- clips
 
 
@@ -361,10 +371,6 @@ def select_clips(clips: list[ClipInfo], at: float | None = None,
     return clips, span
 
 
-def _name(p: str) -> str:
-    return p[len(_NS):] if p.startswith(_NS) else ""
-
-
 def _iri(t) -> bool:
     return type(t) is str
 
@@ -374,17 +380,18 @@ def clip_facts(data: Quads, clips: Iterable[ClipInfo]) -> dict[str, ClipFacts]:
     (`--emit ttl`), from the events linked by rs:observedIn and the triples between their fillers."""
     out: dict[str, ClipFacts] = {}
     flat: dict | None = None
+    roles = Vocabulary.of(data.ontology()).roles
     for clip in clips:
         triples = data.graphs.get(clip.iri)
         if triples is None:
             if flat is None:
                 flat = _flat_index(data)
-            triples = _flat_triples(flat, clip.iri)
-        out[clip.iri] = _facts(triples)
+            triples = _flat_triples(flat, clip.iri, roles)
+        out[clip.iri] = _facts(triples, roles)
     return out
 
 
-def _facts(triples: list[tuple]) -> ClipFacts:
+def _facts(triples: list[tuple], role_iris: frozenset[str]) -> ClipFacts:
     events = {s for s, p, o in triples if p == _OBSERVED_IN}
     if not events:
         events = {s for s, p, o in triples if p == _HAS_AGENT or p == _HAS_PATIENT}
@@ -396,14 +403,12 @@ def _facts(triples: list[tuple]) -> ClipFacts:
             continue
         if s in events:
             if p == _TYPE and o != _NAMED_INDIVIDUAL:
-                if s not in action or (_name(o) and not _name(action[s])):  # prefer the rs: action class
-                    action[s] = o
-            elif _name(p) in ROLE_EDGES:
-                roles.setdefault(s, {})[_name(p)] = o
-        else:
-            name = _name(p)
-            if name in _RS_NAMES and name not in ROLE_EDGES:
-                facts.add((s, name, o))
+                if s not in action or (o.startswith(_NS) and not action[s].startswith(_NS)):
+                    action[s] = o  # prefer the rs: action class
+            elif p in role_iris:
+                roles.setdefault(s, {})[local_name(p)] = o
+        elif p != _TYPE and p not in role_iris:  # an edge between the clip's entities
+            facts.add((s, local_name(p), o))
     evs = [(action.get(ev, _ACTION), roles.get(ev, {})) for ev in sorted(events)]
     return ClipFacts(evs, sorted(facts))
 
@@ -418,14 +423,14 @@ def _flat_index(data: Quads) -> dict:
     return {"s": by_subject, "clip": observed}
 
 
-def _flat_triples(index: dict, clip: str) -> list[tuple]:
+def _flat_triples(index: dict, clip: str, role_iris: frozenset[str]) -> list[tuple]:
     events = index["clip"].get(clip, [])
     out = []
     fillers = set()
     for ev in events:
         for t in index["s"].get(ev, ()):
             out.append(t)
-            if _name(t[1]) in ROLE_EDGES:
+            if t[1] in role_iris:
                 fillers.add(t[2])
     for s in fillers:
         out.extend(t for t in index["s"].get(s, ()) if t[2] in fillers)
@@ -435,94 +440,17 @@ def _flat_triples(index: dict, clip: str) -> list[tuple]:
 # --------------------------------------------------------------------------- ontology
 
 
-@functools.lru_cache(maxsize=1)
-def _bundled_ontology() -> Graph:
-    """The bundled ontology when it is installed; an empty graph otherwise (the run's own
-    `<base>ontology` graph still classifies its entities)."""
-    try:
-        from rsk.kb.ontology.knowledge import load_graph
-    except ImportError:
-        load_graph = None
-    try:
-        if load_graph is not None:
-            return load_graph(None)
-        from rsk.kb.resources import ontology_file
-
-        with ontology_file() as path:
-            if path.exists():
-                return Graph().parse(path)
-    except Exception:  # a broken bundle must not stop a drawing; `rsk reason` reports it
-        pass
-    return Graph()
-
-
-class Hierarchy:
-    """Named superclasses and restrictions of classes (IRIs as str), from the run's ontology graph
-    and the bundle."""
-
-    def __init__(self, graphs: Iterable[Graph]):
-        self.parents: dict[str, set[str]] = {}
-        self.restrictions: dict[str, set[tuple[str, str, str]]] = {}
-        for g in graphs:
-            self._read(g)
-
-    def _read(self, g: Graph) -> None:
-        for c, sup in g.subject_objects(RDFS.subClassOf):
-            self._axiom(g, c, sup)
-        for c, eq in g.subject_objects(OWL.equivalentClass):
-            if isinstance(eq, BNode):
-                lst = g.value(eq, OWL.intersectionOf)
-                for member in (Collection(g, lst) if lst is not None else ()):
-                    self._axiom(g, c, member)
-
-    def _axiom(self, g: Graph, c, sup) -> None:
-        if not isinstance(c, URIRef):
-            return
-        if isinstance(sup, URIRef):
-            if sup != OWL.Thing and sup != c:
-                self.parents.setdefault(str(c), set()).add(str(sup))
-            return
-        prop = g.value(sup, OWL.onProperty)
-        for quant, word in ((OWL.someValuesFrom, "some"), (OWL.allValuesFrom, "only")):
-            filler = g.value(sup, quant)
-            if prop is not None and isinstance(filler, URIRef):
-                self.restrictions.setdefault(str(c), set()).add((_local(str(prop)), word, str(filler)))
-
-    def ancestors(self, c: str) -> set[str]:
-        seen: set[str] = set()
-        todo = [c]
-        while todo:
-            for p in self.parents.get(todo.pop(), ()):
-                if p not in seen:
-                    seen.add(p)
-                    todo.append(p)
-        return seen
-
-    def kind(self, types: Iterable[str]) -> str | None:
-        names = set()
-        for t in types:
-            names.add(_local(t))
-            names.update(_local(a) for a in self.ancestors(t))
-        for kind, roots in KIND_ROOTS:
-            if names & set(roots):
-                return kind
-        return None
-
-
-@functools.lru_cache(maxsize=1)
-def _bundled_hierarchy() -> Hierarchy:
-    return Hierarchy([_bundled_ontology()])
-
-
-def hierarchy_of(data: Quads) -> Hierarchy:
-    """The run's own ontology graph over the bundled ontology's hierarchy."""
-    hier = Hierarchy([data.graph(name) for name in data.graphs if data.is_ontology(name)])
-    bundled = _bundled_hierarchy()
-    for c, ps in bundled.parents.items():
-        hier.parents.setdefault(c, set()).update(ps)
-    for c, rs in bundled.restrictions.items():
-        hier.restrictions.setdefault(c, set()).update(rs)
-    return hier
+def kind_of(onto: Ontology, types: Iterable[str]) -> str | None:
+    """manipulator, action, substance or object: the first of KIND_ROOTS that one of the classes
+    or one of their told ancestors is named after; None when none is."""
+    names = set()
+    for t in types:
+        names.add(local_name(t))
+        names.update(local_name(a) for a in onto.ancestors(t))
+    for kind, roots in KIND_ROOTS:
+        if names & set(roots):
+            return kind
+    return None
 
 
 def entity_types(data: Quads) -> tuple[dict[str, set[str]], dict[str, str]]:
@@ -549,7 +477,8 @@ def build_scene(data: Quads, clips: list[ClipInfo], title: str, ontology: bool =
                 facts: dict[str, ClipFacts] | None = None) -> Scene:
     """Merge what the clips assert into one scene; ontology=True adds the entities' classes."""
     facts = clip_facts(data, clips) if facts is None else facts
-    hier = hierarchy_of(data)
+    onto = data.ontology()
+    vocab = Vocabulary.of(onto)
     types, labels = entity_types(data)
     scene = Scene(title=title, clips=clips)
     role_kind: dict[str, str] = {}
@@ -557,10 +486,10 @@ def build_scene(data: Quads, clips: list[ClipInfo], title: str, ontology: bool =
     def entity(iri: str) -> str:
         nid = scene.id_for("e_", iri)
         if nid not in scene.nodes:
-            kind = hier.kind(types.get(iri, ())) or role_kind.get(iri) or "object"
+            kind = kind_of(onto, types.get(iri, ())) or role_kind.get(iri) or "object"
             if kind in ("action", "class"):
                 kind = role_kind.get(iri, "object")
-            scene.nodes[nid] = Node(nid, labels.get(iri, _local(str(iri))), kind, str(iri))
+            scene.nodes[nid] = Node(nid, labels.get(iri, local_name(iri)), kind, str(iri))
         return nid
 
     def edge(s: str, t: str, pred: str, group: str, clip: ClipInfo | None) -> None:
@@ -576,9 +505,9 @@ def build_scene(data: Quads, clips: list[ClipInfo], title: str, ontology: bool =
             for role, filler in roles.items():
                 role_kind.setdefault(filler, "manipulator" if role == "hasAgent" else "object")
         for s, p, o in f.triples:
-            if p in POUR_EDGES:
+            if p in vocab.pour:
                 role_kind[s] = "substance"
-            if p in COMMAND_EDGES:
+            if p in vocab.command:
                 role_kind.setdefault(s, "manipulator")
 
     for clip in clips:
@@ -589,26 +518,26 @@ def build_scene(data: Quads, clips: list[ClipInfo], title: str, ontology: bool =
             aid = scene.id_for("a_", action)
             node = scene.nodes.get(aid)
             if node is None:
-                node = scene.nodes[aid] = Node(aid, _local(str(action)), "action", str(action))
+                node = scene.nodes[aid] = Node(aid, local_name(action), "action", str(action))
             if not node.clips or node.clips[-1] != clip.index:
                 node.clips.append(clip.index)
             node.t0, node.t1 = min(node.t0, clip.start), max(node.t1, clip.end)
             for role, filler in sorted(roles.items()):
                 edge(aid, entity(filler), role, "role", clip)
         for s, p, o in f.triples:
-            group = "command" if p in COMMAND_EDGES else "pour" if p in POUR_EDGES else "knowledge"
+            group = "command" if p in vocab.command else "pour" if p in vocab.pour else "knowledge"
             edge(entity(s), entity(o), p, group, clip)
 
     if ontology:
-        _add_classes(scene, types, hier)
+        _add_classes(scene, types, onto)
     return scene
 
 
-def _add_classes(scene: Scene, types: dict[str, set[str]], hier: Hierarchy) -> None:
+def _add_classes(scene: Scene, types: dict[str, set[str]], onto: Ontology) -> None:
     def cls(iri: str) -> str:
         cid = scene.id_for("c_", iri)
         if cid not in scene.nodes:
-            scene.nodes[cid] = Node(cid, _local(str(iri)), "class", str(iri))
+            scene.nodes[cid] = Node(cid, local_name(iri), "class", str(iri))
         return cid
 
     todo: list[str] = []
@@ -618,8 +547,9 @@ def _add_classes(scene: Scene, types: dict[str, set[str]], hier: Hierarchy) -> N
             todo.append(t)
             # Restrictions of the entities' own classes only: those of every ancestor (and the
             # grasp lists between manipulators and objects) would bury the clips' facts.
-            for prop, word, filler in sorted(hier.restrictions.get(t, ())):
-                if prop not in UNDRAWN_RESTRICTIONS:
+            for prop, word, filler in onto.restrictions(t, inherited=False):
+                prop, filler = local_name(prop), str(filler)
+                if word in ("some", "only") and prop not in UNDRAWN_RESTRICTIONS:
                     key = (cls(t), f"{prop} {word}", cls(filler))
                     scene.edges.setdefault(key, Edge(cls(t), cls(filler), f"{prop} {word}", "restriction"))
     done: set[str] = set()
@@ -628,7 +558,7 @@ def _add_classes(scene: Scene, types: dict[str, set[str]], hier: Hierarchy) -> N
         if c in done:
             continue
         done.add(c)
-        for p in sorted(hier.parents.get(c, ())):
+        for p in sorted(str(p) for p in onto.parents(c) if p != OWL.Thing):
             scene.edges.setdefault((cls(c), "subClassOf", cls(p)), Edge(cls(c), cls(p), "subClassOf", "subclass"))
             todo.append(p)
 
