@@ -7,7 +7,8 @@ the named graph `<base>clip/<k>` holds the event `<base>clip/<k>/event` (its act
 and rs:observedIn the clip), the paper's binary edges between the run's entity individuals
 `<base>entity/<token>` and their types and labels; the default graph holds the clip's metadata
 (frame range, start/end seconds, an OWL-Time interval, caption, confidence, PROV-O run and
-model); the named graph `<base>ontology` holds G_e of every mentioned term, written once.
+model, and the run's state when the clip started: rsk.kb.graph.state); the named graph
+`<base>ontology` holds G_e of every mentioned term, written once.
 
 Writes are TriG text built from templates (the clip metadata from one per-run template; the clip
 graph from one per distinct caption, since captions repeat and each sentence is parsed and
@@ -26,11 +27,12 @@ from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any, Callable
 
-from rdflib import BNode, Dataset, Graph, URIRef
+from rdflib import RDF, BNode, Dataset, Graph, URIRef
 from rdflib import Literal as RLiteral
 
 from rsk.errors import ParseError, RskError, UsageError
 from rsk.kb.graph.allen import Interval, holds_during
+from rsk.kb.graph.state import ClipEvent, RunState, read_runs, replay, state_ntriples, store_pairs
 from rsk.kb.graph.store import (
     Store,
     nt_double,
@@ -115,6 +117,7 @@ class _Caption:
     terms: tuple  # ontology terms it mentions (for G_e)
     command: Any  # rsk.kb.command.Command, or None when the caption did not parse
     error: str | None = None
+    event: ClipEvent = ClipEvent()  # what the run's state needs of its event
 
 
 @dataclass
@@ -222,6 +225,7 @@ class DynamicGraph:
         self._run_fps: float | None = None
         self._meta_template: str | None = None
         self._next = 0
+        self._state = RunState()
         if base:
             self._resume()
 
@@ -236,6 +240,7 @@ class DynamicGraph:
             self._run_written = True
             fps = self.store.query(f"SELECT ?f WHERE {{ <{self.run}> <{RS}fps> ?f }}").rows
             self._run_fps = float(fps[0][0].value) if fps else None
+            self._state = replay(read_runs(store_pairs(self.store)), str(self.run))
 
     @property
     def clips_written(self) -> int:
@@ -263,7 +268,9 @@ class DynamicGraph:
         else:
             graph = command_graph(command, self.base, event=URIRef(_PLACEHOLDER))
             lines = sorted(f"{nt_term(s)} {nt_term(p)} {nt_term(o)}" for s, p, o in graph)
-            entry = _Caption(" .\n".join(lines), knowledge_terms(command), command)
+            event = ClipEvent.of(graph.objects(URIRef(_PLACEHOLDER), RDF.type),
+                                 ((p, o) for p, o in graph.predicate_objects(URIRef(_PLACEHOLDER))))
+            entry = _Caption(" .\n".join(lines), knowledge_terms(command), command, event=event)
         self._captions[text] = entry
         return entry
 
@@ -393,6 +400,7 @@ class DynamicGraph:
             meta.append(f"{c} <{RS}attentionFile> {nt_string(str(attention_file))} .\n")
         if entry.error:
             meta.append(f"{c} <{RDFS_COMMENT}> {nt_string('caption did not parse: ' + entry.error)} .\n")
+        meta.append(state_ntriples(c_iri, self._state.grips(entry.event)))
         if not self._run_written:
             meta.append("".join(line + " .\n" for line in self._run_lines()))
         graph_text = ""
@@ -414,6 +422,7 @@ class DynamicGraph:
                 self.store.write(ontology)
             append(body)
         self._next = k + 1
+        self._state.advance(k, entry.event)
         self._run_written = True
         self._terms_written.update(entry.terms)
         self._components_written.update(self._pending_components)

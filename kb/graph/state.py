@@ -217,6 +217,17 @@ def read_runs(pairs: Callable[[str], Iterable[tuple[str, object]]]) -> dict[str,
     return runs
 
 
+def store_pairs(store) -> Callable[[str], Iterable[tuple[str, str]]]:
+    """`pairs` for read_runs over an rsk store (any backend): one SELECT per predicate."""
+    def pairs(predicate: str):
+        rows = store.query(f"SELECT ?s ?o WHERE {{ {{ ?s <{predicate}> ?o }} UNION "
+                           f"{{ GRAPH ?g {{ ?s <{predicate}> ?o }} }} }}").rows
+        for s, o in rows:
+            yield s.value, o.value
+
+    return pairs
+
+
 def derive_state(runs: dict[str, list[_Clip]], only_missing: bool = True,
                  kind_of: Callable[[str], frozenset[str]] | None = None) -> tuple[str, set[str]]:
     """(N-Triples of the start state of every clip, the runs it covers): of the runs where some

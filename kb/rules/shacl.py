@@ -2,14 +2,19 @@
 
     report = validate("run.trig")   # ValidationReport(conforms, results); report.text()
 
-Shapes (shapes/*.ttl) are standard SHACL: core constraints for clips, events and entities, and
-SHACL-SPARQL constraints for the commonsense rules over time. Engines behind the same shapes:
-`pyshacl` (the reference), `turbo` (pyshacl-turbo, a Rust engine with pySHACL's API) and `fast`
-(core shapes through turbo, the recognised commonsense rules in one time-ordered pass, see
-rsk.kb.rules.temporal_rules); `auto` is `fast`. The tests check that the engines agree.
-Data is held in an Oxigraph store (rdflib's in-memory store is far too slow for an hour of
-clips), flattened into one graph with the ontology mixed in (as pySHACL's `ont_graph`), so
-`sh:class rs:Manipulator` sees that a `rs:WAMArm` is one. StreamValidator checks clip by clip.
+Shapes are standard SHACL: core constraints for clips, events and entities (shapes/clip.ttl,
+shapes/event.ttl, and `signature_shapes`, the roles each action class needs by the ontology's
+restrictions), and SHACL-SPARQL constraints for the commonsense rules over time
+(shapes/commonsense.ttl). Each rule is local: it reads one event, its clip, the clip's start state
+(rsk.kb.graph.state) and the ontology, so any engine runs it, clip by clip or on the whole graph,
+with the same result. Engines: `pyshacl` (the reference) and `turbo` (pyshacl-turbo, a Rust engine
+with pySHACL's API); `auto` is turbo when it is installed. The tests check that they agree.
+
+Data is held in an Oxigraph store (rdflib's in-memory store is far too slow for an hour of clips),
+flattened into one graph with the ontology mixed in (as pySHACL's `ont_graph`), so
+`sh:class rs:Manipulator` sees that a `rs:WAMArm` is one; a run whose clips carry no state (a
+graph written before the state existed, or by hand) gets its state derived from its events first.
+StreamValidator checks clip by clip.
 """
 from __future__ import annotations
 
@@ -23,13 +28,17 @@ from rdflib.term import Node
 
 from rsk.errors import GraphLoadError, OntologyLoadError, ShapesError, UsageError
 from rsk.kb import resources
-from rsk.kb.rules.temporal_rules import Event, OntologyIndex, RuleState, local, recognised_rules
+from rsk.kb.graph import state as run_state
+from rsk.kb.ontology.index import Ontology
+from rsk.kb.ontology.names import local_name as local
+from rsk.kb.ontology.terms import RS
 
 SH = Namespace("http://www.w3.org/ns/shacl#")
-RS = Namespace(resources.ONTOLOGY_NS)
+RSH = Namespace("https://w3id.org/rsk/shapes#")
 PROV = Namespace("http://www.w3.org/ns/prov#")
 
-ENGINES = ("auto", "pyshacl", "turbo", "fast")
+ENGINES = ("auto", "pyshacl", "turbo", "fast")  # "fast": the old name of auto, kept for a release
+STATES = ("auto", "derive", "stored")
 INFERENCE = ("none", "rdfs", "owlrl")
 DYNAMIC_SHAPES = ("clip.ttl", "event.ttl", "commonsense.ttl")
 ONTOLOGY_SHAPES = ("ontology.ttl",)
@@ -160,7 +169,7 @@ def load_shapes(sources: Sequence[str | Path] | None = None, *, kind: str = "dyn
         _parse(one, path, fmt, ShapesError)
         if not any(one.subjects(RDF.type, SH.NodeShape)) and not any(one.subjects(RDF.type, SH.PropertyShape)):
             raise ShapesError(f"{path}: no sh:NodeShape or sh:PropertyShape in this file")
-        _check_sparql(one, path, skip=set(recognised_rules(one)))
+        _check_sparql(one, path, skip=set() if sources else set(one.subjects(RDF.type, SH.NodeShape)))
         shapes += one
         for prefix, ns in one.namespaces():
             shapes.bind(prefix, ns, override=False)
@@ -174,7 +183,8 @@ _BUNDLED_SHAPES: dict[str, Graph] = {}
 
 
 def _check_sparql(shapes: Graph, path: Path, skip: set[URIRef]) -> None:
-    """Parse every sh:select but those of the recognised rules (known good, and slow to parse)."""
+    """Parse every sh:select but those of the shapes in `skip` (the bundled ones: a test parses
+    them, and rdflib takes a tenth of a second a query)."""
     from rdflib.plugins.sparql import prepareQuery
 
     known = {c for shape in skip for c in shapes.objects(shape, SH.sparql)}
@@ -265,6 +275,11 @@ SCM_INT = """PREFIX owl: <http://www.w3.org/2002/07/owl#>
 PREFIX rdf: <http://www.w3.org/1999/02/22-rdf-syntax-ns#>
 PREFIX rdfs: <http://www.w3.org/2000/01/rdf-schema#>
 INSERT { ?c rdfs:subClassOf ?m } WHERE { ?c owl:equivalentClass/owl:intersectionOf/rdf:rest*/rdf:first ?m }"""
+SCM_UNI = """PREFIX owl: <http://www.w3.org/2002/07/owl#>
+PREFIX rdf: <http://www.w3.org/1999/02/22-rdf-syntax-ns#>
+PREFIX rdfs: <http://www.w3.org/2000/01/rdf-schema#>
+INSERT { ?m rdfs:subClassOf ?c } WHERE {
+  { ?c owl:unionOf ?list } UNION { ?c owl:equivalentClass/owl:unionOf ?list } ?list rdf:rest*/rdf:first ?m }"""
 FLATTEN = "INSERT { ?s ?p ?o } WHERE { GRAPH ?g { ?s ?p ?o } } ; DROP NAMED"
 
 
@@ -298,12 +313,13 @@ _BUNDLED_NT: bytes | None = None
 
 def prepare(data, ontology: Graph | None, inplace: bool = False):
     """The store every engine validates: data flattened into one graph, plus the ontology, plus
-    each defined class's told superclasses.
+    each defined class's told superclasses and each union member's class.
 
     For `C owl:equivalentClass [ owl:intersectionOf (A R ...) ]`, `C rdfs:subClassOf A, R, ...`
     (OWL 2 RL rule scm-int), so `sh:class rs:Container` and the rules' `rdfs:subClassOf*` see that a
-    PaperCup (≡ Cup ⊓ ∃hasMaterial.Paper) is a Cup. A fresh in-memory store, unless `inplace`
-    (a store the caller owns and gives up).
+    PaperCup (≡ Cup ⊓ ∃hasMaterial.Paper) is a Cup; for `C ≡ A ⊔ B`, `A, B rdfs:subClassOf C`
+    (scm-uni), so water is Pourable. A fresh in-memory store, unless `inplace` (a store the caller
+    owns and gives up).
     """
     global _BUNDLED_NT
     import pyoxigraph as ox
@@ -324,6 +340,7 @@ def prepare(data, ontology: Graph | None, inplace: bool = False):
             text = ontology.serialize(format="nt", encoding="utf-8")
         work.bulk_load(text, ox.RdfFormat.N_TRIPLES)
     work.update(SCM_INT)
+    work.update(SCM_UNI)
     return work
 
 
@@ -345,50 +362,128 @@ def validate(
     inference: str = "none",
     engine: str = "auto",
     ontology: Graph | bool | None = None,
+    state: str = "auto",
 ) -> ValidationReport:
     """Validate a dynamic graph (or an ontology) against SHACL shapes.
 
     data: a saved graph's path (parsed by Oxigraph), an rdflib Graph or Dataset, or a pyoxigraph
-        Store; named graphs are flattened into one graph, so the rules see across clips.
+        Store; named graphs are flattened into one graph, so a clip's event meets its metadata.
     shapes: a shapes Graph, shapes files/folders, or None for the bundled shapes (the dynamic-graph
-        shapes, or the ontology shapes when `data` is an ontology, see `is_ontology`).
-    inference: "none", "rdfs" or "owlrl", applied to data + ontology before validation (by the
-        standard engine: "fast" hands such a run to turbo).
-    engine: "pyshacl" (reference), "turbo" (pyshacl-turbo), "fast" (turbo for the core shapes,
-        one time-ordered pass for the recognised commonsense rules) or "auto" (= fast).
+        shapes with the ontology's signature shapes, or the ontology shapes when `data` is an
+        ontology, see `is_ontology`).
+    inference: "none", "rdfs" or "owlrl", applied to data + ontology before validation.
+    engine: "pyshacl" (reference), "turbo" (pyshacl-turbo) or "auto" (turbo when installed).
     ontology: mixed into the data graph; None = the bundled ontology (not for an ontology source),
         False = none, or a Graph.
+    state: where the clips' start states come from: "auto" derives it for the runs whose clips do
+        not all carry one (old or hand-written graphs) and keeps what the others carry; "derive"
+        recomputes it for every run from its events (a graph edited or merged from pieces of one
+        run); "stored" uses what the graph carries, as a plain SHACL engine would.
     """
     if engine not in ENGINES:
         raise UsageError(f"unknown engine {engine!r} (use one of {', '.join(ENGINES)})")
     if inference not in INFERENCE:
         raise UsageError(f"unknown inference {inference!r} (use one of {', '.join(INFERENCE)})")
+    if state not in STATES:
+        raise UsageError(f"unknown state {state!r} (use one of {', '.join(STATES)})")
     owned = isinstance(data, Graph) or isinstance(data, (str, Path)) and Path(data).is_file()
     data = load_source(data) if isinstance(data, (str, Path)) else _as_store(data)
     ontology_source = is_ontology(data)
-    if shapes is None or isinstance(shapes, (list, tuple)):
-        shapes_graph = load_shapes(shapes or None, kind="ontology" if ontology_source else "dynamic")
-    else:
-        shapes_graph = shapes
     if ontology is None:
         ont = None if ontology_source else bundled_ontology()
     elif ontology is False:
         ont = None
     else:
         ont = ontology
-    engine = "fast" if engine == "auto" else engine
-    if engine == "fast" and inference != "none":
-        engine = "turbo" if _turbo() is not None else "pyshacl"
+    if shapes is None or isinstance(shapes, (list, tuple)):
+        shapes_graph = load_shapes(shapes or None, kind="ontology" if ontology_source else "dynamic")
+        if not shapes and not ontology_source and ont is not None:
+            shapes_graph += signature_shapes(Ontology.of(ont))
+    else:
+        shapes_graph = shapes
+    engine = _engine(engine)
     work = prepare(data, ont, inplace=owned)
+    if not ontology_source and state != "stored":
+        add_state(work, Ontology.of(ont) if ont is not None else None, only_missing=state == "auto")
     if engine == "pyshacl":
         raw = _run_standard(to_rdflib(work), shapes_graph, inference, "pyshacl")
-    elif engine == "turbo":
-        raw = _run_standard(work, shapes_graph, inference, "turbo")
     else:
-        raw = _run_fast(work, shapes_graph)
+        raw = _run_standard(work, shapes_graph, inference, "turbo")
     results = _place(raw, _Context.of(work))
     return ValidationReport(conforms=not any(r.severity == "Violation" for r in results),
                             results=results, engine=engine)
+
+
+def _engine(engine: str) -> str:
+    if engine in ("auto", "fast"):
+        return "turbo" if _turbo() is not None else "pyshacl"
+    return engine
+
+
+def _pairs(work):
+    """`pairs(predicate)` for rsk.kb.graph.state.read_runs over a pyoxigraph store (all graphs)."""
+    import pyoxigraph as ox
+
+    def pairs(predicate: str):
+        for q in work.quads_for_pattern(None, ox.NamedNode(predicate), None, None):
+            yield q.subject.value, q.object.value
+
+    return pairs
+
+
+def add_state(work, ontology: Ontology | None = None, only_missing: bool = True) -> set[str]:
+    """Write the start state of every clip into a (flattened, prepared) store, for the runs whose
+    clips lack it (`only_missing`) or for every run (any stored state of those runs is replaced);
+    returns the runs it covered. Clip kinds (grasp, hold, release) follow `ontology`'s hierarchy,
+    the bundled one by default."""
+    import pyoxigraph as ox
+
+    runs = run_state.read_runs(_pairs(work))
+    kind_of = run_state.kinds_from(ontology) if ontology is not None else None
+    text, covered = run_state.derive_state(runs, only_missing=only_missing, kind_of=kind_of)
+    if not covered:
+        return covered
+    if any(c.has_state for run in covered for c in runs[run]):
+        clips = " ".join(f"<{c.iri}>" for run in covered for c in runs[run] if c.has_state)
+        work.update(f"""DELETE {{ ?c <{RS.startState}> ?s . ?s <{RS.grip}> ?g . ?g ?p ?o }}
+            WHERE {{ VALUES ?c {{ {clips} }} ?c <{RS.startState}> ?s .
+                     OPTIONAL {{ ?s <{RS.grip}> ?g . ?g ?p ?o }} }}""")
+    work.bulk_load(text.encode(), ox.RdfFormat.N_TRIPLES)
+    return covered
+
+
+def signature_shapes(onto: Ontology) -> Graph:
+    """Core shapes of what each action needs by the ontology: for a told `A ⊑ ∃role.C` (a role
+    property under rs:hasParticipant), the events of class A have a `role` value that is a C.
+
+    One node shape per (action, role), `rsh:<Action><Role>Shape`, targeting class A (so its
+    subclasses too). A patient required to be rs:Empty is not checked: an empty move's nothing is
+    written as no patient at all.
+    """
+    g = Graph()
+    g.bind("rsh", RSH)
+    g.bind("rs", RS)
+    roles = set(onto.roles())
+    for action in onto.actions():
+        for prop, quantifier, filler in onto.restrictions(action, inherited=False):
+            if quantifier != "some" or prop not in roles or onto.is_a(filler, RS.Empty):
+                continue
+            name, role = local(action), local(prop)
+            shape = RSH[f"{name}{role[:1].upper()}{role[1:]}Shape"]
+            constraint = BNode()
+            g.add((shape, RDF.type, SH.NodeShape))
+            g.add((shape, RDFS.label, Literal(f"{name} {role}")))
+            g.add((shape, SH.targetClass, action))
+            g.add((shape, SH.property, constraint))
+            g.add((constraint, SH.path, prop))
+            g.add((constraint, SH.minCount, Literal(1)))
+            if filler != OWL.Thing:
+                g.add((constraint, SH["class"], filler))
+            g.add((constraint, SH.severity, SH.Violation))
+            g.add((constraint, SH.message, Literal(
+                f"every {name} needs a {role} that is a {local(filler)} "
+                f"(the ontology: {name} ⊑ ∃{role}.{local(filler)})")))
+    return g
 
 
 def _turbo():
@@ -438,67 +533,11 @@ def _read_report(report: Graph, shapes: Graph) -> list[dict]:
     return out
 
 
-def _without(shapes: Graph, drop: Iterable[URIRef]) -> Graph:
-    """The shapes graph less the given node shapes (and their constraint nodes)."""
-    drop = set(drop)
-    if not drop:
-        return shapes
-    out = Graph()
-    skip: set[Node] = set(drop)
-    for shape in drop:
-        skip.update(shapes.objects(shape, SH.sparql))
-    out += ((s, p, o) for s, p, o in shapes if s not in skip)
-    for prefix, ns in shapes.namespaces():
-        out.bind(prefix, ns)
-    return out
-
-
-def _has_shapes(shapes: Graph) -> bool:
-    return any(shapes.subjects(RDF.type, SH.NodeShape)) or any(shapes.subjects(RDF.type, SH.PropertyShape))
-
-
-def _run_fast(work, shapes: Graph) -> list[dict]:
-    templates = recognised_rules(shapes)
-    rest = _without(shapes, templates)
-    results: list[dict] = []
-    if _has_shapes(rest):
-        data = _projection(work, rest)
-        results = (_run_standard(data, rest, "none", "turbo") if _turbo() is not None
-                   else _run_standard(to_rdflib(work), rest, "none", "pyshacl"))
-    if templates:
-        state = RuleState(OntologyIndex(_tbox(work)), templates)
-        for event in _events(work):
-            for r in state.check(event):
-                results.append({"severity": local(r.severity), "message": r.message, "focus": r.focus,
-                                "shape": r.shape, "path": None, "value": None, "entities": r.entities})
-    return results
-
-
-def _projection(work, shapes: Graph):
-    """The triples core shapes can look at: those whose predicate the shapes graph names, and
-    rdf:type / rdfs:subClassOf (targets, sh:class). A SHACL core result depends on no other triple
-    unless a shape is sh:closed or runs SPARQL; then the whole store is returned.
-    """
-    import pyoxigraph as ox
-
-    if (None, SH.closed, Literal(True)) in shapes or any(shapes.subject_objects(SH.select)) \
-            or any(shapes.subject_objects(SH.ask)) or any(shapes.subject_objects(SH.target)):
-        return work
-    named = {str(t) for triple in shapes for t in triple if isinstance(t, URIRef)}
-    named |= {str(RDF.type), str(RDFS.subClassOf)}
-    values = " ".join(f"<{iri}>" for iri in sorted(named))
-    text = work.query(f"CONSTRUCT {{ ?s ?p ?o }} WHERE {{ VALUES ?p {{ {values} }} ?s ?p ?o }}") \
-        .serialize(format=ox.RdfFormat.N_TRIPLES)
-    projected = ox.Store()
-    projected.bulk_load(text, ox.RdfFormat.N_TRIPLES)
-    return projected
-
-
 TBOX = """PREFIX owl: <http://www.w3.org/2002/07/owl#>
 PREFIX rdf: <http://www.w3.org/1999/02/22-rdf-syntax-ns#>
 PREFIX rdfs: <http://www.w3.org/2000/01/rdf-schema#>
 CONSTRUCT { ?s ?p ?o } WHERE {
-  { ?s ?p ?o . VALUES ?p { rdfs:subClassOf owl:onProperty owl:someValuesFrom } }
+  { ?s ?p ?o . VALUES ?p { rdfs:subClassOf owl:onProperty owl:someValuesFrom owl:allValuesFrom } }
   UNION { ?s a owl:Class . BIND (rdf:type AS ?p) BIND (owl:Class AS ?o) } }"""
 def _tbox(work) -> Graph:
     """The class axioms the rules read (taxonomy, restrictions), as a small rdflib graph."""
@@ -536,49 +575,6 @@ def _quads(work, predicate: URIRef):
 
 
 ROLE_PROPERTIES = (RS.hasAgent, RS.hasPatient, RS.hasSource, RS.hasDestination)
-
-
-def _events(work) -> list[Event]:
-    """Every event (subject of rs:observedIn) with its clip order, types and roles, in clip order.
-
-    Read by predicate from the store's indexes (no SPARQL join), so this is linear in the events.
-    """
-    clip_index: dict[Node, set] = {}
-    for c, k in _quads(work, RS.clipIndex):
-        clip_index.setdefault(c, set()).add(k)
-    observed: dict[Node, set] = {}
-    for e, c in _quads(work, RS.observedIn):
-        observed.setdefault(e, set()).update(clip_index.get(c, ()))
-    roles: dict[Node, dict[Node, list]] = {}
-    members: set[Node] = set()
-    for p in ROLE_PROPERTIES:
-        for e, x in _quads(work, p):
-            if e in observed:
-                fillers = roles.setdefault(e, {}).setdefault(p, [])
-                if x not in fillers:
-                    fillers.append(x)
-                members.add(x)
-    types: dict[Node, set] = {}
-    for s, t in _quads(work, RDF.type):
-        if s in observed or s in members:
-            types.setdefault(s, set()).add(t)
-    events = []
-    for e, indices in observed.items():
-        r = roles.get(e, {})
-        index = None
-        if len(indices) == 1:
-            try:
-                index = int(next(iter(indices)))
-            except ValueError:
-                index = None
-        events.append(Event(
-            node=e, index=index, types=frozenset(types.get(e, ())),
-            agents=tuple(r.get(RS.hasAgent, ())), patients=tuple(r.get(RS.hasPatient, ())),
-            sources=tuple(r.get(RS.hasSource, ())), destinations=tuple(r.get(RS.hasDestination, ())),
-            entity_types={x: frozenset(types.get(x, ())) for fillers in r.values() for x in fillers},
-        ))
-    events.sort(key=lambda ev: (ev.index is None, ev.index if ev.index is not None else 0, str(ev.node)))
-    return events
 
 
 @dataclass
@@ -659,57 +655,56 @@ def _n3(node: Node | None) -> str:
 
 
 class StreamValidator:
-    """The commonsense rules (and, given the clip's triples, the core shapes) clip by clip.
+    """The same shapes as `validate`, clip by clip, with the clip's start state.
 
         sv = StreamValidator()
-        for ...:   # as the dynamic graph adds each clip
-            results = sv.check_clip(clip, k, start, end, RS.Pouring,
-                                    {RS.hasAgent: (wam, RS.WAMArm), RS.hasSource: (cup, RS.GlassCup), ...})
+        dg.on_clip.append(lambda w: report(sv.check_write(w)))   # a DynamicGraph's hook
+        results = sv.check_clip(clip, k, start, end, RS.Pouring,
+                                {RS.hasAgent: (wam, RS.WAMArm), RS.hasSource: (cup, RS.GlassCup), ...})
 
-    check_clip arguments, all of which the dynamic graph has at hand when it adds a clip:
-      clip:   the clip IRI (`<base>clip/<k>`); index: k, the clip's rs:clipIndex (clips in order);
-      start, end: the clip's rs:startSeconds / rs:endSeconds;
-      action: the event's class IRI (rs:Pouring, ...), or None when the caption has no event;
-      roles:  role IRI (rs:hasAgent, rs:hasPatient, rs:hasSource, rs:hasDestination, ...) ->
-              (entity IRI, entity class IRI);
-      event:  the event IRI (default `<clip>/event`);
-      graph:  optionally the clip's triples (its named graph plus its default-graph metadata): the
-              core shapes (clip.ttl, event.ttl) then run on them, with the classes' taxonomy.
-    Per-run state (who holds what since when) makes each clip O(1). Results are those
-    `validate(..., engine="pyshacl")` gives on the whole graph, for this clip's event.
+    Each clip is validated by a SHACL engine (pyshacl-turbo, or pySHACL without it) on its own
+    triples: its named graph, its metadata with its start state, the run's rdf:type, and the
+    ontology's class axioms reachable from the classes it names (superclasses, restrictions, their
+    fillers, with scm-int and scm-uni stated as in `prepare`). The rules are local, so for every
+    rule that reads only the focus event, its clip, the clip's state and the classes' axioms (all
+    of shapes/commonsense.ttl, and rules written the same way) the results are those `validate`
+    gives on the whole graph, and a clip costs the same at any point of the stream.
+
+    A clip whose metadata carries no start state (check_clip, or a writer without one) gets it
+    from the validator's own per-run state, fed by every clip it checks, in the order given.
     """
 
     def __init__(self, ontology: Graph | None = None, shapes: Graph | Sequence[str | Path] | None = None):
+        ontology = bundled_ontology() if ontology is None else ontology
         # the class axioms alone (taxonomy, restrictions), defined classes' superclasses stated
-        self.ontology = _tbox(prepare(bundled_ontology() if ontology is None else ontology, None))
+        self.tbox = _tbox(prepare(ontology, None))
+        self.ontology = Ontology.of(ontology)
         shapes_graph = shapes if isinstance(shapes, Graph) else load_shapes(shapes or None)
-        self.templates = recognised_rules(shapes_graph)
-        self.index = OntologyIndex(self.ontology)
-        self.state = RuleState(self.index, self.templates)
-        self.core = _without(shapes_graph, self.templates)
-        self._compiled = None
+        if shapes is None:
+            shapes_graph = shapes_graph + signature_shapes(self.ontology)
+        self.shapes = shapes_graph
+        self.rules = _sparql_shapes(shapes_graph)
+        self._compiled: dict[bool, object] = {}
         self._runs: set[Node] = set()
-        self._chains: dict[Node, list[tuple[Node, Node, Node]]] = {}
+        self._cones: dict[Node, tuple] = {}
+        self._states: dict[str, run_state.RunState] = {}
 
     def reset(self) -> None:
-        """Forget the run's state (a new run starts)."""
-        self.state = RuleState(self.index, self.templates)
+        """Forget the runs' state (a new stream starts)."""
         self._runs.clear()
+        self._states.clear()
 
     def check_write(self, write, core: bool = True) -> list[Result]:
-        """check_clip for what rsk.kb.graph.dynamic_graph hands its `on_clip` hooks (a ClipWrite: `.iri`,
-        `.index`, `.start`, `.end`, `.graph` the clip's named graph, `.metadata` its metadata).
+        """The results of one clip a dynamic graph wrote (its `on_clip` hook hands a ClipWrite:
+        `.iri`, `.index`, `.start`, `.end`, `.graph` the clip's named graph, `.metadata` its
+        metadata with its start state). core=False runs the commonsense rules alone.
 
             dg.on_clip.append(lambda w: report(sv.check_write(w)))
         """
-        graph = write.graph
-        event = next(graph.subjects(RS.observedIn, None), None)
-        action = graph.value(event, RDF.type) if event is not None else None
-        roles = {p: (o, graph.value(o, RDF.type)) for p in (RS.hasAgent, RS.hasPatient, RS.hasSource,
-                                                             RS.hasDestination)
-                 for o in graph.objects(event, p)} if event is not None else {}
-        return self.check_clip(write.iri, write.index, write.start, write.end, action, roles,
-                               event=event, graph=graph + write.metadata if core else None)
+        graph = Graph(bind_namespaces="none")
+        graph += write.graph
+        graph += write.metadata
+        return self._check(write.iri, write.index, write.start, write.end, graph, core)
 
     def check_clip(
         self,
@@ -723,58 +718,97 @@ class StreamValidator:
         event: URIRef | None = None,
         graph: Graph | None = None,
     ) -> list[Result]:
+        """The results of one clip given by its parts: its IRI, index (clips in order), start and
+        end seconds, the event's action class (None: no event) and role -> (entity, class).
+        With `graph` (the clip's named graph plus its metadata) the core shapes run too; without
+        it, the commonsense rules alone, on the event these arguments describe."""
         node = event if event is not None else URIRef(f"{clip}/event")
-        out: list[Result] = []
-        if graph is not None:
-            out.extend(self._core(graph, clip, index, start, end))
-        if action is None:
-            return out
-        get = lambda role: tuple(v[0] for r, v in roles.items() if r == role)  # noqa: E731
-        ev = Event(node=node, index=index, types=frozenset([action]),
-                   agents=get(RS.hasAgent), patients=get(RS.hasPatient), sources=get(RS.hasSource),
-                   destinations=get(RS.hasDestination),
-                   entity_types={e: frozenset([c]) for e, c in roles.values()})
-        for r in self.state.check(ev):
-            out.append(Result(severity=local(r.severity), message=r.message, focus=str(node),
-                              shape=str(r.shape), clip=str(clip), clip_index=index, start=start,
-                              end=end, entities=r.entities))
-        return out
-
-    def _taxonomy(self, cls: Node) -> list[tuple[Node, Node, Node]]:
-        """The named superclass chain of a class, as triples (cached per class)."""
-        triples = self._chains.get(cls)
-        if triples is None:
-            triples = []
-            for sup in self.index.supers(cls):
-                if (sup, RDF.type, OWL.Class) in self.ontology:
-                    triples.append((sup, RDF.type, OWL.Class))
-                triples += [(sup, RDFS.subClassOf, parent) for parent in self.ontology.objects(sup, RDFS.subClassOf)
-                            if not isinstance(parent, BNode)]
-            self._chains[cls] = triples
-        return triples
-
-    def _core(self, graph: Graph, clip: URIRef, index: int, start: float, end: float) -> list[Result]:
         work = Graph(bind_namespaces="none")
-        work += graph
-        self._runs.update(graph.subjects(RDF.type, RS.Run))  # the first clip of a run states it
+        if graph is not None:
+            work += graph
+        if action is not None:
+            work.add((node, RDF.type, action))
+            work.add((node, RS.observedIn, clip))
+            for role, (entity, cls) in roles.items():
+                work.add((node, role, entity))
+                work.add((entity, RDF.type, cls))
+        work.add((clip, RS.clipIndex, Literal(index)))
+        return self._check(clip, index, start, end, work, core=graph is not None)
+
+    def _check(self, clip: URIRef, index: int, start: float, end: float, work: Graph, core: bool) -> list[Result]:
+        self._runs.update(work.subjects(RDF.type, RS.Run))  # the first clip of a run states it
         for run in self._runs:
             work.add((run, RDF.type, RS.Run))
-        for cls in set(graph.objects(None, RDF.type)):  # the taxonomy the core shapes' sh:class needs
-            for triple in self._taxonomy(cls):
+        self._state(clip, index, work)
+        for cls in set(work.objects(None, RDF.type)):  # the class axioms the shapes read
+            for triple in self._cone(cls):
                 work.add(triple)
-        mod = _turbo()
-        if mod is not None:
-            if self._compiled is None:
-                self._compiled = mod.compile_shapes(self.core)
-            _, report, _ = self._compiled.validate(work, allow_warnings=True, allow_infos=True)
-            raw = _read_report(report, self.core)
-        else:
-            raw = _run_standard(work, self.core, "none", "pyshacl")
+        raw = self._run(work, core)
         ctx = _Context(clips={clip: (index, start, end)})
-        for event in graph.subjects(RS.observedIn, None):
+        for event in work.subjects(RS.observedIn, clip):
             ctx.clip_of[event] = clip
-            ctx.roles[event] = [x for p in (RS.hasAgent, RS.hasPatient, RS.hasSource, RS.hasDestination)
-                                for x in graph.objects(event, p)]
+            ctx.roles[event] = [x for p in ROLE_PROPERTIES for x in work.objects(event, p)]
         for x in {x for xs in ctx.roles.values() for x in xs}:
             ctx.first_clip[x] = clip
         return _place(raw, ctx)
+
+    def _state(self, clip: URIRef, index: int, work: Graph) -> None:
+        """Feed the run's own state with this clip; add its start state when the clip has none."""
+        run = str(work.value(clip, RS.inRun) or "")
+        tracker = self._states.get(run)
+        if tracker is None:
+            kinds = run_state.kinds_from(self.ontology)
+            tracker = self._states[run] = run_state.RunState(kinds)
+        events = list(work.subjects(RS.observedIn, clip))
+        types = {t for e in events for t in work.objects(e, RDF.type)}
+        roles = [(p, x) for e in events for p, x in work.predicate_objects(e)
+                 if p in (RS.hasAgent, RS.hasPatient, RS.hasSource, RS.hasDestination, RS.hasInstrument)]
+        event = run_state.ClipEvent.of(types, roles)
+        if (clip, RS.startState, None) in work:
+            tracker.advance(index, event)
+        else:
+            work.parse(data=tracker.clip(str(clip), index, event), format="nt")
+
+    def _cone(self, cls: Node) -> tuple:
+        """The class axioms reachable from a class: its triples in the TBox, and those of every
+        superclass, restriction and filler it leads to (cached per class)."""
+        hit = self._cones.get(cls)
+        if hit is None:
+            out, seen, todo = [], {cls}, [cls]
+            while todo:
+                node = todo.pop()
+                for p, o in self.tbox.predicate_objects(node):
+                    out.append((node, p, o))
+                    if o not in seen and (isinstance(o, BNode) or p != RDF.type):
+                        seen.add(o)
+                        todo.append(o)
+            hit = self._cones[cls] = tuple(out)
+        return hit
+
+    def _run(self, work: Graph, core: bool) -> list[dict]:
+        shapes = self.shapes if core else self.rules
+        mod = _turbo()
+        if mod is None:
+            return _run_standard(work, shapes, "none", "pyshacl")
+        compiled = self._compiled.get(core)
+        if compiled is None:
+            compiled = self._compiled[core] = mod.compile_shapes(shapes)
+        _, report, _ = compiled.validate(work, allow_warnings=True, allow_infos=True)
+        return _read_report(report, shapes)
+
+
+def _sparql_shapes(shapes: Graph) -> Graph:
+    """The node shapes of a shapes graph that have a sh:sparql constraint, with what they hold."""
+    keep = set(shapes.subjects(SH.sparql, None))
+    out = Graph()
+    for prefix, ns in shapes.namespaces():
+        out.bind(prefix, ns)
+    todo, seen = list(keep), set(keep)
+    while todo:
+        node = todo.pop()
+        for p, o in shapes.predicate_objects(node):
+            out.add((node, p, o))
+            if isinstance(o, (BNode, URIRef)) and o not in seen and (isinstance(o, BNode) or p == SH.prefixes):
+                seen.add(o)
+                todo.append(o)
+    return out

@@ -3,7 +3,9 @@
     data = trig(clip(0, "grasping", "wam", "glass_cup"), clip(1, "pouring", "wam", "cold_water", "glass_cup", "centric_bowl"))
 
 TBOX is a small ontology with the contract's names (taxonomy, canGrasp, materials and
-temperatures, graspers), so these tests do not depend on the bundled ontology as it evolves.
+temperatures, graspers, the roles each action needs), so these tests do not depend on the bundled
+ontology as it evolves. The graphs carry no clip state: `validate` derives it from the events, as
+it does for any graph written before the state existed.
 """
 from __future__ import annotations
 
@@ -64,6 +66,17 @@ rs:Cup rdfs:subClassOf [ owl:onProperty rs:isGraspableBy ; owl:someValuesFrom rs
     [ owl:onProperty rs:isGraspableBy ; owl:someValuesFrom rs:WAMArm ] .
 rs:Bottle rdfs:subClassOf [ owl:onProperty rs:isGraspableBy ; owl:someValuesFrom rs:Manipulator ] .
 rs:CentricBowl rdfs:subClassOf [ owl:onProperty rs:isGraspableBy ; owl:someValuesFrom rs:HumanHand ] .
+rs:hasAgent rdfs:subPropertyOf rs:hasParticipant .  rs:hasPatient rdfs:subPropertyOf rs:hasParticipant .
+rs:hasSource rdfs:subPropertyOf rs:hasParticipant .  rs:hasDestination rdfs:subPropertyOf rs:hasParticipant .
+rs:Pourable a owl:Class ; owl:equivalentClass [ a owl:Class ; owl:unionOf ( rs:FluidFood rs:GranularFood ) ] .
+rs:Grasping rdfs:subClassOf [ owl:onProperty rs:hasAgent ; owl:someValuesFrom rs:Manipulator ] .
+rs:Releasing rdfs:subClassOf [ owl:onProperty rs:hasAgent ; owl:someValuesFrom rs:Manipulator ] .
+rs:Holding rdfs:subClassOf [ owl:onProperty rs:hasAgent ; owl:someValuesFrom rs:Manipulator ] .
+rs:Moving rdfs:subClassOf [ owl:onProperty rs:hasAgent ; owl:someValuesFrom rs:Manipulator ] .
+rs:Pouring rdfs:subClassOf [ owl:onProperty rs:hasAgent ; owl:someValuesFrom rs:Manipulator ] ,
+    [ owl:onProperty rs:hasPatient ; owl:someValuesFrom rs:Pourable ] ,
+    [ owl:onProperty rs:hasSource ; owl:someValuesFrom rs:Container ] ,
+    [ owl:onProperty rs:hasDestination ; owl:someValuesFrom rs:Container ] .
 """
 
 CLASSES = {

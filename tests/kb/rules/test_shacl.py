@@ -8,12 +8,13 @@ import pytest
 from rdflib import Dataset, Graph, URIRef
 
 from rsk.errors import GraphLoadError, ShapesError
+from rsk.kb.ontology.index import Ontology
 from rsk.kb.resources import shapes_resources
-from rsk.kb.rules.shacl import StreamValidator, load_ontology, load_shapes, validate
+from rsk.kb.rules.shacl import StreamValidator, load_ontology, load_shapes, signature_shapes, validate
 
 from ._shacl_graphs import TBOX, clip, trig
 
-ENGINES = ["fast", "turbo", "pyshacl"]  # core shapes are quick in pySHACL too
+ENGINES = ["auto", "turbo", "pyshacl"]  # core shapes are quick in pySHACL too
 
 
 @pytest.fixture(scope="module")
@@ -24,9 +25,14 @@ def tbox() -> Graph:
 CORE = [str(r) for r in shapes_resources() if r.name in ("clip.ttl", "event.ttl")]
 
 
-def check(tbox, text, engine="fast", shapes=None):
-    """Validate; pySHACL gets the core shapes only (its SPARQL rules take seconds a graph)."""
-    shapes = shapes or (CORE if engine == "pyshacl" else None)
+def core_shapes(tbox) -> Graph:
+    """clip.ttl and event.ttl with the signature shapes of the test ontology's actions."""
+    return load_shapes(CORE) + signature_shapes(Ontology.of(tbox))
+
+
+def check(tbox, text, engine="auto", shapes=None):
+    """Validate; pySHACL gets the core shapes only (its SPARQL rules take a second a graph)."""
+    shapes = shapes or (core_shapes(tbox) if engine == "pyshacl" else None)
     return validate(Dataset().parse(data=text, format="trig"), ontology=tbox, engine=engine, shapes=shapes)
 
 
@@ -95,14 +101,23 @@ EVENT_CASES = {
         "rs:hasAgent <urn:rsk:run:t/entity/wam>, <urn:rsk:run:t/entity/human> .\n"
         "  <urn:rsk:run:t/entity/human> a rs:HumanHand ."), "EventAgent",
         "an event has at most one agent (rs:hasAgent), and it is a manipulator (rs:Manipulator)"),
-    "grasp without agent": (clip(0, "grasping", None, "glass_cup"), "ActionAgentShape",
-                            "an action needs exactly one agent (rs:hasAgent)"),
-    "pour of a container": (clip(0, "pouring", "wam", "paper_cup", "glass_cup", "centric_bowl"), "PouringPatient",
-                            "a pour needs a pourable patient: a fluid or granular food (rs:FluidFood, rs:GranularFood)"),
-    "pour without source": (clip(0, "pouring", "wam", "cold_water", None, "centric_bowl"), "PouringSource",
-                            "a pour needs exactly one source container (rs:hasSource, a rs:Container)"),
-    "pour into water": (clip(0, "pouring", "wam", "cold_water", "glass_cup", "rice"), "PouringDestination",
-                        "a pour needs exactly one destination container (rs:hasDestination, a rs:Container)"),
+    "grasp without agent": (clip(0, "grasping", None, "glass_cup"), "GraspingHasAgentShape",
+                            "every Grasping needs a hasAgent that is a Manipulator "
+                            "(the ontology: Grasping ⊑ ∃hasAgent.Manipulator)"),
+    "pour of a container": (clip(0, "pouring", "wam", "paper_cup", "glass_cup", "centric_bowl"),
+                            "PouringHasPatientShape", "every Pouring needs a hasPatient that is a Pourable "
+                            "(the ontology: Pouring ⊑ ∃hasPatient.Pourable)"),
+    "pour without source": (clip(0, "pouring", "wam", "cold_water", None, "centric_bowl"), "PouringHasSourceShape",
+                            "every Pouring needs a hasSource that is a Container "
+                            "(the ontology: Pouring ⊑ ∃hasSource.Container)"),
+    "pour into water": (clip(0, "pouring", "wam", "cold_water", "glass_cup", "rice"), "PouringHasDestinationShape",
+                        "every Pouring needs a hasDestination that is a Container "
+                        "(the ontology: Pouring ⊑ ∃hasDestination.Container)"),
+    "two sources": (clip(0, "pouring", "wam", "cold_water", "glass_cup", "centric_bowl").replace(
+        "rs:hasSource <urn:rsk:run:t/entity/glass_cup> .",
+        "rs:hasSource <urn:rsk:run:t/entity/glass_cup>, <urn:rsk:run:t/entity/paper_cup> .\n"
+        "  <urn:rsk:run:t/entity/paper_cup> a rs:PaperCup ."), "EventSource",
+        "an event has at most one source (rs:hasSource)"),
     "entity of an unknown class": (clip(0, "moving", "wam", "teapot"), "EntityShape",
                                    "an entity must be typed with a class the ontology declares (an owl:Class)"),
     "event without action class": (clip(0, "moving", "wam", "glass_cup").replace("a rs:Moving ;", ""),
@@ -125,9 +140,10 @@ def test_engines_agree_on_core_shapes(tbox):
     text = trig(clip(0, "grasping", "glass_cup", "plastic_bottle"),
                 clip(1, "pouring", "wam", "paper_cup", None, "rice"),
                 clip(2, "moving", "human", "teapot", confidence=1.2))
-    keyed = {e: sorted((r.focus, r.rule, r.message) for r in check(tbox, text, e, CORE).results) for e in ENGINES}
-    assert keyed["fast"] == keyed["turbo"] == keyed["pyshacl"]
-    assert len(keyed["fast"]) >= 4
+    keyed = {e: sorted((r.focus, r.rule, r.message) for r in check(tbox, text, e, core_shapes(tbox)).results)
+             for e in ENGINES}
+    assert keyed["auto"] == keyed["turbo"] == keyed["pyshacl"]
+    assert len(keyed["auto"]) >= 4
 
 
 def test_bundled_ontology_passes_the_ontology_shapes():
@@ -205,7 +221,7 @@ def test_shape_with_broken_sparql(tmp_path):
     bad = tmp_path / "sparql.ttl"
     bad.write_text('@prefix sh: <http://www.w3.org/ns/shacl#> .\n<urn:x:S> a sh:NodeShape ; '
                    'sh:targetNode <urn:x:n> ; sh:sparql [ sh:select "SELECT $this WHERE { $this ?p }" ] .\n')
-    with pytest.raises(ShapesError, match="shape urn:x:S: sh:select is not valid SPARQL"):
+    with pytest.raises(ShapesError, match="shape S: sh:select is not valid SPARQL"):
         load_shapes([bad])
 
 
