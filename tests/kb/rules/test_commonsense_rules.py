@@ -1,19 +1,18 @@
 """The commonsense rules over time (shapes/commonsense.ttl): one violating graph per rule, each
-caught with its specific message, by every engine; the one-pass and streaming forms agree with
-the standard engines."""
+caught with its specific message, by every engine; the streaming check gives the whole-graph
+results, for the bundled rules, an edited rule and a rule a user adds, against pySHACL."""
 from __future__ import annotations
 
 import random
 
 import pytest
-from rdflib import RDF, Dataset, Graph, URIRef
+from rdflib import RDF, Dataset, Graph, Literal, URIRef
 
-from rsk.kb.rules.shacl import RS, StreamValidator, load_shapes, validate
-from rsk.kb.rules.temporal_rules import RULE_QUERIES, recognised_rules
+from rsk.kb.rules.shacl import RS, SH, StreamValidator, load_shapes, validate
 
-from ._shacl_graphs import ACTIONS, CLASSES, TBOX, clip, trig
+from ._shacl_graphs import ACTIONS, CLASSES, PREFIXES, TBOX, clip, trig
 
-ENGINES = ["fast", "turbo", pytest.param("pyshacl", marks=pytest.mark.slow)]
+ENGINES = ["auto", pytest.param("pyshacl", marks=pytest.mark.slow)]
 
 
 @pytest.fixture(scope="module")
@@ -21,8 +20,9 @@ def tbox() -> Graph:
     return Graph().parse(data=TBOX, format="turtle")
 
 
-def run(tbox, *clips, engine="fast"):
-    return validate(Dataset().parse(data=trig(*clips), format="trig"), ontology=tbox, engine=engine)
+def run(tbox, *clips, engine="auto", shapes=None):
+    return validate(Dataset().parse(data=trig(*clips), format="trig"), ontology=tbox, engine=engine,
+                    shapes=shapes)
 
 
 def lines(report, rule=None):
@@ -141,24 +141,25 @@ def keyed(report):
     return sorted((r.focus, r.rule, r.severity, r.message) for r in report.results)
 
 
-@pytest.mark.parametrize("seed", [1, 2, 3])
-def test_fast_agrees_with_turbo_on_random_streams(tbox, seed):
-    clips = random_stream(seed, 40)
-    fast, turbo = run(tbox, *clips, engine="fast"), run(tbox, *clips, engine="turbo")
-    assert keyed(fast) == keyed(turbo)
-    assert len(fast.results) > 5  # the random streams do break rules
+def commonsense() -> Graph:
+    from rsk.kb.resources import shapes_resources
+
+    return load_shapes([next(p for p in shapes_resources() if p.name == "commonsense.ttl")])
 
 
 @pytest.mark.slow
-def test_fast_agrees_with_pyshacl_reference(tbox):
+def test_auto_agrees_with_pyshacl_reference(tbox):
     clips = random_stream(4, 12)
-    fast, reference = run(tbox, *clips, engine="fast"), run(tbox, *clips, engine="pyshacl")
-    assert keyed(fast) == keyed(reference)
+    shapes = commonsense()
+    auto = run(tbox, *clips, shapes=shapes)
+    reference = run(tbox, *clips, engine="pyshacl", shapes=shapes)
+    assert keyed(auto) == keyed(reference)
     assert len(reference.results) > 2
 
 
-def stream_results(tbox, clips_args):
-    sv = StreamValidator(ontology=tbox)
+def stream_results(tbox, clips_args, shapes=None):
+    """The streaming check of clips given as (action, agent, patient, source, destination)."""
+    sv = StreamValidator(ontology=tbox, shapes=shapes)
     out = []
     for k, (action, agent, patient, *rest) in enumerate(clips_args):
         roles = {}
@@ -170,23 +171,33 @@ def stream_results(tbox, clips_args):
     return out
 
 
-@pytest.mark.parametrize("seed", [5, 6])
-def test_streaming_check_agrees_with_whole_graph(tbox, seed):
+def random_args(seed: int, n: int = 40) -> list[tuple]:
     rng = random.Random(seed)
     args = []
-    for _ in range(40):
-        action = rng.choice(["grasping", "releasing", "holding", "pouring"])
+    for _ in range(n):
+        action = rng.choice(["grasping", "releasing", "holding", "pouring", "moving"])
         agent = rng.choice(["wam", "human"])
         if action == "pouring":
             args.append((action, agent, rng.choice(["cold_water", "burning_hot_water"]),
                          rng.choice(["glass_cup", "plastic_bottle"]), rng.choice(["paper_cup", "centric_bowl"])))
         else:
             args.append((action, agent, rng.choice(["glass_cup", "plastic_bottle", "centric_bowl"])))
+    return args
+
+
+def rows(results):
+    return sorted((r.focus, r.rule, r.severity, r.message, r.clip_index) for r in results)
+
+
+@pytest.mark.parametrize("seed", [5, 6])
+def test_streaming_check_agrees_with_whole_graph(tbox, seed):
+    args = random_args(seed)
     streamed = stream_results(tbox, args)
-    whole = run(tbox, *(clip(k, *a) for k, a in enumerate(args)), engine="turbo")
-    commonsense = [r for r in whole.results if r.shape in RULE_QUERIES]
-    assert sorted((r.focus, r.rule, r.message) for r in streamed) == \
-        sorted((r.focus, r.rule, r.message) for r in commonsense)
+    whole = run(tbox, *(clip(k, *a) for k, a in enumerate(args)))
+    rules = {str(s) for s in commonsense().subjects(RDF.type, SH.NodeShape)}
+    commonsense_results = [r for r in whole.results if r.shape in rules]
+    assert rows(streamed) == rows(commonsense_results)
+    assert len(streamed) > 5  # the random streams do break rules
     assert all(r.clip_index is not None and r.start is not None for r in streamed)
 
 
@@ -206,24 +217,87 @@ def test_streaming_check_runs_core_shapes_on_the_clip_graph(tbox):
         "[Violation] clip 0 (0.0–1.0 s): a clip's rs:confidence is at most one xsd:double in [0, 1] (value: 1.5)"]
 
 
-def test_bundled_rules_are_all_recognised():
-    """The one-pass rules implement exactly the bundled queries: edit a query, update the pass."""
-    assert set(map(str, recognised_rules(load_shapes()))) == set(RULE_QUERIES)
+def test_bundled_rule_queries_are_valid_sparql():
+    """load_shapes skips parsing the bundled queries (a tenth of a second each): this is their check."""
+    from rdflib.plugins.sparql import prepareQuery
+
+    shapes = commonsense()
+    header = "".join(f"PREFIX {p}: <{ns}>\n" for p, ns in (
+        ("rs", str(RS)), ("rdf", str(RDF)), ("rdfs", "http://www.w3.org/2000/01/rdf-schema#"),
+        ("owl", "http://www.w3.org/2002/07/owl#")))
+    queries = [str(q) for q in shapes.objects(None, SH.select)]
+    assert len(queries) == 7
+    for query in queries:
+        prepareQuery(header + query.replace("$this", "?this"))
 
 
-def test_an_edited_rule_goes_to_the_standard_engine(tbox):
-    shapes = load_shapes()
-    shape = URIRef("https://w3id.org/rsk/shapes#ReleaseAfterGraspShape")
-    sh = "http://www.w3.org/ns/shacl#"
-    constraint = shapes.value(shape, URIRef(sh + "sparql"))
-    select = shapes.value(constraint, URIRef(sh + "select"))
-    # drop the "consecutive clips" allowance: a repeated release now counts
-    edited = str(select).replace("FILTER (?p = ?k - 1)", "FILTER (?p = ?k - 1000)")
-    shapes.set((constraint, URIRef(sh + "select"), type(select)(edited)))
-    assert shape not in recognised_rules(shapes)
-    clips = [clip(0, "grasping", "wam", "glass_cup"), clip(1, "releasing", "wam", "glass_cup"),
-             clip(2, "releasing", "wam", "glass_cup")]
-    data = Dataset().parse(data=trig(*clips), format="trig")
-    report = validate(data, shapes=shapes, ontology=tbox, engine="fast")
-    assert [r.clip_index for r in report.results if r.rule == "ReleaseAfterGraspShape"] == [2]
-    assert run(tbox, *clips).results == []
+# --- rules edited or written by a user: streaming equals pySHACL on the whole graph ------------------
+
+RELEASE = URIRef("https://w3id.org/rsk/shapes#ReleaseAfterGraspShape")
+RELEASES = [("grasping", "wam", "glass_cup"), ("releasing", "wam", "glass_cup"),
+            ("releasing", "wam", "glass_cup"), ("moving", "wam", "glass_cup"),
+            ("releasing", "wam", "glass_cup"), ("grasping", "human", "plastic_bottle"),
+            ("releasing", "human", "plastic_bottle"), ("releasing", "human", "plastic_bottle")]
+
+
+def edited_release_rule() -> Graph:
+    """ReleaseAfterGrasp without its allowance for a release captioned in consecutive clips."""
+    shapes = commonsense()
+    constraint = shapes.value(RELEASE, SH.sparql)
+    select = shapes.value(constraint, SH.select)
+    edited = str(select).replace("?released != ?k - 1,", "?released != ?k - 1000,")
+    assert edited != str(select)
+    shapes.set((constraint, SH.select, Literal(edited)))
+    return shapes
+
+
+@pytest.mark.slow
+def test_an_edited_rule_streams_as_pyshacl_judges_the_whole_graph(tbox):
+    shapes = edited_release_rule()
+    whole = run(tbox, *(clip(k, *a) for k, a in enumerate(RELEASES)), engine="pyshacl", shapes=shapes)
+    streamed = stream_results(tbox, RELEASES, shapes=shapes)
+    assert rows(streamed) == rows(whole.results)
+    # the edit took effect: the repeated releases of clips 2 and 7 count now; the bundled rule lets them go
+    assert [r.clip_index for r in whole.results if r.rule == "ReleaseAfterGraspShape"] == [2, 4, 7]
+    bundled = run(tbox, *(clip(k, *a) for k, a in enumerate(RELEASES)), shapes=commonsense())
+    assert [r.clip_index for r in bundled.results if r.rule == "ReleaseAfterGraspShape"] == [4]
+
+
+MOVE_RULE = PREFIXES + """
+@prefix sh: <http://www.w3.org/ns/shacl#> .
+@prefix ex: <http://example.org/rules#> .
+ex: sh:declare [ sh:prefix "rs" ; sh:namespace "https://w3id.org/rsk/onto#"^^xsd:anyURI ] .
+# a user's rule: moving a thing one does not hold (it is pushed, or the caption is wrong)
+ex:MoveUnheldShape a sh:NodeShape ;
+    sh:targetClass rs:Moving ;
+    sh:severity sh:Warning ;
+    sh:sparql [ a sh:SPARQLConstraint ;
+        sh:message "{?agentName} moves {?objectName} without holding it" ;
+        sh:prefixes ex: ;
+        sh:select \"\"\"
+SELECT $this ?agentName ?objectName WHERE {
+  $this rs:hasAgent ?agent ; rs:hasPatient ?object ; rs:observedIn ?clip .
+  ?clip rs:startState ?state .
+  OPTIONAL { ?state rs:grip ?grip . ?grip rs:gripAgent ?agent ; rs:gripObject ?object ; rs:held ?holding }
+  FILTER (!COALESCE(?holding, false))
+  BIND (REPLACE(STR(?agent), "^.*[/#]", "") AS ?agentName)
+  BIND (REPLACE(STR(?object), "^.*[/#]", "") AS ?objectName)
+}\"\"\" ] .
+"""
+MOVES = [("moving", "wam", "glass_cup"), ("grasping", "wam", "glass_cup"), ("moving", "wam", "glass_cup"),
+         ("releasing", "wam", "glass_cup"), ("moving", "wam", "glass_cup"), ("grasping", "human", "glass_cup"),
+         ("moving", "human", "glass_cup"), ("moving", "wam", "glass_cup")]
+
+
+@pytest.mark.slow
+def test_a_new_rule_streams_as_pyshacl_judges_the_whole_graph(tbox, tmp_path):
+    path = tmp_path / "moves.ttl"
+    path.write_text(MOVE_RULE)
+    shapes = load_shapes([path])  # the user's file, checked and loaded as `rsk validate --shapes` does
+    whole = run(tbox, *(clip(k, *a) for k, a in enumerate(MOVES)), engine="pyshacl", shapes=shapes)
+    streamed = stream_results(tbox, MOVES, shapes=shapes)
+    assert rows(streamed) == rows(whole.results)
+    assert [(r.clip_index, r.message) for r in whole.results] == [
+        (0, "wam moves glass_cup without holding it"), (4, "wam moves glass_cup without holding it"),
+        (7, "wam moves glass_cup without holding it")]
+    assert run(tbox, *(clip(k, *a) for k, a in enumerate(MOVES)), shapes=shapes).results == whole.results
