@@ -1,11 +1,13 @@
 """Benchmark: SHACL validation of a one-hour stream graph, whole-graph and clip by clip.
 
-    .venv/bin/python benchmarks/bench_shacl.py [--clips 7200] [--small 240] [--pyshacl-clips 60]
+    .venv/bin/python benchmarks/bench_shacl.py [--clips 7200] [--small 240] [--pyshacl-clips 30]
 
 Generates a dynamic graph in the contract's model as TriG (window 30, stride 15 at 30 fps: 7,200
 clips = one hour), with realistic grasp / hold / pour / release episodes of a WAM arm and a human
 and a few captioning mistakes (a pour without its grasp, a release twice, a grasp the ontology does
-not allow). Prints a markdown table: engines side by side, per-clip streaming cost.
+not allow), and each clip's start state as rsk.kb.graph.dynamic_graph writes it
+(rsk.kb.graph.state). Prints markdown tables: engines side by side (and the same graph without its
+state, which `rsk validate` derives on load), then the per-clip cost of the streaming check.
 """
 from __future__ import annotations
 
@@ -20,6 +22,7 @@ from pathlib import Path
 
 from rdflib import Dataset, Graph, URIRef
 
+from rsk.kb.graph.state import ClipEvent, RunState
 from rsk.kb.rules.shacl import RS, StreamValidator, bundled_ontology, load_source, validate
 
 BASE = "urn:rsk:run:bench/"
@@ -65,9 +68,10 @@ def episodes(n_clips: int, seed: int = 7) -> list[tuple]:
     return out[:n_clips]
 
 
-def stream_trig(n_clips: int) -> str:
+def stream_trig(n_clips: int, state: bool = True) -> str:
     parts = [PREFIXES, f"<{BASE}run> a rs:Run, prov:Activity ; rs:fps \"30.0\"^^xsd:double .\n"
                        f"<{BASE}clock> a time:TRS .\n"]
+    run_state = RunState()
     for k, (action, agent, patient, source, dest) in enumerate(episodes(n_clips)):
         c, ev = f"<{BASE}clip/{k}>", f"<{BASE}clip/{k}/event>"
         cls, verb = ACTION[action]
@@ -100,6 +104,11 @@ def stream_trig(n_clips: int) -> str:
             f"{c[:-1]}/end/position> time:numericPosition \"{end / 30}\"^^xsd:double ; "
             f"time:hasTRS <{BASE}clock> .\n"
         )
+        roles = [(RS[p], f"{BASE}entity/{t}") for p, t in (("hasAgent", agent), ("hasPatient", patient),
+                 ("hasSource", source), ("hasDestination", dest)) if t]
+        text = run_state.clip(f"{BASE}clip/{k}", k, ClipEvent.of([RS[cls]], roles))
+        if state:
+            parts.append(text)
     return "".join(parts)
 
 
@@ -111,20 +120,56 @@ def timed(fn, *args, **kwargs):
     return out, time.perf_counter() - t, time.process_time() - c
 
 
-def stream_check(n_clips: int, with_core: bool) -> list[tuple[float, float]]:
-    """Per-clip (wall, CPU) seconds of StreamValidator.check_clip over the generated captions."""
+def captions(n_clips: int) -> list[str]:
+    """The generated stream as command sentences (what the captioner would have said)."""
+    out = []
+    for action, agent, patient, source, dest in episodes(n_clips):
+        if action == "none":
+            out.append("none")
+        elif action == "empty_move":
+            out.append(f"{agent} empty_move")
+        elif action == "pour":
+            out.append(f"{agent} pour {patient} from {source} to {dest}")
+        else:
+            out.append(f"{agent} {action} {patient}")
+    return out
+
+
+def stream_check(n_clips: int, mode: str) -> list[tuple[float, float]]:
+    """Per-clip (wall, CPU) seconds of the streaming check over the generated stream.
+
+    mode "rules": StreamValidator.check_clip with the clip's parts only (the commonsense rules);
+    "graph": check_clip with the clip's named graph and metadata (every shape);
+    "write": check_write on what a DynamicGraph hands its on_clip hooks (`rsk caption --validate`).
+    """
     sv = StreamValidator()
     times = []
-    graphs = {}
-    if with_core:
+    graphs: dict[int, Graph] = {}
+    if mode == "graph":  # each clip's named graph and metadata (time, state)
         data = Dataset()
         data.parse(data=stream_trig(n_clips), format="trig")
         for k in range(n_clips):
-            g = Graph()
-            c = URIRef(f"{BASE}clip/{k}")
-            g += data.graph(c)
-            g += data.default_graph.triples((c, None, None))
-            graphs[k] = g
+            graphs[k] = Graph()
+            graphs[k] += data.graph(URIRef(f"{BASE}clip/{k}"))
+        prefix = f"{BASE}clip/"
+        for t in data.default_graph:
+            if str(t[0]).startswith(prefix):
+                k = int(str(t[0])[len(prefix):].split("/")[0])
+                if k in graphs:
+                    graphs[k].add(t)
+    if mode == "write":
+        from rsk.kb.graph.dynamic_graph import DynamicGraph
+
+        writes = []
+        dg = DynamicGraph(None, base=BASE)
+        dg.on_clip.append(writes.append)
+        for k, caption in enumerate(captions(n_clips)):
+            dg.add_clip(caption, 15 * k, 15 * k + 29, 30.0, confidence=0.93)
+        for write in writes:
+            t, c = time.perf_counter(), time.process_time()
+            sv.check_write(write)
+            times.append((time.perf_counter() - t, time.process_time() - c))
+        return times
     for k, (action, agent, patient, source, dest) in enumerate(episodes(n_clips)):
         roles = {}
         for role, token in ((RS.hasAgent, agent), (RS.hasPatient, patient), (RS.hasSource, source),
@@ -141,20 +186,24 @@ def stream_check(n_clips: int, with_core: bool) -> list[tuple[float, float]]:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--clips", type=int, default=7200)
-    ap.add_argument("--small", type=int, default=240, help="clips for the turbo whole-shapes run")
+    ap.add_argument("--small", type=int, default=240, help="clips for a smaller run of the default engine")
     ap.add_argument("--pyshacl-clips", type=int, default=30, help="clips for the pySHACL reference run")
     args = ap.parse_args(argv)
     bundled_ontology()
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "stream.trig"
         path.write_text(stream_trig(args.clips))
-        validate(Dataset().parse(data=stream_trig(20), format="trig"), engine="fast")  # warm imports
-        report, wall, cpu = timed(validate, path, engine="fast")
-        n_triples = len(load_source(path))
-        rows = [("fast, from the .trig file (load + validate)", args.clips, n_triples, wall, cpu,
-                 len(report.results))]
-        for engine, n in (("fast", args.small), ("turbo", args.small), ("fast", args.pyshacl_clips),
-                          ("turbo", args.pyshacl_clips), ("pyshacl", args.pyshacl_clips)):
+        old = Path(tmp) / "stream-without-state.trig"
+        old.write_text(stream_trig(args.clips, state=False))
+        validate(Dataset().parse(data=stream_trig(20), format="trig"))  # warm imports
+        report, wall, cpu = timed(validate, path)
+        rows = [("auto (turbo), from the .trig file (load + validate)", args.clips, len(load_source(path)),
+                 wall, cpu, len(report.results))]
+        again, wall, cpu = timed(validate, old)
+        assert [r.line() for r in again.results] == [r.line() for r in report.results]
+        rows.append(("auto, the same graph without its state (derived on load)", args.clips,
+                     len(load_source(old)), wall, cpu, len(again.results)))
+        for engine, n in (("auto", args.small), ("auto", args.pyshacl_clips), ("pyshacl", args.pyshacl_clips)):
             small = Path(tmp) / f"small{n}.trig"
             small.write_text(stream_trig(n))
             rep, wall, cpu = timed(validate, small, engine=engine)
@@ -163,12 +212,14 @@ def main(argv: list[str] | None = None) -> int:
     print("| --- | ---: | ---: | ---: | ---: | ---: | ---: |")
     for name, n, triples, wall, cpu, results in rows:
         print(f"| {name} | {n} | {triples} | {wall:.2f} | {cpu:.2f} | {1000 * cpu / n:.2f} | {results} |")
-    rules_only = stream_check(args.clips, with_core=False)
-    core = stream_check(min(args.clips, 1000), with_core=True)
+    rules_only = stream_check(args.clips, "rules")
+    graph = stream_check(min(args.clips, 1000), "graph")
+    written = stream_check(min(args.clips, 1000), "write")
     print("\n| streaming check | clips | median wall (ms) | p95 wall (ms) | median CPU (ms) | p95 CPU (ms) |")
     print("| --- | ---: | ---: | ---: | ---: | ---: |")
-    for name, ts in (("rules only (check_clip without graph)", rules_only),
-                     ("rules + core shapes on the clip graph (turbo)", core)):
+    for name, ts in (("commonsense rules only (`check_clip` without graph)", rules_only),
+                     ("every shape on the clip's triples and state (`check_clip` with graph)", graph),
+                     ("every shape on a DynamicGraph's clip (`check_write`, as `rsk caption --validate`)", written)):
         wall = sorted(1000 * w for w, _ in ts)
         cpu = sorted(1000 * c for _, c in ts)
         p95 = int(0.95 * len(ts))

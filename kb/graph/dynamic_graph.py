@@ -147,11 +147,17 @@ class ClipWrite:
 
     @property
     def metadata(self) -> Graph:
-        """The clip's default-graph metadata (time, provenance, caption, confidence)."""
+        """The clip's default-graph metadata (time, provenance, caption, confidence, start state)."""
         if self._metadata is None:
             self._metadata = Graph()
             self._metadata.parse(data=self._meta_text, format="turtle")
         return self._metadata
+
+    @property
+    def turtle(self) -> str:
+        """The clip's named graph and metadata as one Turtle text (full IRIs, no prefixes): what
+        a SHACL engine validates, without building rdflib graphs."""
+        return self._meta_text + (self._graph_text + " .\n" if self._graph_text else "")
 
 
 @dataclass(frozen=True)

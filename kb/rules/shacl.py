@@ -19,11 +19,12 @@ StreamValidator checks clip by clip.
 from __future__ import annotations
 
 import json
+import re
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Iterable, Mapping, Sequence
+from typing import Mapping, Sequence
 
-from rdflib import OWL, RDF, RDFS, BNode, Dataset, Graph, Literal, Namespace, URIRef
+from rdflib import OWL, RDF, RDFS, XSD, BNode, Dataset, Graph, Literal, Namespace, URIRef
 from rdflib.term import Node
 
 from rsk.errors import GraphLoadError, OntologyLoadError, ShapesError, UsageError
@@ -537,7 +538,7 @@ TBOX = """PREFIX owl: <http://www.w3.org/2002/07/owl#>
 PREFIX rdf: <http://www.w3.org/1999/02/22-rdf-syntax-ns#>
 PREFIX rdfs: <http://www.w3.org/2000/01/rdf-schema#>
 CONSTRUCT { ?s ?p ?o } WHERE {
-  { ?s ?p ?o . VALUES ?p { rdfs:subClassOf owl:onProperty owl:someValuesFrom owl:allValuesFrom } }
+  { ?s ?p ?o . VALUES ?p { rdfs:subClassOf owl:onProperty owl:someValuesFrom } }
   UNION { ?s a owl:Class . BIND (rdf:type AS ?p) BIND (owl:Class AS ?o) } }"""
 def _tbox(work) -> Graph:
     """The class axioms the rules read (taxonomy, restrictions), as a small rdflib graph."""
@@ -654,6 +655,34 @@ def _n3(node: Node | None) -> str:
 # -------------------------------------------------------------------------------------- streaming
 
 
+_RUN_TYPED = re.compile(r"<([^>]+)> (?:a|<http://www\.w3\.org/1999/02/22-rdf-syntax-ns#type>) "
+                        r"<https://w3id\.org/rsk/onto#Run>")
+_IN_RUN = re.compile(r"<https://w3id\.org/rsk/onto#inRun> <([^>]+)>")
+_ROLES = (RS.hasAgent, RS.hasPatient, RS.hasSource, RS.hasDestination, RS.hasInstrument)
+
+
+@dataclass
+class _ClipFacts:
+    """What the streaming check needs to know of a clip besides its text."""
+
+    events: dict[Node, tuple[set, list]] = field(default_factory=dict)  # event -> (types, [(role, filler)])
+    classes: set = field(default_factory=set)  # every class an individual of the clip is typed with
+    run: str = ""
+    has_state: bool = False
+
+    @classmethod
+    def of(cls, graph: Graph, clip: URIRef) -> "_ClipFacts":
+        facts = cls(classes=set(graph.objects(None, RDF.type)))
+        for event in graph.subjects(RS.observedIn, clip):
+            roles = [(p, x) for p, x in graph.predicate_objects(event) if p in _ROLES]
+            facts.events[event] = (set(graph.objects(event, RDF.type)), roles)
+        return facts
+
+
+def _nt(graph: Graph) -> str:
+    return "".join(f"{s.n3()} {p.n3()} {o.n3()} .\n" for s, p, o in graph)
+
+
 class StreamValidator:
     """The same shapes as `validate`, clip by clip, with the clip's start state.
 
@@ -664,11 +693,11 @@ class StreamValidator:
 
     Each clip is validated by a SHACL engine (pyshacl-turbo, or pySHACL without it) on its own
     triples: its named graph, its metadata with its start state, the run's rdf:type, and the
-    ontology's class axioms reachable from the classes it names (superclasses, restrictions, their
-    fillers, with scm-int and scm-uni stated as in `prepare`). The rules are local, so for every
-    rule that reads only the focus event, its clip, the clip's state and the classes' axioms (all
-    of shapes/commonsense.ttl, and rules written the same way) the results are those `validate`
-    gives on the whole graph, and a clip costs the same at any point of the stream.
+    ontology's class axioms reachable from the classes it names (superclasses, `some`
+    restrictions, their fillers, with scm-int and scm-uni stated as in `prepare`). The rules are
+    local, so for every rule that reads only the focus event, its clip, the clip's state and these
+    class axioms (all of shapes/commonsense.ttl, and rules written the same way) the results are
+    those `validate` gives on the whole graph, and a clip costs the same at any point of a stream.
 
     A clip whose metadata carries no start state (check_clip, or a writer without one) gets it
     from the validator's own per-run state, fed by every clip it checks, in the order given.
@@ -685,8 +714,9 @@ class StreamValidator:
         self.shapes = shapes_graph
         self.rules = _sparql_shapes(shapes_graph)
         self._compiled: dict[bool, object] = {}
-        self._runs: set[Node] = set()
-        self._cones: dict[Node, tuple] = {}
+        self._runs: set[str] = set()
+        self._cones: dict[Node, str] = {}
+        self._cone_sets: dict[frozenset, str] = {}
         self._states: dict[str, run_state.RunState] = {}
 
     def reset(self) -> None:
@@ -697,14 +727,18 @@ class StreamValidator:
     def check_write(self, write, core: bool = True) -> list[Result]:
         """The results of one clip a dynamic graph wrote (its `on_clip` hook hands a ClipWrite:
         `.iri`, `.index`, `.start`, `.end`, `.graph` the clip's named graph, `.metadata` its
-        metadata with its start state). core=False runs the commonsense rules alone.
+        metadata with its start state, `.turtle` both as text). core=False: the rules alone.
 
             dg.on_clip.append(lambda w: report(sv.check_write(w)))
         """
-        graph = Graph(bind_namespaces="none")
-        graph += write.graph
-        graph += write.metadata
-        return self._check(write.iri, write.index, write.start, write.end, graph, core)
+        text = getattr(write, "turtle", None)
+        if text is None:
+            text = _nt(write.graph) + _nt(write.metadata)
+        facts = _ClipFacts.of(write.graph, write.iri)
+        found = _IN_RUN.search(text)
+        facts.run = found.group(1) if found else ""
+        facts.has_state = f"<{RS.startState}>" in text
+        return self._check(write.iri, write.index, write.start, write.end, text, facts, core)
 
     def check_clip(
         self,
@@ -723,77 +757,84 @@ class StreamValidator:
         With `graph` (the clip's named graph plus its metadata) the core shapes run too; without
         it, the commonsense rules alone, on the event these arguments describe."""
         node = event if event is not None else URIRef(f"{clip}/event")
-        work = Graph(bind_namespaces="none")
-        if graph is not None:
-            work += graph
+        facts = _ClipFacts.of(graph, clip) if graph is not None else _ClipFacts()
+        lines = [_nt(graph)] if graph is not None else []
         if action is not None:
-            work.add((node, RDF.type, action))
-            work.add((node, RS.observedIn, clip))
+            types, event_roles = facts.events.setdefault(node, (set(), []))
+            types.add(action)
+            facts.classes.add(action)
+            lines.append(f"<{node}> <{RDF.type}> <{action}> .\n<{node}> <{RS.observedIn}> <{clip}> .\n")
             for role, (entity, cls) in roles.items():
-                work.add((node, role, entity))
-                work.add((entity, RDF.type, cls))
-        work.add((clip, RS.clipIndex, Literal(index)))
-        return self._check(clip, index, start, end, work, core=graph is not None)
+                if (role, entity) not in event_roles:
+                    event_roles.append((role, entity))
+                facts.classes.add(cls)
+                lines.append(f"<{node}> <{role}> <{entity}> .\n<{entity}> <{RDF.type}> <{cls}> .\n")
+        lines.append(f'<{clip}> <{RS.clipIndex}> "{int(index)}"^^<{XSD.integer}> .\n')
+        if graph is not None:
+            facts.run = str(graph.value(clip, RS.inRun) or "")
+            facts.has_state = (clip, RS.startState, None) in graph
+        return self._check(clip, index, start, end, "".join(lines), facts, core=graph is not None)
 
-    def _check(self, clip: URIRef, index: int, start: float, end: float, work: Graph, core: bool) -> list[Result]:
-        self._runs.update(work.subjects(RDF.type, RS.Run))  # the first clip of a run states it
-        for run in self._runs:
-            work.add((run, RDF.type, RS.Run))
-        self._state(clip, index, work)
-        for cls in set(work.objects(None, RDF.type)):  # the class axioms the shapes read
-            for triple in self._cone(cls):
-                work.add(triple)
-        raw = self._run(work, core)
-        ctx = _Context(clips={clip: (index, start, end)})
-        for event in work.subjects(RS.observedIn, clip):
-            ctx.clip_of[event] = clip
-            ctx.roles[event] = [x for p in ROLE_PROPERTIES for x in work.objects(event, p)]
-        for x in {x for xs in ctx.roles.values() for x in xs}:
-            ctx.first_clip[x] = clip
-        return _place(raw, ctx)
-
-    def _state(self, clip: URIRef, index: int, work: Graph) -> None:
-        """Feed the run's own state with this clip; add its start state when the clip has none."""
-        run = str(work.value(clip, RS.inRun) or "")
-        tracker = self._states.get(run)
+    def _check(self, clip: URIRef, index: int, start: float, end: float, text: str, facts: _ClipFacts,
+               core: bool) -> list[Result]:
+        self._runs.update(_RUN_TYPED.findall(text))  # the first clip of a run states it
+        parts = [text, *(f"<{run}> <{RDF.type}> <{RS.Run}> .\n" for run in sorted(self._runs))]
+        tracker = self._states.get(facts.run)
         if tracker is None:
-            kinds = run_state.kinds_from(self.ontology)
-            tracker = self._states[run] = run_state.RunState(kinds)
-        events = list(work.subjects(RS.observedIn, clip))
-        types = {t for e in events for t in work.objects(e, RDF.type)}
-        roles = [(p, x) for e in events for p, x in work.predicate_objects(e)
-                 if p in (RS.hasAgent, RS.hasPatient, RS.hasSource, RS.hasDestination, RS.hasInstrument)]
-        event = run_state.ClipEvent.of(types, roles)
-        if (clip, RS.startState, None) in work:
+            tracker = self._states[facts.run] = run_state.RunState(run_state.kinds_from(self.ontology))
+        event = run_state.ClipEvent.of({t for types, _ in facts.events.values() for t in types},
+                                       [r for _, roles in facts.events.values() for r in roles])
+        if facts.has_state:
             tracker.advance(index, event)
         else:
-            work.parse(data=tracker.clip(str(clip), index, event), format="nt")
+            parts.append(tracker.clip(str(clip), index, event))
+        parts.append(self._cone_text(facts.classes))
+        raw = self._run("".join(parts), core)
+        ctx = _Context(clips={clip: (index, start, end)})
+        for node, (_, roles) in facts.events.items():
+            ctx.clip_of[node] = clip
+            ctx.roles[node] = [x for p, x in roles if p != RS.hasInstrument]
+            for _, x in roles:
+                ctx.first_clip[x] = clip
+        return _place(raw, ctx)
 
-    def _cone(self, cls: Node) -> tuple:
-        """The class axioms reachable from a class: its triples in the TBox, and those of every
-        superclass, restriction and filler it leads to (cached per class)."""
+    def _cone_text(self, classes: set) -> str:
+        """N-Triples of the class axioms reachable from these classes (cached per set)."""
+        key = frozenset(classes)
+        hit = self._cone_sets.get(key)
+        if hit is None:
+            lines: dict[str, None] = {}
+            for cls in sorted(key):
+                lines.update(dict.fromkeys(self._cone(cls)))
+            hit = self._cone_sets[key] = "".join(lines)
+        return hit
+
+    def _cone(self, cls: Node) -> tuple[str, ...]:
+        """The class axioms of one class: its triples in the TBox, and those of every superclass,
+        restriction and filler they lead to, as N-Triples lines (cached per class)."""
         hit = self._cones.get(cls)
         if hit is None:
             out, seen, todo = [], {cls}, [cls]
             while todo:
                 node = todo.pop()
                 for p, o in self.tbox.predicate_objects(node):
-                    out.append((node, p, o))
+                    out.append(f"{node.n3()} {p.n3()} {o.n3()} .\n")
                     if o not in seen and (isinstance(o, BNode) or p != RDF.type):
                         seen.add(o)
                         todo.append(o)
             hit = self._cones[cls] = tuple(out)
         return hit
 
-    def _run(self, work: Graph, core: bool) -> list[dict]:
+    def _run(self, text: str, core: bool) -> list[dict]:
         shapes = self.shapes if core else self.rules
         mod = _turbo()
         if mod is None:
-            return _run_standard(work, shapes, "none", "pyshacl")
+            return _run_standard(Graph().parse(data=text, format="turtle"), shapes, "none", "pyshacl")
         compiled = self._compiled.get(core)
         if compiled is None:
             compiled = self._compiled[core] = mod.compile_shapes(shapes)
-        _, report, _ = compiled.validate(work, allow_warnings=True, allow_infos=True)
+        _, report, _ = compiled.validate(mod.Input(text, "turtle", None, {}), allow_warnings=True,
+                                         allow_infos=True)
         return _read_report(report, shapes)
 
 
