@@ -178,8 +178,8 @@ class _Clip:
     has_state: bool = False
 
 
-def read_runs(pairs: Callable[[str], Iterable[tuple[str, object]]]) -> dict[str, list[_Clip]]:
-    """Every run's clips in index order, each with its event's types and roles.
+def read_runs(pairs: Callable[[str], Iterable[tuple[str, object]]], events: bool = True) -> dict[str, list[_Clip]]:
+    """Every run's clips in index order, each with its event's types and roles (with `events`).
 
     `pairs(predicate IRI)` yields the (subject IRI, object) of every triple with that predicate
     in any graph (an object is an IRI string or a literal's lexical form); reading by predicate
@@ -196,6 +196,8 @@ def read_runs(pairs: Callable[[str], Iterable[tuple[str, object]]]) -> dict[str,
         if s in clips:
             clips[s].has_state = True
     event_clip: dict[str, _Clip] = {}
+    if not events:
+        pairs = lambda predicate: ()  # noqa: E731 - the clips alone
     for e, c in pairs(str(RS.observedIn)):
         clip = clips.get(str(c))
         if clip is not None:

@@ -22,7 +22,7 @@ import json
 import re
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Mapping, Sequence
+from typing import Iterable, Mapping, Sequence
 
 from rdflib import OWL, RDF, RDFS, XSD, BNode, Dataset, Graph, Literal, Namespace, URIRef
 from rdflib.term import Node
@@ -410,7 +410,7 @@ def validate(
         raw = _run_standard(to_rdflib(work), shapes_graph, inference, "pyshacl")
     else:
         raw = _run_standard(work, shapes_graph, inference, "turbo")
-    results = _place(raw, _Context.of(work))
+    results = _place(raw, _Context.around(work, (r["focus"] for r in raw)))
     return ValidationReport(conforms=not any(r.severity == "Violation" for r in results),
                             results=results, engine=engine)
 
@@ -439,6 +439,9 @@ def add_state(work, ontology: Ontology | None = None, only_missing: bool = True)
     the bundled one by default."""
     import pyoxigraph as ox
 
+    runs = run_state.read_runs(_pairs(work), events=False)
+    if only_missing and all(c.has_state for clips in runs.values() for c in clips):
+        return set()  # a graph rsk wrote: every clip carries its state
     runs = run_state.read_runs(_pairs(work))
     kind_of = run_state.kinds_from(ontology) if ontology is not None else None
     text, covered = run_state.derive_state(runs, only_missing=only_missing, kind_of=kind_of)
@@ -588,25 +591,46 @@ class _Context:
     first_clip: dict[Node, Node] = field(default_factory=dict)
 
     @classmethod
-    def of(cls, work) -> "_Context":
+    def around(cls, work, foci: Iterable[Node]) -> "_Context":
+        """What placing these focus nodes in time needs, looked up in the store (a report has a
+        few results; a graph has thousands of clips)."""
+        import pyoxigraph as ox
+
+        def ox_term(node):
+            return ox.BlankNode(str(node)) if isinstance(node, BNode) else ox.NamedNode(str(node))
+
+        def objects(subject, predicate) -> list:
+            return [_term(q.object) for q in work.quads_for_pattern(
+                ox_term(subject), ox.NamedNode(str(predicate)), None, ox.DefaultGraph())]
+
+        def subjects(predicate, obj) -> list:
+            return [_term(q.subject) for q in work.quads_for_pattern(
+                None, ox.NamedNode(str(predicate)), ox_term(obj), ox.DefaultGraph())]
+
         ctx = cls()
-        index = {c: _num(k, int) for c, k in _quads(work, RS.clipIndex)}
-        start = {c: _num(v, float) for c, v in _quads(work, RS.startSeconds)}
-        end = {c: _num(v, float) for c, v in _quads(work, RS.endSeconds)}
-        for c in set(index) | set(start) | set(end):
-            ctx.clips[c] = (index.get(c), start.get(c), end.get(c))
-        for e, c in _quads(work, RS.observedIn):
-            ctx.clip_of.setdefault(e, c)
-            ctx.clips.setdefault(c, (None, None, None))
-        for p in (*ROLE_PROPERTIES, RS.hasInstrument):
-            for e, x in _quads(work, p):
-                c = ctx.clip_of.get(e)
-                if c is None:
-                    continue
-                ctx.roles.setdefault(e, []).append(x)
-                old = ctx.first_clip.get(x)
-                if old is None or (ctx.index(c) or 0) < (ctx.index(old) or 0):
-                    ctx.first_clip[x] = c
+
+        def clip(c) -> None:
+            if c not in ctx.clips:
+                found = [objects(c, p) for p in (RS.clipIndex, RS.startSeconds, RS.endSeconds)]
+                ctx.clips[c] = tuple(_num(v[0] if v else None, kind) for v, kind in zip(found, (int, float, float)))
+
+        roles = (*ROLE_PROPERTIES, RS.hasInstrument)
+        for focus in set(foci):
+            if not isinstance(focus, (URIRef, BNode)):
+                continue
+            if objects(focus, RS.clipIndex) or objects(focus, RS.startSeconds):
+                clip(focus)
+            observed = objects(focus, RS.observedIn)
+            if observed:
+                ctx.clip_of[focus] = observed[0]
+                clip(observed[0])
+                ctx.roles[focus] = [x for p in roles for x in objects(focus, p)]
+                continue
+            seen_in = [c for p in roles for e in subjects(p, focus) for c in objects(e, RS.observedIn)]
+            for c in seen_in:
+                clip(c)
+            if seen_in:
+                ctx.first_clip[focus] = min(seen_in, key=lambda c: ctx.index(c) or 0)
         return ctx
 
     def index(self, clip: Node) -> int | None:
