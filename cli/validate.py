@@ -29,7 +29,13 @@ class Engine(str, Enum):
     auto = "auto"
     pyshacl = "pyshacl"
     turbo = "turbo"
-    fast = "fast"
+    fast = "fast"  # the old name of auto, kept for one release
+
+
+class State(str, Enum):
+    auto = "auto"
+    derive = "derive"
+    stored = "stored"
 
 
 @command
@@ -38,7 +44,8 @@ def validate(
     shapes: Optional[List[Path]] = typer.Option(None, "--shapes", help="Shapes file or folder (repeatable); default: the bundled shapes."),
     format: ReportFormat = typer.Option(ReportFormat.text, "--format", help="Report format."),
     inference: Inference = typer.Option(Inference.none, "--inference", help="Entailment applied before validating."),
-    engine: Engine = typer.Option(Engine.auto, "--engine", help="pyshacl is the reference; auto = fast."),
+    engine: Engine = typer.Option(Engine.auto, "--engine", help="pyshacl is the reference; auto = turbo (pyshacl-turbo) when installed; fast is auto's old name."),
+    state: State = typer.Option(State.auto, "--state", help="The clips' start states: auto derives them for runs that carry none (older graphs), derive recomputes every run's from its events, stored uses only what the graph carries."),
     ontology: Optional[Path] = typer.Option(None, "--ontology", help="Ontology to mix in (default: the bundled one)."),
     out: Optional[Path] = typer.Option(None, "--out", "-o", help="Write the report to this file instead of stdout."),
 ) -> None:
@@ -50,7 +57,8 @@ def validate(
     from rsk.kb.rules import shacl
 
     report = shacl.validate(source, shapes=list(shapes) if shapes else None, inference=inference.value,
-                            engine=engine.value, ontology=shacl.load_ontology(ontology) if ontology else None)
+                            engine=engine.value, ontology=shacl.load_ontology(ontology) if ontology else None,
+                            state=state.value)
     if format is ReportFormat.json:
         write_output(report.to_json() + "\n", out)
     elif format is ReportFormat.ttl:
