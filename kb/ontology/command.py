@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import difflib
 import re
+from collections.abc import Mapping, Set as AbstractSet
 from dataclasses import dataclass, field
 
 from rdflib import DCTERMS, RDF, RDFS, Graph, Literal, URIRef
@@ -44,7 +45,8 @@ from rsk.kb.ontology.terms import RS
 from rsk.kb.resources import ONTOLOGY_NS
 
 __all__ = ["Command", "Link", "Linker", "parse", "command_graph", "sentence_graph", "knowledge_terms",
-           "command_json", "command_text", "GRAMMAR", "FORMS", "PARSE_BASE", "signature_of"]
+           "command_json", "command_text", "GRAMMAR", "FORMS", "PARSE_BASE", "signature_of", "ACTIONS",
+           "KEYWORDS"]
 
 PARSE_BASE = "urn:rsk:parse/"
 
@@ -63,6 +65,57 @@ FORMS = {
     "nothing": "",
 }
 GRAMMAR_WORDS = {"with", "at", "empty", "to"}  # words of the forms themselves
+
+
+class _Actions(Mapping):
+    """action word -> (event class, agent -> patient edge or None), for every GRAMMAR word, read
+    from the bundled ontology's signatures on first use: a table view for code that wants one
+    (the parser reads the signatures of the ontology it links against)."""
+
+    _cache: tuple = ((), {})
+
+    def _table(self) -> dict[str, tuple[URIRef, URIRef | None]]:
+        key = (tuple(GRAMMAR.items()), Ontology.load())
+        if self._cache[0] != key:
+            table = {}
+            for word, form in GRAMMAR.items():
+                sig, _ = signature_of(word)
+                table[word] = (sig.action, None if form == "nothing" else sig.agent_edge)
+            self._cache = (key, table)
+        return self._cache[1]
+
+    def __getitem__(self, word: str) -> tuple[URIRef, URIRef | None]:
+        return self._table()[word]
+
+    def __iter__(self):
+        return iter(GRAMMAR)
+
+    def __len__(self) -> int:
+        return len(GRAMMAR)
+
+    def __contains__(self, word) -> bool:
+        return word in GRAMMAR
+
+
+class _Keywords(AbstractSet):
+    """Words that are never entity names: the action words, the forms' words and the role words
+    (`from`, `to`) of the bundled ontology."""
+
+    def _words(self) -> set[str]:
+        return set(GRAMMAR) | GRAMMAR_WORDS | set(Ontology.load().role_words())
+
+    def __contains__(self, word) -> bool:
+        return word in GRAMMAR or word in GRAMMAR_WORDS or word in self._words()
+
+    def __iter__(self):
+        return iter(sorted(self._words()))
+
+    def __len__(self) -> int:
+        return len(self._words())
+
+
+ACTIONS = _Actions()
+KEYWORDS = _Keywords()
 _CLOSE_ACTION = 0.8
 _UNSAFE = re.compile(r'[<>"{}|\\^`/#?%\x00-\x20]')
 
@@ -178,7 +231,7 @@ def parse(sentence: str, linker: Linker | None = None) -> Command:
         sig, _ = signature_of("none", linker)
         reader.end("nothing after 'none'")
         return Command(reader.sentence, tokens, Link("none", sig.action, 1.0, "exact"), {}, ())
-    agent = reader.entity("a manipulator (e.g. human, wam) or 'none'")
+    agent = reader.entity("a manipulator (e.g. human, robot, franka, wam) or 'none'")
     canonical, action, sig, onto = reader.action()
     roles: dict[URIRef, Link] = {RS.hasAgent: agent}
     edges: list[tuple[Link, URIRef, Link]] = []

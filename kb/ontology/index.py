@@ -44,7 +44,7 @@ from rsk.kb.resources import ONTOLOGY_NS
 
 __all__ = ["Ontology", "ActionSignature", "load_graph", "local_name", "cache_dir", "ROLE_ORDER"]
 
-CACHE_VERSION = "ontology-index-1"  # bumped when the JSON's layout or meaning changes
+CACHE_VERSION = "ontology-index-2"  # bumped when the JSON's layout or meaning changes
 
 _RS = ONTOLOGY_NS
 ACTION = _RS + "Action"
@@ -61,7 +61,8 @@ _RANK = {str(OWL.Class): 0, str(RDFS.Class): 0, str(OWL.NamedIndividual): 1, str
 _KIND = {str(OWL.Class): "class", str(RDFS.Class): "class", str(OWL.NamedIndividual): "individual",
          str(OWL.ObjectProperty): "property", str(OWL.DatatypeProperty): "property",
          str(OWL.AnnotationProperty): "property", str(RDF.Property): "property"}
-_LABELS = {str(RDFS.label): "label", str(SKOS.prefLabel): "prefLabel", str(SKOS.altLabel): "altLabel"}
+_LABELS = {str(RDFS.label): "label", str(SKOS.prefLabel): "prefLabel", str(SKOS.altLabel): "altLabel",
+           _RS + "commandWord": "commandWord"}  # rs:commandWord ⊑ skos:altLabel: the one caption word
 _MAPPINGS = {str(SKOS.exactMatch): "exact", str(SKOS.closeMatch): "close",
              str(SKOS.broadMatch): "broad", str(SKOS.narrowMatch): "narrow"}
 _QUANTIFIERS = {str(OWL.someValuesFrom): "some", str(OWL.allValuesFrom): "only", str(OWL.hasValue): "value"}
@@ -287,6 +288,11 @@ class Ontology:
                 return cls.load(bundled, use_cache=use_cache)
         path = Path(path)
         try:
+            stat = path.stat()
+            seen = (str(path.resolve()), stat.st_mtime_ns, stat.st_size, use_cache)
+            hit = _STAT.get(seen)  # unchanged since this process last read it: no need to hash it
+            if hit is not None:
+                return hit
             content = path.read_bytes()
         except OSError as exc:
             raise OntologyLoadError(f"{path}: cannot read ontology ({exc.strerror}); check the path") from None
@@ -295,6 +301,7 @@ class Ontology:
         hit = _LOADED.get(key)
         if hit is None:
             hit = _LOADED[key] = cls._from_file(path, digest, use_cache)
+        _STAT[seen] = hit
         return hit
 
     @classmethod
@@ -408,6 +415,10 @@ class Ontology:
         """The term's plain (untagged) skos:altLabels: its command-language words."""
         return tuple(text for t, kind, text, lang in self._labels
                      if t == str(term) and kind == "altLabel" and not lang)
+
+    def command_word(self, term) -> str | None:
+        """The one word a caption uses for the term (its rs:commandWord), or None."""
+        return next((text for t, kind, text, _ in self._labels if t == str(term) and kind == "commandWord"), None)
 
     def classes_labelled(self, word: str) -> frozenset[URIRef]:
         """Classes whose label, preferred or alternative label is `word` (compared normalised:
@@ -635,5 +646,6 @@ def _write_cache(path: Path, data: dict) -> None:
 
 
 _LOADED: dict[tuple, Ontology] = {}
+_STAT: dict[tuple, Ontology] = {}  # (path, mtime, size, use_cache) -> the index read then
 _GRAPH_FILES: dict[int, Path] = {}  # graphs load_graph returned (kept alive by its lru cache)
 _OF_GRAPH: dict[int, tuple[int, Ontology]] = {}

@@ -9,7 +9,8 @@ without labels (the authors' file) links too. Normalising lower-cases and treats
 alike. A token equal to a label is an `exact` link (score 1.0); otherwise the closest name by
 difflib's ratio (the paper's close matching) is a `close` link when its score reaches the threshold
 (0.8 by default) and no other term ties with it; anything else is `unknown` with `term=None`,
-never a silent guess.
+never a silent guess. The other way, `command_word(term, graph)` is the one word a caption uses for a
+term (its `rs:commandWord`), so a recogniser that decides on a class writes the ontology's word for it.
 """
 from __future__ import annotations
 
@@ -22,7 +23,9 @@ from rdflib import Graph, URIRef
 from rsk.kb.ontology.index import Ontology
 from rsk.kb.ontology.names import local_name, normalise, split_name
 
-__all__ = ["Link", "Linker", "normalise", "split_name", "local_name", "DEFAULT_THRESHOLD"]
+__all__ = ["Link", "Linker", "normalise", "split_name", "local_name", "command_word", "DEFAULT_THRESHOLD"]
+
+from rsk.kb.ontology.terms import RS
 
 DEFAULT_THRESHOLD = 0.8
 _CACHE_SIZE = 65536
@@ -40,6 +43,12 @@ class Link:
     @property
     def known(self) -> bool:
         return self.term is not None
+
+
+def command_word(term: URIRef, graph: Graph | Ontology) -> str | None:
+    """The command-language word for `term` (`rs:commandWord`); None when the term has none."""
+    onto = graph if isinstance(graph, Ontology) else Ontology.of(graph)
+    return onto.command_word(term)
 
 
 class Linker:

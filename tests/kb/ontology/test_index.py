@@ -29,6 +29,12 @@ ex:madeOf a owl:ObjectProperty .
 """
 
 
+def forget() -> None:
+    """Drop the indexes this process has read, as a new process starts without them."""
+    index._LOADED.clear()
+    index._STAT.clear()
+
+
 @pytest.fixture(scope="module")
 def small() -> Ontology:
     return Ontology.of(Graph().parse(data=SMALL, format="turtle"))
@@ -89,7 +95,7 @@ def test_the_index_is_cached_as_json_by_content(tmp_path, monkeypatch):
     assert built._graph is not None  # parsed and indexed
     [cached] = cache_dir().glob("*.json")
     assert json.loads(cached.read_text())["index"] == built._data
-    index._LOADED.clear()  # a new process: the JSON answers, the file is not parsed
+    forget()  # as in a new process: the JSON answers, the file is not parsed
     again = Ontology.load(path)
     assert again._graph is None and again.ancestors(EX.GlassCup) == built.ancestors(EX.GlassCup)
     assert again.graph is load_graph(path)  # parsed when something needs the axioms
@@ -105,12 +111,12 @@ def test_a_damaged_or_unwritable_cache_only_costs_time(tmp_path, monkeypatch):
     Ontology.load(path)
     [cached] = cache_dir().glob("*.json")
     cached.write_text("{not json")
-    index._LOADED.clear()
+    forget()
     assert Ontology.load(path).ancestors(EX.Cup) == {EX.Container}
     blocker = tmp_path / "file"
     blocker.write_text("")
     monkeypatch.setenv("RSK_CACHE_DIR", str(blocker))  # a cache "directory" that cannot be made
-    index._LOADED.clear()
+    forget()
     assert Ontology.load(path).ancestors(EX.Cup) == {EX.Container}
 
 
