@@ -449,6 +449,18 @@ class Ontology:
         """Every named class above `cls` (not itself), told or with HermiT's inferences."""
         return frozenset(map(URIRef, self._ancestor_iris(str(cls), inferred)))
 
+    def lineage(self, cls, inferred: bool = False) -> tuple[URIRef, ...]:
+        """The named classes above `cls`, nearest first (breadth first, then by IRI), owl:Thing
+        left out: the order a hierarchical decision walks up in (plastic bottle, bottle, ...)."""
+        infer = self.inferred_parents() if inferred else {}
+        seen: dict[str, None] = {}
+        frontier = [str(cls)]
+        while frontier:
+            ups = sorted({u for node in frontier for u in (*self._parents.get(node, ()), *infer.get(node, ()))})
+            frontier = [u for u in ups if u not in seen and u != str(cls) and u != str(OWL.Thing)]
+            seen.update(dict.fromkeys(frontier))
+        return tuple(map(URIRef, seen))
+
     def is_a(self, cls, ancestor) -> bool:
         """`cls` is `ancestor` or told to be under it."""
         return str(cls) == str(ancestor) or str(ancestor) in self._ancestor_iris(str(cls), False)

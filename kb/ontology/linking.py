@@ -66,6 +66,11 @@ class Linker:
         self._keys = sorted(set(self._labels) | set(self._names))
         self._cache: dict[str, Link] = {}
 
+    @property
+    def graph(self) -> Graph:
+        """The ontology's rdflib graph (parsed on first use when the index came from its cache)."""
+        return self.ontology.graph
+
     @classmethod
     def default(cls) -> "Linker":
         """The linker of the bundled ontology, built once per process (from the index's cache)."""

@@ -73,25 +73,10 @@ def synset_matches(ontology: Graph | None = None) -> dict[str, tuple[SynsetMatch
 def ancestors(term: URIRef, ontology: Graph | None = None) -> tuple[URIRef, ...]:
     """The told named superclasses of `term`, nearest first (the named parts of its equivalent
     intersections count, so `Carton ≡ Box ⊓ ∃hasMaterial.Paper` has Box); HermiT's inferred ones
-    (BeerGlass ⊑ GlassCup) are not here."""
-    if ontology is None:
-        from rsk.kb.ontology.knowledge import load_graph
+    (BeerGlass ⊑ GlassCup) are not here. The ontology's one index answers (Ontology.lineage)."""
+    from rsk.kb.ontology.index import Ontology
 
-        ontology = load_graph(None)
-    seen: dict[URIRef, None] = {}
-    frontier = [term]
-    while frontier:
-        parents: list[URIRef] = []
-        for node in frontier:
-            parents += [p for p in ontology.objects(node, RDFS.subClassOf) if isinstance(p, URIRef)]
-            for definition in ontology.objects(node, OWL.equivalentClass):
-                if isinstance(definition, BNode):
-                    members = ontology.value(definition, OWL.intersectionOf)
-                    if members is not None:
-                        parents += [m for m in ontology.items(members) if isinstance(m, URIRef)]
-        frontier = [p for p in dict.fromkeys(parents) if p not in seen and p != term and p != OWL.Thing]
-        seen.update(dict.fromkeys(frontier))
-    return tuple(seen)
+    return Ontology.load().lineage(term) if ontology is None else Ontology.of(ontology).lineage(term)
 
 
 _CACHE: dict[int, tuple[int, dict[str, tuple[SynsetMatch, ...]]]] = {}

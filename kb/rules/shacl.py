@@ -656,7 +656,10 @@ def _place(raw: list[dict], ctx: _Context) -> list[Result]:
             clip = focus
         else:
             clip = ctx.clip_of.get(focus) or ctx.first_clip.get(focus)
-        entities = r["entities"] or tuple(dict.fromkeys(local(x) for x in ctx.roles.get(focus, ())))
+        names = tuple(dict.fromkeys(local(x) for x in ctx.roles.get(focus, ())))
+        # the entities a result is about: those of the event its message names (all, if it names none)
+        named = tuple(n for n in names if re.search(rf"(?<![\w]){re.escape(n)}(?![\w])", r["message"]))
+        entities = r["entities"] or named or names
         index, start, end = ctx.clips.get(clip, (None, None, None)) if clip is not None else (None, None, None)
         out.append(Result(
             severity=r["severity"], message=r["message"], focus=_n3(focus), shape=_n3(r["shape"]),

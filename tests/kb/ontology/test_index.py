@@ -33,6 +33,7 @@ def forget() -> None:
     """Drop the indexes this process has read, as a new process starts without them."""
     index._LOADED.clear()
     index._STAT.clear()
+    index._OF_GRAPH.clear()
 
 
 @pytest.fixture(scope="module")
@@ -127,4 +128,5 @@ def test_unreadable_ontology(tmp_path):
 
 def test_a_files_graph_has_the_files_index():
     graph = load_graph(None)
-    assert Ontology.of(graph) is Ontology.load()  # so HermiT's report for the file is found
+    onto = Ontology.of(graph)
+    assert onto is Ontology.load() and onto.path is not None  # so HermiT's report for the file is found
