@@ -16,8 +16,10 @@ from typing import List, Optional
 
 import typer
 
-from rsk.cli.common import EXIT_CODES_HELP, command, write_output
+from rsk.cli.common import EXIT_CODES_HELP, command, emit_choices, write_output
 from rsk.errors import UsageError
+
+EvaluateEmit = emit_choices("EvaluateEmit", "md", "json")
 
 
 @command
@@ -37,6 +39,8 @@ def evaluate(
     baseline: str = typer.Option("robot move centric_mug", "--baseline", help="With --real: the constant caption scored beside the models ('' for none)."),
     bins: int = typer.Option(10, "--bins", help="With --real: equal-width confidence bins of the expected calibration error."),
     contact_sheet: Optional[Path] = typer.Option(None, "--contact-sheet", help="With --real: write a PNG of a few frames per video with label and captions (keep it out of the repository when the clips' licences forbid copies)."),
+    emit: EvaluateEmit = typer.Option(EvaluateEmit.md, "--emit", help="md (the markdown table) or json (every split's scores; not with --real)."),
+    out: Optional[Path] = typer.Option(None, "-o", "--out", help="Write the table (or JSON) to FILE instead of stdout."),
 ) -> None:
     """Score captions against the ground truth per split, and the attention pointing game against the boxes.
 
@@ -52,8 +56,10 @@ def evaluate(
     if real is not None:
         if data is not None or split or features is not None:
             raise UsageError("--real scores a labels file: leave out DATA, --split and --features")
+        if emit.value == "json":
+            raise UsageError("--emit json writes dataset scores; with --real use --markdown or --predictions")
         return _evaluate_real(real, list(checkpoint or []), all_variants, beam, meteor, markdown, predictions,
-                              contact_sheet, baseline, tail, bins, quiet)
+                              contact_sheet, baseline, tail, bins, quiet, out)
     if data is None:
         raise UsageError("give a dataset folder DATA, or --real LABELS.jsonl")
     from rsk.captioner.evaluate import evaluate_dataset, markdown_table, results_page, predictions_jsonl
@@ -61,7 +67,15 @@ def evaluate(
     reports = evaluate_dataset(data, checkpoints=list(checkpoint or []), variants_dir=all_variants,
                                splits=list(split or []), beam_size=beam, meteor=meteor, features_dir=features,
                                progress=not quiet)
-    typer.echo(markdown_table(reports), nl=False)
+    if emit.value == "json":
+        import dataclasses
+        import json
+
+        rows = [{"variant": r.variant, "checkpoint": r.checkpoint,
+                 "splits": {name: dataclasses.asdict(sc) for name, sc in r.splits.items()}} for r in reports]
+        write_output(json.dumps(rows, indent=2) + "\n", out)
+    else:
+        write_output(markdown_table(reports), out)
     if markdown is not None:
         write_output(results_page(reports, data, beam, command=" ".join(["rsk", *sys.argv[1:]])), markdown)
     if predictions is not None:
@@ -70,7 +84,7 @@ def evaluate(
 
 def _evaluate_real(labels: Path, checkpoints: List[Path], variants: Optional[Path], beam: int, meteor: bool,
                    markdown: Optional[Path], predictions: Optional[Path], sheet: Optional[Path], baseline: str,
-                   tail: bool, bins: int, quiet: bool) -> None:
+                   tail: bool, bins: int, quiet: bool, out: Optional[Path] = None) -> None:
     from functools import partial
 
     from rsk.captioner.evaluate import MeteorJar, score_captions
@@ -85,7 +99,7 @@ def _evaluate_real(labels: Path, checkpoints: List[Path], variants: Optional[Pat
                                    beam_size=beam, progress=not quiet)
         report = score_runs(videos, runs, baseline=baseline.strip() or None, bins=bins, labels=str(labels), tail=tail,
                             text_scores=partial(score_captions, meteor=jar or False))
-    typer.echo(score_table(report), nl=False)
+    write_output(score_table(report), out)
     if sheet is not None:
         write_output(contact_sheet(sheet_picks(report)), sheet)
     if markdown is not None:

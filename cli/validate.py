@@ -1,6 +1,6 @@
 """`rsk validate`: check a saved dynamic graph (or an ontology) against rsk's SHACL shapes.
 
-    rsk validate run.trig --format text
+    rsk validate run.trig --emit text
 """
 from __future__ import annotations
 
@@ -10,13 +10,9 @@ from typing import List, Optional
 
 import typer
 
-from rsk.cli.common import EXIT_CODES_HELP, command, write_output
+from rsk.cli.common import EXIT_CODES_HELP, command, emit_choices, renamed, write_output
 
-
-class ReportFormat(str, Enum):
-    text = "text"
-    ttl = "ttl"
-    json = "json"
+ReportEmit = emit_choices("ReportEmit", "text", "ttl", "json")
 
 
 class Inference(str, Enum):
@@ -46,9 +42,9 @@ class State(str, Enum):
 
 @command
 def validate(
-    source: Path = typer.Argument(..., help="A saved graph (.ttl .trig .nq .nt .jsonld .owl) or a store folder."),
+    source: str = typer.Argument(..., help="A saved graph (.ttl .trig .nq .nt .jsonld .owl), a store folder or an endpoint URL."),
     shapes: Optional[List[Path]] = typer.Option(None, "--shapes", help="Shapes file or folder (repeatable); default: the bundled shapes."),
-    format: ReportFormat = typer.Option(ReportFormat.text, "--format", help="Report format."),
+    emit: Optional[ReportEmit] = typer.Option(None, "--emit", help="Report format: text (default), ttl (a SHACL validation report) or json."),
     inference: Inference = typer.Option(Inference.none, "--inference", help="Entailment applied before validating."),
     engine: Engine = typer.Option(Engine.auto, "--engine", help="pyshacl is the reference; auto = turbo (pyshacl-turbo) when installed; fast is auto's old name."),
     state: State = typer.Option(State.auto, "--state", help="The clips' start states: auto derives them for runs that carry none (older graphs), derive recomputes every run's from its events, stored uses only what the graph carries."),
@@ -56,6 +52,7 @@ def validate(
     out: Optional[Path] = typer.Option(None, "--out", "-o", help="Write the report to this file instead of stdout."),
     layer: Layer = typer.Option(Layer.all, "--layer", help="all: the graph as it is; clips: the raw clips only; "
                                 "steps: the smoothed steps (`rsk episodes`) checked as clips, derived first if absent."),
+    old_format: Optional[ReportEmit] = typer.Option(None, "--format", hidden=True),
 ) -> None:
     """Validate SOURCE against SHACL shapes: clip metadata, events, commonsense rules over time.
 
@@ -64,6 +61,7 @@ def validate(
     """
     from rsk.kb.rules import shacl
 
+    emit = renamed(emit, old_format, "--emit", "--format", default=ReportEmit.text)
     if layer is not Layer.all:
         from rsk.kb.episodes.episode import layer_of
 
@@ -71,9 +69,9 @@ def validate(
     report = shacl.validate(source, shapes=list(shapes) if shapes else None, inference=inference.value,
                             engine=engine.value, ontology=shacl.load_ontology(ontology) if ontology else None,
                             state=state.value)
-    if format is ReportFormat.json:
+    if emit.value == "json":
         write_output(report.to_json() + "\n", out)
-    elif format is ReportFormat.ttl:
+    elif emit.value == "ttl":
         write_output(report.graph().serialize(format="turtle"), out)
     else:
         write_output(report.text(), out)

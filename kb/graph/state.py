@@ -225,7 +225,7 @@ def store_pairs(store) -> Callable[[str], Iterable[tuple[str, str]]]:
         rows = store.query(f"SELECT ?s ?o WHERE {{ {{ ?s <{predicate}> ?o }} UNION "
                            f"{{ GRAPH ?g {{ ?s <{predicate}> ?o }} }} }}").rows
         for s, o in rows:
-            yield s.value, o.value
+            yield str(s), str(o)
 
     return pairs
 

@@ -25,8 +25,6 @@ from rsk.kb.ontology.names import local_name, normalise, split_name
 
 __all__ = ["Link", "Linker", "normalise", "split_name", "local_name", "command_word", "DEFAULT_THRESHOLD"]
 
-from rsk.kb.ontology.terms import RS
-
 DEFAULT_THRESHOLD = 0.8
 _CACHE_SIZE = 65536
 

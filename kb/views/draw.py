@@ -28,9 +28,9 @@ from rdflib.namespace import OWL, RDF, RDFS, SKOS
 from rsk.errors import GraphLoadError, RenderError, UsageError
 from rsk.kb.ontology.index import Ontology
 from rsk.kb.ontology.names import local_name
-from rsk.kb.resources import ONTOLOGY_NS
+from rsk.kb.rdf import RS_NS
 
-_NS = ONTOLOGY_NS
+_NS = RS_NS
 
 # Kinds of node, checked in this order against the local names of an entity's classes and their
 # ancestors (local names, so a foreign ontology's `Operator` or `Food` is told apart too).
@@ -221,6 +221,7 @@ class Quads:
 
     @classmethod
     def from_store(cls, store) -> "Quads":
+        """Every quad of an rsk Store, read from its N-Quads `dump` (parsed by Oxigraph)."""
         import pyoxigraph as ox
 
         out = cls(store=store)
@@ -241,7 +242,7 @@ class Quads:
     @staticmethod
     def _read_quads(store, graphs, named, literal, literals, ox) -> None:
         bucket, last_graph = None, object()
-        for q in store.quads():
+        for q in ox.parse(store.dump(), ox.RdfFormat.N_QUADS, lenient=True):  # a store's own dump: valid
             g = q.graph_name
             if g != last_graph:
                 last_graph = g
@@ -304,17 +305,16 @@ class Quads:
         return g
 
 
-def load_source(source: "str | Path | Dataset | Graph | Quads") -> Quads:
-    """A saved graph, store directory or endpoint (read by rsk.kb.graph.sources), or rdflib data."""
+def read_quads(source: "str | Path | Store | Dataset | Graph | Quads") -> Quads:
+    """A saved graph, store directory or endpoint (opened by rsk.kb.graph.store.open_store), an
+    rsk Store, or rdflib data."""
     if isinstance(source, Quads):
         return source
     if isinstance(source, (Dataset, Graph)):
         return Quads.from_rdflib(source)
-    from rsk.kb.graph.sources import load_source as open_source
-    from rsk.kb.graph.store import Store
+    from rsk.kb.graph.store import open_store
 
-    store = source if isinstance(source, Store) else open_source(source)
-    return Quads.from_store(store)
+    return Quads.from_store(open_store(source, read_only=True))
 
 
 # --------------------------------------------------------------------------- clips
@@ -675,7 +675,7 @@ def draw(source: "str | Path | Dataset | Graph | Quads", at: float | None = None
         raise UsageError(f"cannot draw as {fmt!r}: use one of {', '.join(FORMATS)} (the output file's suffix)")
     if layout not in LAYOUTS:
         raise UsageError(f"--layout {layout}: use one of {', '.join(LAYOUTS)}")
-    data = load_source(source)
+    data = read_quads(source)
     clips, when = select_clips(read_clips(data), at=at, between=between)
     first, last = clips[0].index, clips[-1].index
     what = f"clip {first}" if len(clips) == 1 else f"{len(clips)} clips ({first}–{last})"

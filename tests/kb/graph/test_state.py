@@ -37,10 +37,11 @@ def test_grips_record_last_grasp_hold_release_and_what_is_held():
     assert (grip.last, grip.held) == ({"grasp": 0, "hold": 1, "release": 2}, False)
 
 
-def store_of(dg: DynamicGraph):
-    """The pyoxigraph store under a dynamic graph, with every clip it appended loaded."""
-    dg.store.sync()
-    return dg.store.ox
+def store_of(dg: DynamicGraph) -> ox.Store:
+    """A pyoxigraph copy of what a dynamic graph's store holds (through the Store protocol's dump)."""
+    store = ox.Store()
+    store.bulk_load(dg.store.dump(), ox.RdfFormat.N_QUADS)
+    return store
 
 
 def state_rows(store) -> list[tuple]:
@@ -96,7 +97,7 @@ def test_state_is_per_run_in_a_merged_store(tmp_path):
         dg = DynamicGraph(None, base=base)
         for k, caption in enumerate(captions):
             dg.add_clip(caption, 15 * k, 15 * k + 29, 30.0)
-        store.bulk_load(store_of(dg).dump(format=ox.RdfFormat.N_QUADS), ox.RdfFormat.N_QUADS)
+        store.bulk_load(dg.store.dump(), ox.RdfFormat.N_QUADS)
     # run b never grasped its own glass cup, whatever run a did with its own
     report = validate(store)
     assert [(r.clip, r.rule) for r in report.results] == [("urn:rsk:run:b/clip/0", "HoldAfterGraspShape"),

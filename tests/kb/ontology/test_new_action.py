@@ -80,8 +80,8 @@ def test_cut_goes_through_parse_graph_validate_and_draw(cut_ontology, grammar, t
     dg = DynamicGraph(None, base="urn:rsk:run:cut/", ontology=ontology)
     for k, caption in enumerate(["human grasp rice_bag", "human cut rice_bag", "human release rice_bag"]):
         dg.add_clip(caption, 15 * k, 15 * k + 29, 30.0, confidence=0.9)
-    saved = tmp_path / "run.trig"
-    saved.write_bytes(dg.store.ox.dump(format=__import__("pyoxigraph").RdfFormat.TRIG))
+    saved = tmp_path / "run.nq"
+    saved.write_bytes(dg.store.dump())  # N-Quads: the named graphs kept
 
     checked = runner.invoke(app, ["validate", str(saved), "--ontology", str(cut_ontology)])
     assert (checked.exit_code, checked.output) == (0, "conforms\n")
