@@ -20,11 +20,11 @@ from .conftest import ROOT
 
 PACKAGES = {"rsk": ROOT / "rsk", "rsk.kb": ROOT / "kb", "rsk.captioner": ROOT / "captioner", "rsk.cli": ROOT / "cli"}
 
-# Cycles that another change removes (kb/ontology's one Ontology index object, issue 17 item 3):
-# listed so that this test catches every other cycle meanwhile. Delete an entry once it is gone.
-KNOWN_CYCLES = [{"rsk.kb.ontology.knowledge", "rsk.kb.ontology.linking"}]
-# The temporal rules' own files (issue 17 item 4 rewrites them) still spell the namespace in SPARQL text.
-NAMESPACE_ALLOWED = {"kb/ontology/terms.py", "kb/rules/temporal_rules.py", "kb/rules/shacl.py"}
+KNOWN_CYCLES: list[set[str]] = []  # the knowledge <-> linking cycle went with the one Ontology index
+NAMESPACE_ALLOWED = {"kb/ontology/terms.py"}
+# What everything may stand on: the errors, the RDF plumbing, the names of terms (standard library
+# only, so the cached `rsk reason` reads them without rdflib), the term list and the time index.
+BOTTOM = {"rsk.errors", "rsk.kb.rdf", "rsk.kb.ontology.names", "rsk.kb.graph.timeindex", "rsk.kb.ontology.terms"}
 
 
 @lru_cache(maxsize=1)
@@ -114,15 +114,15 @@ def test_no_import_cycles():
 
 def test_the_store_protocol_is_at_the_bottom_of_kb():
     below = reachable("rsk.kb.graph.store")
-    assert below <= {"rsk.errors", "rsk.kb.rdf", "rsk.kb.graph.timeindex", "rsk.kb.ontology.terms"}, below
+    assert below <= BOTTOM, below
     for name in below:  # and nothing it stands on reaches back up
         assert "rsk.kb.graph.store" not in reachable(name)
 
 
 @pytest.mark.parametrize("backend", ["memory", "embedded", "remote"])
 def test_a_backend_needs_only_the_protocol_and_what_is_below_it(backend):
-    allowed = {"rsk.errors", "rsk.kb.rdf", "rsk.kb.graph.timeindex", "rsk.kb.ontology.terms", "rsk.kb.graph.store",
-               "rsk.kb.graph.cliplog"} | {f"rsk.kb.graph.backends.{b}" for b in ("memory", "embedded", "remote")}
+    allowed = BOTTOM | {"rsk.kb.graph.store", "rsk.kb.graph.cliplog"} | {
+        f"rsk.kb.graph.backends.{b}" for b in ("memory", "embedded", "remote")}
     assert reachable(f"rsk.kb.graph.backends.{backend}") <= allowed
 
 
@@ -164,7 +164,7 @@ def test_one_open_store_and_a_thin_caption_command():
             if isinstance(node, ast.FunctionDef) and node.name in ("open_store", "load_source", "load_file"):
                 defined.setdefault(node.name, []).append(name)
     assert defined["open_store"] == ["rsk.kb.graph.store"]
-    # shacl.load_source hands the engines a pyoxigraph copy of what open_store opened (kb/rules is issue 17 item 4's)
+    # shacl.load_source hands the engines a pyoxigraph copy of what open_store opened
     assert defined.get("load_source", []) == ["rsk.kb.rules.shacl"] and "load_file" not in defined
     assert "open_store(" in modules()["rsk.kb.rules.shacl"].read_text()
     assert len((ROOT / "cli" / "caption.py").read_text().splitlines()) <= 40

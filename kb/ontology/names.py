@@ -1,6 +1,6 @@
 """Names of terms: the local name of an IRI, and the word forms the linker compares.
 
-    local_name("https://w3id.org/rsk/onto#GlassCup")   # 'GlassCup'
+    local_name(RS.GlassCup)   # 'GlassCup' (RS: rsk.kb.ontology.terms)
 
 Standard library only, so the cached `rsk reason` path can use it without importing rdflib.
 `local_name` is what the shapes' `REPLACE(STR(?x), "^.*[/#]", "")` gives, for every IRI that has
@@ -15,7 +15,7 @@ _SEPARATORS = re.compile(r"[\s_\-]+")
 
 
 def local_name(iri) -> str:
-    """`https://w3id.org/rsk/onto#GlassCup` -> `GlassCup`, `urn:rsk:run:t/entity/wam` -> `wam`,
+    """`http://example.org/onto#GlassCup` -> `GlassCup`, `urn:rsk:run:t/entity/wam` -> `wam`,
     `urn:x:S` -> `S`; an IRI ending in a separator keeps its last segment (`.../onto#` -> `onto`)."""
     text = str(iri)
     trimmed = text.rstrip("#/")

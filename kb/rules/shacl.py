@@ -269,8 +269,8 @@ def flatten(data: Graph | Dataset) -> Graph:
     return out
 
 
-ASK_ONTOLOGY = """PREFIX owl: <http://www.w3.org/2002/07/owl#> PREFIX rs: <https://w3id.org/rsk/onto#>
-ASK { ?o a owl:Ontology . FILTER NOT EXISTS { ?c a rs:Clip } }"""
+ASK_ONTOLOGY = f"""PREFIX owl: <http://www.w3.org/2002/07/owl#> PREFIX rs: <{RS}>
+ASK {{ ?o a owl:Ontology . FILTER NOT EXISTS {{ ?c a rs:Clip }} }}"""
 SCM_INT = """PREFIX owl: <http://www.w3.org/2002/07/owl#>
 PREFIX rdf: <http://www.w3.org/1999/02/22-rdf-syntax-ns#>
 PREFIX rdfs: <http://www.w3.org/2000/01/rdf-schema#>
@@ -690,8 +690,8 @@ def _n3(node: Node | None) -> str:
 
 
 _RUN_TYPED = re.compile(r"<([^>]+)> (?:a|<http://www\.w3\.org/1999/02/22-rdf-syntax-ns#type>) "
-                        r"<https://w3id\.org/rsk/onto#Run>")
-_IN_RUN = re.compile(r"<https://w3id\.org/rsk/onto#inRun> <([^>]+)>")
+                        + re.escape(f"<{RS.Run}>"))
+_IN_RUN = re.compile(re.escape(f"<{RS.inRun}>") + r" <([^>]+)>")
 _ROLES = (RS.hasAgent, RS.hasPatient, RS.hasSource, RS.hasDestination, RS.hasInstrument)
 
 
