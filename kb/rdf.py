@@ -16,6 +16,7 @@ from typing import Any
 
 from rdflib import BNode, Literal, URIRef
 
+from rsk.kb.ontology.names import local_name  # noqa: F401 - the one local-name helper, stdlib only
 from rsk.kb.ontology.terms import RS
 
 RS_NS = str(RS._NS)  # the rs: namespace, as a plain string
@@ -40,20 +41,6 @@ PREFIXES = {
 }
 
 _XSD_STRING = XSD_NS + "string"
-
-
-def local_name(iri: Any) -> str:
-    """The last segment of an IRI, after its last '#', else its last '/', else its last ':'
-    (`rs:GlassCup` -> `GlassCup`, `urn:rsk:run:r/entity/glass_cup` -> `glass_cup`); trailing
-    separators are ignored, and an IRI with no segment is returned whole."""
-    text = str(iri)
-    stripped = text.rstrip("#/")
-    for sep in ("#", "/", ":"):
-        if sep in stripped:
-            tail = stripped.rsplit(sep, 1)[1]
-            if tail:
-                return tail
-    return stripped or text
 
 
 def curie(iri: Any, prefixes: dict[str, str] = PREFIXES) -> str | None:

@@ -7,7 +7,8 @@ the named graph `<base>clip/<k>` holds the event `<base>clip/<k>/event` (its act
 and rs:observedIn the clip), the paper's binary edges between the run's entity individuals
 `<base>entity/<token>` and their types and labels; the default graph holds the clip's metadata
 (frame range, start/end seconds, an OWL-Time interval, caption, confidence, PROV-O run and
-model); the named graph `<base>ontology` holds G_e of every mentioned term, written once.
+model, and the run's state when the clip started: rsk.kb.graph.state); the named graph
+`<base>ontology` holds G_e of every mentioned term, written once.
 
 Writes are TriG text built from templates (the clip metadata from one per-run template; the clip
 graph from one per distinct caption, since captions repeat and each sentence is parsed and
@@ -26,10 +27,11 @@ from datetime import datetime, timezone
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Callable
 
-from rdflib import BNode, Dataset, Graph, URIRef
+from rdflib import RDF, BNode, Dataset, Graph, URIRef
 
 from rsk.errors import ParseError, RskError, UsageError
 from rsk.kb.graph.allen import Interval, holds_during
+from rsk.kb.graph.state import ClipEvent, RunState, read_runs, replay, state_ntriples, store_pairs
 from rsk.kb.graph.store import Durability, Store, open_store, trig_body
 from rsk.kb.graph.timeindex import ClipSpan, TimeIndex
 from rsk.kb.rdf import PROV_NS as PROV
@@ -113,6 +115,7 @@ class _Caption:
     terms: tuple  # ontology terms it mentions (for G_e)
     command: Any  # rsk.kb.command.Command, or None when the caption did not parse
     error: str | None = None
+    event: ClipEvent = ClipEvent()  # what the run's state needs of its event
 
 
 @dataclass
@@ -142,11 +145,17 @@ class ClipWrite:
 
     @property
     def metadata(self) -> Graph:
-        """The clip's default-graph metadata (time, provenance, caption, confidence)."""
+        """The clip's default-graph metadata (time, provenance, caption, confidence, start state)."""
         if self._metadata is None:
             self._metadata = Graph()
             self._metadata.parse(data=self._meta_text, format="turtle")
         return self._metadata
+
+    @property
+    def turtle(self) -> str:
+        """The clip's named graph and metadata as one Turtle text (full IRIs, no prefixes): what
+        a SHACL engine validates, without building rdflib graphs."""
+        return self._meta_text + (self._graph_text + " .\n" if self._graph_text else "")
 
 
 @dataclass(frozen=True)
@@ -226,6 +235,7 @@ class DynamicGraph:
         self._run_fps: float | None = None
         self._meta_template: str | None = None
         self._next = 0
+        self._state = RunState()
         if base:
             self._resume()
 
@@ -240,6 +250,7 @@ class DynamicGraph:
             self._run_written = True
             fps = self.store.query(f"SELECT ?f WHERE {{ <{self.run}> <{RS}fps> ?f }}").rows
             self._run_fps = float(term_value(fps[0][0])) if fps else None
+            self._state = replay(read_runs(store_pairs(self.store)), str(self.run))
 
     @property
     def clips_written(self) -> int:
@@ -267,7 +278,9 @@ class DynamicGraph:
         else:
             graph = command_graph(command, self.base, event=URIRef(_PLACEHOLDER))
             lines = sorted(f"{nt_term(s)} {nt_term(p)} {nt_term(o)}" for s, p, o in graph)
-            entry = _Caption(" .\n".join(lines), knowledge_terms(command), command)
+            event = ClipEvent.of(graph.objects(URIRef(_PLACEHOLDER), RDF.type),
+                                 ((p, o) for p, o in graph.predicate_objects(URIRef(_PLACEHOLDER))))
+            entry = _Caption(" .\n".join(lines), knowledge_terms(command), command, event=event)
         self._captions[text] = entry
         return entry
 
@@ -419,6 +432,7 @@ class DynamicGraph:
             meta.append(f"{c} <{RS}attentionFile> {nt_string(str(attention_file))} .\n")
         if entry.error:
             meta.append(f"{c} <{RDFS_COMMENT}> {nt_string('caption did not parse: ' + entry.error)} .\n")
+        meta.append(state_ntriples(c_iri, self._state.grips(entry.event)))
         if not self._run_written:
             meta.append("".join(line + " .\n" for line in self._run_lines()))
         graph_text = ""
@@ -442,6 +456,7 @@ class DynamicGraph:
         # raises StoreError; nothing below runs and k is reused
         self.store.append_clip(body, ClipSpan(c_iri, start, end))
         self._next = k + 1
+        self._state.advance(k, entry.event)
         self._run_written = True
         self._terms_written.update(entry.terms)
         self._emit(body)

@@ -28,6 +28,7 @@ from typing import Iterator
 from rsk.errors import OntologyLoadError, ReasonerError
 from rsk.kb import resources
 from rsk.kb.safe_parse import allowed_local, check_file
+from rsk.kb.ontology.names import local_name  # noqa: F401 - re-exported for the fast `rsk reason` path
 
 # Bumped whenever the report's meaning or the axioms fed to HermiT change, so old cache entries die.
 CACHE_VERSION = "reason-3"

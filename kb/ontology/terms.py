@@ -38,6 +38,7 @@ class RS(DefinedNamespace):
     Cereal: URIRef
     CerealBox: URIRef
     Clip: URIRef
+    ClipState: URIRef
     CoffeeMug: URIRef
     Coffeepot: URIRef
     Cold: URIRef
@@ -65,6 +66,7 @@ class RS(DefinedNamespace):
     Goblet: URIRef
     GranularFood: URIRef
     Grasping: URIRef
+    GripState: URIRef
     HandHeldGripper: URIRef
     Hard: URIRef
     HardBottle: URIRef
@@ -160,6 +162,7 @@ class RS(DefinedNamespace):
     WordSense: URIRef
     XArm: URIRef
     actsOn: URIRef
+    agentEdge: URIRef
     attentionFile: URIRef
     blenderCup1: URIRef
     canBeHeldIn: URIRef
@@ -181,6 +184,7 @@ class RS(DefinedNamespace):
     confidence: URIRef
     contains: URIRef
     denotes: URIRef
+    destinationEdge: URIRef
     directlyFollowedBy: URIRef
     endFrame: URIRef
     endSeconds: URIRef
@@ -195,6 +199,9 @@ class RS(DefinedNamespace):
     glassMug1: URIRef
     glassWaterKettle1: URIRef
     grasps: URIRef
+    grip: URIRef
+    gripAgent: URIRef
+    gripObject: URIRef
     handAfter: URIRef
     handBefore: URIRef
     hardBottle1: URIRef
@@ -211,6 +218,7 @@ class RS(DefinedNamespace):
     hasStep: URIRef
     hasTemperature: URIRef
     hasWordSense: URIRef
+    held: URIRef
     heldVia: URIRef
     holds: URIRef
     humanHand1: URIRef
@@ -223,6 +231,9 @@ class RS(DefinedNamespace):
     isGraspableBy: URIRef
     isTemperatureOf: URIRef
     kinova1: URIRef
+    lastGraspIndex: URIRef
+    lastHoldIndex: URIRef
+    lastReleaseIndex: URIRef
     linkScore: URIRef
     milkCan1: URIRef
     moves: URIRef
@@ -244,8 +255,10 @@ class RS(DefinedNamespace):
     releases: URIRef
     riceBag1: URIRef
     senseWord: URIRef
+    sourceEdge: URIRef
     startFrame: URIRef
     startSeconds: URIRef
+    startState: URIRef
     stepIndex: URIRef
     tokenProbabilities: URIRef
     wam1: URIRef

@@ -265,12 +265,7 @@ def test_a_broken_bundled_ontology_is_reported_not_drawn_around(tmp_path, monkey
     broken = tmp_path / "robot_semantics.owl"
     broken.write_text('<?xml version="1.0"?>\n<rdf:RDF xmlns:rdf="http://www.w3.org/1999/02/22-rdf-syntax-ns#">\n<owl:Class')
     monkeypatch.setattr(resources, "ontology_resource", lambda: broken)  # where the install's file is
-    kdraw._bundled_ontology.cache_clear()
-    kdraw._bundled_hierarchy.cache_clear()
     demo = Path(__file__).resolve().parents[3] / "examples" / "demo_graph.trig"
-    try:
-        with pytest.raises(OntologyLoadError, match=r"robot_semantics\.owl:\d+"):
-            kdraw.draw(demo, fmt="dot")
-    finally:
-        kdraw._bundled_ontology.cache_clear()
-        kdraw._bundled_hierarchy.cache_clear()
+    # the ontology index is keyed by the file's path and content: nothing cached stands in for it
+    with pytest.raises(OntologyLoadError, match=r"robot_semantics\.owl:\d+"):
+        kdraw.draw(demo, fmt="dot")
