@@ -21,6 +21,7 @@ from rdflib.collection import Collection
 
 from rsk.errors import OntologyLoadError
 from rsk.kb.ontology.command import ACTIONS
+from rsk.kb.ontology.index import Ontology
 from rsk.kb.rdf import RS_NS
 
 RS = RS_NS
@@ -170,6 +171,7 @@ def _grammar(ontology: Graph, transitions_json: str) -> TaskGrammar:
 def _task_types(ontology: Graph, word_of: dict[URIRef, str]) -> list[TaskType]:
     task = URIRef(RS + "Task")
     has_step = URIRef(RS + "hasStep")
+    onto = Ontology.of(ontology)  # the one hierarchy index (rsk.kb.ontology.index)
     out = []
     for klass in set(ontology.subjects(OWL.equivalentClass, None)):
         for expr in ontology.objects(klass, OWL.equivalentClass):
@@ -186,7 +188,7 @@ def _task_types(ontology: Graph, word_of: dict[URIRef, str]) -> list[TaskType]:
                     if filler in word_of:
                         requires.add(word_of[filler])
             if requires:
-                parents = frozenset(str(p) for p in ontology.transitive_objects(klass, RDFS.subClassOf) if p != klass)
+                parents = frozenset(map(str, onto.ancestors(klass)))
                 label = str(ontology.value(klass, RDFS.label) or str(klass).rsplit("#", 1)[-1])
                 out.append(TaskType(str(klass), label, frozenset(requires), parents))
     return sorted(out, key=lambda t: t.iri)

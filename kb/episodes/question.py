@@ -22,6 +22,8 @@ import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from rdflib import URIRef
+
 from rsk.errors import QueryError
 from rsk.kb.rdf import RS_NS
 
@@ -134,39 +136,15 @@ def _cell(v) -> str:
 
 class _Vocabulary:
     def __init__(self):
-        from rdflib import RDFS, URIRef
-
-        from rsk.kb.ontology.knowledge import load_graph
+        from rsk.kb.ontology.index import Ontology
         from rsk.kb.ontology.linking import Linker
 
-        self.graph = load_graph(None)
+        self.onto = Ontology.load()  # the one hierarchy index (rsk.kb.ontology.index)
         self.linker = Linker.default()
-        self._subs: dict[str, set[str]] = {}
-        for s, o in self.graph.subject_objects(RDFS.subClassOf):
-            if isinstance(o, URIRef) and isinstance(s, URIRef):
-                self._subs.setdefault(str(o), set()).add(str(s))
-        self._equiv_parents()
-
-    def _equiv_parents(self) -> None:
-        from rdflib import OWL, URIRef
-        from rdflib.collection import Collection
-
-        for c, expr in self.graph.subject_objects(OWL.equivalentClass):
-            node = self.graph.value(expr, OWL.intersectionOf)
-            if node is None or not isinstance(c, URIRef):
-                continue
-            for m in Collection(self.graph, node):
-                if isinstance(m, URIRef):
-                    self._subs.setdefault(str(m), set()).add(str(c))
 
     def below(self, iri: str) -> list[str]:
-        out, todo = {iri}, [iri]
-        while todo:
-            for s in self._subs.get(todo.pop(), ()):
-                if s not in out:
-                    out.add(s)
-                    todo.append(s)
-        return sorted(out)
+        """The class and every class told to be under it (subclasses, definitions by intersection)."""
+        return sorted({iri, *map(str, self.onto.descendants(URIRef(iri)))})
 
     def term(self, phrase: str) -> str:
         words = [w for w in phrase.split() if w not in _FILLER]
@@ -251,9 +229,7 @@ def _is_container(phrase: str, vocab: _Vocabulary) -> bool:
 
 
 def _ancestors(iri: str, vocab: _Vocabulary) -> set[str]:
-    from rdflib import RDFS, URIRef
-
-    return {str(x) for x in vocab.graph.transitive_objects(URIRef(iri), RDFS.subClassOf)}
+    return {iri, *map(str, vocab.onto.ancestors(URIRef(iri)))}
 
 
 _STEP = "?step a rs:Step ; rs:startSeconds ?start ; rs:endSeconds ?end ."

@@ -39,7 +39,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Protocol
 
-from rdflib import OWL, RDFS, Graph, URIRef
+from rdflib import OWL, Graph, URIRef
 
 from rsk.errors import DatasetError, ParseError, UsageError
 from rsk.kb.evaluation.metrics import (
@@ -52,6 +52,7 @@ from rsk.kb.evaluation.metrics import (
     hierarchical_prf,
 )
 from rsk.kb.ontology.command import ACTIONS, KEYWORDS, parse
+from rsk.kb.ontology.index import Ontology
 from rsk.kb.ontology.linking import Linker
 from rsk.kb.ontology.terms import RS
 from rsk.kb.resources import ONTOLOGY_NS
@@ -164,10 +165,7 @@ class Taxonomy:
     def __init__(self, graph: Graph):
         self.graph = graph
         self.linker = Linker.for_graph(graph)
-        self._parents: dict[URIRef, set[URIRef]] = {}
-        for child, parent in graph.subject_objects(RDFS.subClassOf):
-            if isinstance(child, URIRef) and isinstance(parent, URIRef) and parent != OWL.Thing:
-                self._parents.setdefault(child, set()).add(parent)
+        self.onto = Ontology.of(graph)  # the one hierarchy index (rsk.kb.ontology.index)
         self._ancestors: dict[URIRef, frozenset[URIRef]] = {}
         known = set(graph.subjects())
         ns = ONTOLOGY_NS
@@ -190,16 +188,11 @@ class Taxonomy:
         return link.term if link.method == "exact" else None
 
     def ancestors(self, term: URIRef) -> frozenset[URIRef]:
-        """The class and every named superclass (told rdfs:subClassOf, transitively), owl:Thing left out."""
+        """The class and every told named superclass (subClassOf, equivalents, intersection parts,
+        transitively, as the ontology index reads them), owl:Thing left out."""
         hit = self._ancestors.get(term)
         if hit is None:
-            seen, todo = {term}, [term]
-            while todo:
-                for parent in self._parents.get(todo.pop(), ()):
-                    if parent not in seen:
-                        seen.add(parent)
-                        todo.append(parent)
-            hit = self._ancestors[term] = frozenset(seen)
+            hit = self._ancestors[term] = frozenset({term, *(self.onto.ancestors(term) - {OWL.Thing})})
         return hit
 
     def classes(self, word: str | None) -> frozenset:

@@ -439,6 +439,12 @@ class Ontology:
         synsets, other ontologies)."""
         return tuple((kind, URIRef(iri)) for kind, iri in self._mappings.get(str(term), ()))
 
+    def mapped(self, *kinds: str) -> tuple[tuple[URIRef, str, URIRef], ...]:
+        """(term, kind, IRI) of every skos mapping of one of `kinds` (all kinds when none), sorted:
+        what an outside vocabulary's id (a WordNet synset) stands for, read the other way round."""
+        return tuple((URIRef(term), kind, URIRef(iri)) for term, found in sorted(self._mappings.items())
+                     for kind, iri in found if not kinds or kind in kinds)
+
     # --- hierarchy -----------------------------------------------------------------------------
 
     def parents(self, cls, inferred: bool = False) -> frozenset[URIRef]:

@@ -11,15 +11,13 @@ docs/ontology.md for the rule that decides exact or close.
 from __future__ import annotations
 
 import re
-import weakref
 from dataclasses import dataclass
 
-from rdflib import OWL, RDFS, SKOS, BNode, Graph, URIRef
+from rdflib import Graph, URIRef
 
 __all__ = ["WN30", "SynsetMatch", "synset_matches", "synset_iri", "wnid", "ancestors"]
 
 WN30 = "http://wordnet-rdf.princeton.edu/wn30/"
-_KINDS = ((SKOS.exactMatch, "exact"), (SKOS.closeMatch, "close"))
 _IRI = re.compile(re.escape(WN30) + r"(\d{8})-n")
 _ID = re.compile(r"n?(\d{8})(?:-n)?")
 
@@ -48,26 +46,17 @@ def wnid(iri: str) -> str | None:
 
 
 def synset_matches(ontology: Graph | None = None) -> dict[str, tuple[SynsetMatch, ...]]:
-    """{wnid: the classes it stands for, exact matches first}, for every WordNet 3.0 synset mapped."""
-    if ontology is None:
-        from rsk.kb.ontology.knowledge import load_graph
+    """{wnid: the classes it stands for, exact matches first}, for every WordNet 3.0 synset mapped
+    (read from the ontology's one index, rsk.kb.ontology.index)."""
+    from rsk.kb.ontology.index import Ontology
 
-        ontology = load_graph(None)
-    key = id(ontology)
-    entry = _CACHE.get(key)
-    if entry is not None and entry[0] == len(ontology):
-        return dict(entry[1])
+    onto = Ontology.load() if ontology is None else Ontology.of(ontology)
     found: dict[str, list[SynsetMatch]] = {}
-    for prop, kind in _KINDS:
-        for term, target in ontology.subject_objects(prop):
-            synset = wnid(target)
-            if synset is not None and isinstance(term, URIRef):
-                found.setdefault(synset, []).append(SynsetMatch(term, kind, URIRef(target)))
-    result = {k: tuple(sorted(v, key=lambda m: (m.kind != "exact", str(m.term)))) for k, v in sorted(found.items())}
-    if entry is None:
-        weakref.finalize(ontology, _CACHE.pop, key, None)
-    _CACHE[key] = (len(ontology), result)
-    return dict(result)
+    for term, kind, target in onto.mapped("exact", "close"):
+        synset = wnid(target)
+        if synset is not None:
+            found.setdefault(synset, []).append(SynsetMatch(term, kind, target))
+    return {k: tuple(sorted(v, key=lambda m: (m.kind != "exact", str(m.term)))) for k, v in sorted(found.items())}
 
 
 def ancestors(term: URIRef, ontology: Graph | None = None) -> tuple[URIRef, ...]:
@@ -78,5 +67,3 @@ def ancestors(term: URIRef, ontology: Graph | None = None) -> tuple[URIRef, ...]
 
     return Ontology.load().lineage(term) if ontology is None else Ontology.of(ontology).lineage(term)
 
-
-_CACHE: dict[int, tuple[int, dict[str, tuple[SynsetMatch, ...]]]] = {}

@@ -34,6 +34,7 @@ from rsk.kb.graph import state as run_state
 from rsk.kb.ontology.index import Ontology
 from rsk.kb.ontology.names import local_name as local
 from rsk.kb.ontology.terms import RS
+from rsk.kb.rdf import to_oxigraph, to_rdflib
 
 SH = Namespace("http://www.w3.org/ns/shacl#")
 RSH = Namespace("https://w3id.org/rsk/shapes#")
@@ -352,8 +353,8 @@ def prepare(data, ontology: Graph | None, inplace: bool = False):
     return work
 
 
-def to_rdflib(store) -> Graph:
-    """A store's default graph as an rdflib Graph (for pySHACL; small graphs only)."""
+def _default_graph(store) -> Graph:
+    """A pyoxigraph store's default graph as an rdflib Graph (for pySHACL; small graphs only)."""
     import pyoxigraph as ox
 
     g = Graph()
@@ -417,7 +418,7 @@ def validate(
     if not ontology_source and state != "stored":
         add_state(work, Ontology.of(ont) if ont is not None else None, only_missing=state == "auto")
     if engine == "pyshacl":
-        raw = _run_standard(to_rdflib(work), shapes_graph, inference, "pyshacl")
+        raw = _run_standard(_default_graph(work), shapes_graph, inference, "pyshacl")
     else:
         raw = _run_standard(work, shapes_graph, inference, "turbo")
     results = _place(raw, _Context.around(work, (r["focus"] for r in raw)))
@@ -562,32 +563,6 @@ def _tbox(work) -> Graph:
     return g
 
 
-def _term(t, cache: dict = {}) -> Node:  # noqa: B006 - a deliberate per-process cache of terms
-    """A pyoxigraph term as an rdflib term."""
-    hit = cache.get(t)
-    if hit is None:
-        import pyoxigraph as ox
-
-        if isinstance(t, ox.NamedNode):
-            hit = URIRef(t.value)
-        elif isinstance(t, ox.BlankNode):
-            hit = BNode(t.value)
-        else:
-            hit = Literal(t.value, lang=t.language, datatype=None if t.language else URIRef(t.datatype.value))
-        if len(cache) < 1_000_000:
-            cache[t] = hit
-    return hit
-
-
-def _quads(work, predicate: URIRef):
-    """(subject, object) rdflib terms of the default-graph triples with this predicate."""
-    import pyoxigraph as ox
-
-    p = ox.NamedNode(str(predicate))
-    for q in work.quads_for_pattern(None, p, None, ox.DefaultGraph()):
-        yield _term(q.subject), _term(q.object)
-
-
 ROLE_PROPERTIES = (RS.hasAgent, RS.hasPatient, RS.hasSource, RS.hasDestination)
 
 
@@ -606,16 +581,15 @@ class _Context:
         few results; a graph has thousands of clips)."""
         import pyoxigraph as ox
 
-        def ox_term(node):
-            return ox.BlankNode(str(node)) if isinstance(node, BNode) else ox.NamedNode(str(node))
+        default = ox.DefaultGraph()
 
         def objects(subject, predicate) -> list:
-            return [_term(q.object) for q in work.quads_for_pattern(
-                ox_term(subject), ox.NamedNode(str(predicate)), None, ox.DefaultGraph())]
+            return [to_rdflib(q.object) for q in work.quads_for_pattern(
+                to_oxigraph(subject), ox.NamedNode(str(predicate)), None, default)]
 
         def subjects(predicate, obj) -> list:
-            return [_term(q.subject) for q in work.quads_for_pattern(
-                None, ox.NamedNode(str(predicate)), ox_term(obj), ox.DefaultGraph())]
+            return [to_rdflib(q.subject) for q in work.quads_for_pattern(
+                None, ox.NamedNode(str(predicate)), to_oxigraph(obj), default)]
 
         ctx = cls()
 

@@ -130,3 +130,49 @@ def test_a_files_graph_has_the_files_index():
     graph = load_graph(None)
     onto = Ontology.of(graph)
     assert onto is Ontology.load() and onto.path is not None  # so HermiT's report for the file is found
+
+
+def test_the_judge_and_the_synsets_read_the_one_hierarchy():
+    """A class defined only by an intersection or an equivalence sits where the index puts it,
+    for the judge of real clips and the synset lineage of grounding alike."""
+    from rsk.kb.evaluation.judge import Taxonomy
+    from rsk.kb.ontology.synsets import WN30, synset_matches
+
+    graph = Graph().parse(data=SMALL + f"ex:Cup skos:closeMatch <{WN30}07930864-n> .\n"
+                          f"ex:GlassCup skos:exactMatch <{WN30}03443371-n> .\n", format="turtle")
+    taxonomy = Taxonomy(graph)
+    assert taxonomy.ancestors(EX.GlassCup) == {EX.GlassCup, EX.Cup, EX.Container}
+    assert taxonomy.ancestors(EX.Tasse) == {EX.Tasse, EX.Mug, EX.Container}
+    matches = synset_matches(graph)
+    assert [(m.term, m.kind) for m in matches["n03443371"]] == [(EX.GlassCup, "exact")]
+    assert [(m.term, m.kind) for m in matches["n07930864"]] == [(EX.Cup, "close")]
+    assert "03147509" not in "".join(matches)  # not a WordNet 3.0 IRI: no synset
+
+
+# Reading the class hierarchy or the skos mappings of a whole graph builds an index of its own.
+WHOLE_GRAPH_READS = {"subClassOf", "equivalentClass", "exactMatch", "closeMatch"}
+ALLOWED = {
+    "kb/ontology/index.py",  # the index itself
+    "kb/ontology/stats.py",  # the OWL 2 profile of every axiom, not a hierarchy
+}
+
+
+def test_no_module_builds_a_hierarchy_index_of_its_own():
+    import ast
+
+    from ...conftest import ROOT
+
+    found = []
+    for path in sorted((ROOT / "kb").rglob("*.py")):
+        rel = str(path.relative_to(ROOT))
+        if rel in ALLOWED:
+            continue
+        for node in ast.walk(ast.parse(path.read_text())):
+            if not (isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute)):
+                continue
+            names = {a.attr for a in node.args if isinstance(a, ast.Attribute)}
+            if node.func.attr in ("transitive_objects", "transitive_subjects", "transitive_closure"):
+                found.append(f"{rel}:{node.lineno}: {node.func.attr}")
+            elif node.func.attr == "subject_objects" and names & WHOLE_GRAPH_READS:
+                found.append(f"{rel}:{node.lineno}: subject_objects({', '.join(sorted(names))})")
+    assert found == [], "use rsk.kb.ontology.index.Ontology (ancestors, descendants, mapped): " + "; ".join(found)
