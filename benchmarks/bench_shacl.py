@@ -6,7 +6,8 @@ Generates a dynamic graph in the contract's model as TriG (window 30, stride 15 
 clips = one hour), with realistic grasp / hold / pour / release episodes of a WAM arm and a human
 and a few captioning mistakes (a pour without its grasp, a release twice, a grasp the ontology does
 not allow), and each clip's start state as rsk.kb.graph.dynamic_graph writes it
-(rsk.kb.graph.state). Prints markdown tables: engines side by side (and the same graph without its
+(rsk.kb.graph.state); and the same stream recorded the way `rsk caption` records it today (the
+library's recorder: word senses per word, each clip's expected next step). Prints markdown tables: engines side by side (and the same graph without its
 state, which `rsk validate` derives on load), then the per-clip cost of the streaming check.
 """
 from __future__ import annotations
@@ -135,12 +136,70 @@ def captions(n_clips: int) -> list[str]:
     return out
 
 
+def observations(n_clips: int):
+    """The generated stream as the captioner hands it over today (rsk.clip.ClipObservation): each
+    word with its class (a WordSense), as rsk caption records it."""
+    from rsk.clip import ClipObservation, WordSense
+
+    terms = {**{t: str(RS[c]) for t, c in CLASSES.items()}, **{a: str(RS[c]) for a, (c, _) in ACTION.items()}}
+    for k, caption in enumerate(captions(n_clips)):
+        tokens = tuple(caption.split())
+        yield ClipObservation(k, 15 * k, 15 * k + 29, 15 * k / 30, (15 * k + 29) / 30, 30.0, tokens,
+                              (0.93,) * len(tokens), words=tuple(WordSense(t, terms.get(t), 0.9) for t in tokens),
+                              named_by="model")
+
+
+class ScriptedExpectations:
+    """A recorder consumer writing each clip's rs:expectedNext as `rsk caption --expect` does (the
+    same expectation_lines), the expected step being the script's next one: the graph's shape and
+    size without the online tracker's own cost, which the episodes section measures."""
+
+    def __init__(self, graph, n_clips: int):
+        from rsk.kb.episodes.grammar import TaskGrammar
+
+        self.graph, self.grammar, self.script = graph, TaskGrammar.load(), episodes(n_clips)
+
+    def __call__(self, rec) -> None:
+        from rsk.kb.episodes.decoder import Expected, StepKey
+        from rsk.kb.episodes.episode import expectation_lines
+
+        k = rec.write.index
+        if k + 1 >= len(self.script):
+            return
+        action, agent, patient, source, dest = self.script[k + 1]
+        key = (StepKey(agent, action, source, patient, dest) if action == "pour"
+               else StepKey(agent, action, patient if patient != "empty" else None))
+        iri = str(rec.write.iri)
+        lines = expectation_lines(iri, f"{iri}/next", Expected(key, 0.8), self.graph.base, self.grammar)
+        self.graph.annotate("".join(line + " .\n" for line in lines))
+
+
+def recorded(n_clips: int, on_clip=None):
+    """The stream recorded as `rsk caption --emit trig` records it (rsk.kb.graph.recorder.record):
+    clips with their word senses and each clip's expected next step (rs:expectedNext). Returns the
+    in-memory store."""
+    from rsk.kb.graph.dynamic_graph import DynamicGraph
+    from rsk.kb.graph.recorder import record
+    from rsk.kb.graph.store import open_store
+
+    store = open_store(None)
+    dg = DynamicGraph(store, base=BASE, source="bench", model="urn:rsk:model:0123456789ab", fps=30.0)
+    if on_clip is not None:
+        dg.on_clip.append(on_clip)
+    for _ in record(observations(n_clips), dg, [ScriptedExpectations(dg, n_clips)]):
+        pass
+    dg.finish()
+    return store
+
+
 def stream_check(n_clips: int, mode: str) -> list[tuple[float, float]]:
     """Per-clip (wall, CPU) seconds of the streaming check over the generated stream.
 
     mode "rules": StreamValidator.check_clip with the clip's parts only (the commonsense rules);
     "graph": check_clip with the clip's named graph and metadata (every shape);
-    "write": check_write on what a DynamicGraph hands its on_clip hooks (`rsk caption --validate`).
+    "write": check_write on what a DynamicGraph hands its on_clip hooks for captions alone;
+    "recorded": the same for clips with word senses and expected next steps (`rsk caption --validate`
+    today).
     """
     sv = StreamValidator()
     times = []
@@ -157,6 +216,14 @@ def stream_check(n_clips: int, mode: str) -> list[tuple[float, float]]:
                 k = int(str(t[0])[len(prefix):].split("/")[0])
                 if k in graphs:
                     graphs[k].add(t)
+    if mode == "recorded":
+        writes = []
+        recorded(n_clips, writes.append)
+        for write in writes:
+            t, c = time.perf_counter(), time.process_time()
+            sv.check_write(write)
+            times.append((time.perf_counter() - t, time.process_time() - c))
+        return times
     if mode == "write":
         from rsk.kb.graph.dynamic_graph import DynamicGraph
 
@@ -203,6 +270,13 @@ def main(argv: list[str] | None = None) -> int:
         assert [r.line() for r in again.results] == [r.line() for r in report.results]
         rows.append(("auto, the same graph without its state (derived on load)", args.clips,
                      len(load_source(old)), wall, cpu, len(again.results)))
+        from rsk.kb.graph.sources import serialize
+
+        today = Path(tmp) / "stream-as-recorded.trig"
+        today.write_bytes(serialize(recorded(args.clips), "trig"))
+        rep, wall, cpu = timed(validate, today)
+        rows.append(("auto, the stream as `rsk caption` records it today (word senses, expected next; load + validate)",
+                     args.clips, len(load_source(today)), wall, cpu, len(rep.results)))
         for engine, n in (("auto", args.small), ("auto", args.pyshacl_clips), ("pyshacl", args.pyshacl_clips)):
             small = Path(tmp) / f"small{n}.trig"
             small.write_text(stream_trig(n))
@@ -215,11 +289,13 @@ def main(argv: list[str] | None = None) -> int:
     rules_only = stream_check(args.clips, "rules")
     graph = stream_check(min(args.clips, 1000), "graph")
     written = stream_check(min(args.clips, 1000), "write")
+    today = stream_check(min(args.clips, 1000), "recorded")
     print("\n| streaming check | clips | median wall (ms) | p95 wall (ms) | median CPU (ms) | p95 CPU (ms) |")
     print("| --- | ---: | ---: | ---: | ---: | ---: |")
     for name, ts in (("commonsense rules only (`check_clip` without graph)", rules_only),
                      ("every shape on the clip's triples and state (`check_clip` with graph)", graph),
-                     ("every shape on a DynamicGraph's clip (`check_write`, as `rsk caption --validate`)", written)):
+                     ("every shape on a DynamicGraph's clip, captions alone (`check_write`)", written),
+                     ("every shape on a recorded clip with word senses (`check_write`, as `rsk caption --validate`)", today)):
         wall = sorted(1000 * w for w, _ in ts)
         cpu = sorted(1000 * c for _, c in ts)
         p95 = int(0.95 * len(ts))

@@ -240,9 +240,10 @@ RELEASES = [("grasping", "wam", "glass_cup"), ("releasing", "wam", "glass_cup"),
             ("releasing", "human", "plastic_bottle"), ("releasing", "human", "plastic_bottle")]
 
 
-def edited_release_rule() -> Graph:
-    """ReleaseAfterGrasp without its allowance for a release captioned in consecutive clips."""
-    shapes = commonsense()
+def edited_release_rule(shapes: Graph | None = None) -> Graph:
+    """ReleaseAfterGrasp without its allowance for a release captioned in consecutive clips (in the
+    commonsense rules, or in `shapes`)."""
+    shapes = commonsense() if shapes is None else shapes
     constraint = shapes.value(RELEASE, SH.sparql)
     select = shapes.value(constraint, SH.select)
     edited = str(select).replace("?released != ?k - 1,", "?released != ?k - 1000,")
@@ -301,3 +302,55 @@ def test_a_new_rule_streams_as_pyshacl_judges_the_whole_graph(tbox, tmp_path):
         (0, "wam moves glass_cup without holding it"), (4, "wam moves glass_cup without holding it"),
         (7, "wam moves glass_cup without holding it")]
     assert run(tbox, *(clip(k, *a) for k, a in enumerate(MOVES)), shapes=shapes).results == whole.results
+
+
+# --- a run as `rsk caption` records it today: word senses and expected next steps in the graph --------
+
+RECORDED = ["wam grasp glass_cup", "wam release glass_cup", "wam release glass_cup", "wam empty_move",
+            "wam release glass_cup", "human grasp plastic_bottle",
+            "human pour cold_water from plastic_bottle to paper_cup", "human hold glass_cup"]
+
+
+def recorded_run(shapes):
+    """The captions recorded by the library's recorder as `rsk caption --validate` records them (every
+    word with its class, each clip's expected next step): the store and the streaming results."""
+    from rsk.clip import ClipObservation, WordSense
+    from rsk.kb.episodes.expectation import Expectations
+    from rsk.kb.graph.dynamic_graph import DynamicGraph
+    from rsk.kb.graph.recorder import StreamCheck, record
+    from rsk.kb.graph.store import open_store
+    from rsk.kb.ontology.linking import Linker
+
+    linker = Linker.default()
+    clips = []
+    for k, caption in enumerate(RECORDED):
+        tokens = tuple(caption.split())
+        senses = tuple(WordSense(t, str(linker.link(t).term) if linker.link(t).term else None, 0.9) for t in tokens)
+        clips.append(ClipObservation(k, 15 * k, 15 * k + 29, k / 2, k / 2 + 29 / 30, 30.0, tokens,
+                                     (0.9,) * len(tokens), words=senses, named_by="model"))
+    store = open_store(None)
+    graph = DynamicGraph(store, base="urn:rsk:run:rec/", fps=30.0)
+    streamed = []
+    check = StreamCheck(StreamValidator(shapes=shapes), on_result=streamed.append)
+    expectations = Expectations(graph)
+    for _ in record(clips, graph, [check, expectations]):
+        pass
+    graph.finish()
+    assert expectations.written > 0  # the graph carries rs:expectedNext nodes
+    return store, streamed
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("rules", ["bundled", "edited"])
+def test_a_recorded_run_streams_as_pyshacl_judges_the_saved_graph(rules, tmp_path):
+    from rsk.kb.graph.sources import serialize
+
+    shapes = load_shapes() if rules == "bundled" else edited_release_rule(load_shapes())
+    store, streamed = recorded_run(shapes)
+    saved = tmp_path / "run.trig"
+    saved.write_bytes(serialize(store, "trig"))
+    assert b"hasWordSense" in saved.read_bytes() and b"expectedNext" in saved.read_bytes()
+    whole = validate(saved, engine="pyshacl", shapes=shapes)
+    assert rows(streamed) == rows(whole.results)
+    releases = [r.clip_index for r in whole.results if r.rule == "ReleaseAfterGraspShape"]
+    assert releases == ([4] if rules == "bundled" else [2, 4])
