@@ -1,5 +1,5 @@
-"""RDF plumbing every part of kb shares: namespaces, the one pyoxigraph <-> rdflib term converter,
-the one local-name helper, and the N-Triples writers of the hot path.
+"""RDF plumbing every part of kb shares: namespaces, the one pyoxigraph <-> rdflib term converter
+and format names, the one local-name helper, and the N-Triples writers of the hot path.
 
     from rsk.kb.rdf import RS_NS, local_name, to_rdflib; local_name(RS.GlassCup)   # 'GlassCup'
 
@@ -16,6 +16,7 @@ from typing import Any
 
 from rdflib import BNode, Literal, URIRef
 
+from rsk.errors import UsageError
 from rsk.kb.ontology.names import local_name  # noqa: F401 - the one local-name helper, stdlib only
 from rsk.kb.ontology.terms import RS
 
@@ -86,6 +87,20 @@ def to_rdflib(term: Any) -> Any:
     if len(_CACHE) < _CACHE_MAX:
         _CACHE[term] = out
     return out
+
+
+_OX_FORMATS = {"turtle": "TURTLE", "ttl": "TURTLE", "trig": "TRIG", "nquads": "N_QUADS", "nq": "N_QUADS",
+               "nt": "N_TRIPLES", "json-ld": "JSON_LD", "xml": "RDF_XML"}
+
+
+def ox_format(fmt: str) -> Any:
+    """An rdflib format name (ttl, trig, nquads, nt, json-ld, xml) as a pyoxigraph RdfFormat."""
+    import pyoxigraph as ox
+
+    try:
+        return getattr(ox.RdfFormat, _OX_FORMATS[fmt])
+    except KeyError:
+        raise UsageError(f"unknown RDF format {fmt!r} (use {', '.join(_OX_FORMATS)})") from None
 
 
 def to_oxigraph(term: Any) -> Any:

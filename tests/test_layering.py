@@ -152,6 +152,15 @@ def test_nothing_reaches_into_a_stores_pyoxigraph_object():
                 raise AssertionError(f"{path.relative_to(ROOT)}:{node.lineno}: .{node.attr} reaches into a store")
 
 
+def test_only_the_registry_and_the_endpoint_know_a_backend():
+    """Everything else opens stores through open_store and speaks the protocol, so a new backend is one
+    file; the registry names backends by strings, and `rsk serve` serves a store directory."""
+    knows = {name for name, path in modules().items()
+             if any(inside(m, "rsk.kb.graph.backends") for m in imported(path))
+             and not inside(name, "rsk.kb.graph.backends")}
+    assert knows <= {"rsk.kb.graph.serve"}, knows
+
+
 def test_the_rs_namespace_is_spelled_only_in_terms():
     spelled = {str(p.relative_to(ROOT)) for p in modules().values() if "w3id.org/rsk/onto#" in p.read_text()}
     assert spelled <= NAMESPACE_ALLOWED and "kb/ontology/terms.py" in spelled

@@ -32,7 +32,7 @@ def serialize(store: Store, fmt: str) -> bytes:
     into one graph (each event keeps its clip through rs:observedIn, each clip its times)."""
     import pyoxigraph as ox
 
-    from rsk.kb.graph.backends.memory import ox_format
+    from rsk.kb.rdf import ox_format
 
     fmt = {"nq": "nquads", "jsonld": "json-ld", "turtle": "ttl"}.get(fmt, fmt)
     if fmt not in EMIT_FORMATS:

@@ -276,6 +276,8 @@ class Ontology:
         self._children: dict[str, set[str]] | None = None
         self._signatures: dict[str, ActionSignature | None] = {}
         self._action_words: dict[str, URIRef] | None = None
+        self._term_labels: dict[str, list[tuple[str, str, str]]] | None = None  # term -> its labels
+        self._role_words: dict[str, URIRef] | None = None
         self._data = data
 
     # --- construction --------------------------------------------------------------------------
@@ -285,10 +287,18 @@ class Ontology:
         """The index of an ontology file (the bundled one when None), from the JSON cache when the
         file's bytes are unchanged; one object per file content per process."""
         if path is None:
-            from rsk.kb.resources import ontology_file
+            from rsk.kb import resources
 
-            with ontology_file() as bundled:
-                return cls.load(bundled, use_cache=use_cache)
+            # Every parse asks for the bundled index: finding the resource costs 70 µs, a stat 7 µs.
+            # Keyed by the finder itself, so a test or an install that replaces it is seen.
+            key = (resources.ontology_resource, use_cache)
+            hit = _BUNDLED.get(key)
+            if hit is not None and _stat_key(hit[0]) == hit[1]:
+                return hit[2]
+            with resources.ontology_file() as bundled:
+                onto = cls.load(bundled, use_cache=use_cache)
+                _BUNDLED[key] = (str(bundled), _stat_key(str(bundled)), onto)
+            return onto
         path = Path(path)
         try:
             stat = path.stat()
@@ -410,18 +420,25 @@ class Ontology:
 
     def label(self, term, lang: str = "en") -> str | None:
         """The term's rdfs:label (in `lang` when it has one in it), else None."""
-        found = [(x_lang != lang, text) for t, kind, text, x_lang in self._labels
-                 if t == str(term) and kind == "label"]
+        found = [(x_lang != lang, text) for kind, text, x_lang in self._labels_of(term) if kind == "label"]
         return min(found)[1] if found else None
 
     def words(self, term) -> tuple[str, ...]:
         """The term's plain (untagged) skos:altLabels: its command-language words."""
-        return tuple(text for t, kind, text, lang in self._labels
-                     if t == str(term) and kind == "altLabel" and not lang)
+        return tuple(text for kind, text, lang in self._labels_of(term) if kind == "altLabel" and not lang)
 
     def command_word(self, term) -> str | None:
         """The one word a caption uses for the term (its rs:commandWord), or None."""
-        return next((text for t, kind, text, _ in self._labels if t == str(term) and kind == "commandWord"), None)
+        return next((text for kind, text, _ in self._labels_of(term) if kind == "commandWord"), None)
+
+    def _labels_of(self, term) -> list[tuple[str, str, str]]:
+        """(kind, text, language) of one term's labels, in the sorted order of `labels`."""
+        if self._term_labels is None:
+            by_term: dict[str, list[tuple[str, str, str]]] = {}
+            for t, kind, text, lang in self._labels:
+                by_term.setdefault(t, []).append((kind, text, lang))
+            self._term_labels = by_term
+        return self._term_labels.get(str(term), [])
 
     def classes_labelled(self, word: str) -> frozenset[URIRef]:
         """Classes whose label, preferred or alternative label is `word` (compared normalised:
@@ -552,11 +569,13 @@ class Ontology:
 
     def role_words(self) -> dict[str, URIRef]:
         """Command words naming a role (`from` -> rs:hasSource, `to` -> rs:hasDestination)."""
-        out = {}
-        for role in self.roles():
-            for word in self.words(role):
-                out[word] = role
-        return out
+        if self._role_words is None:  # every parse asks: built once
+            out = {}
+            for role in self.roles():
+                for word in self.words(role):
+                    out[word] = role
+            self._role_words = out
+        return dict(self._role_words)
 
     def command_edges(self) -> frozenset[URIRef]:
         """The binary command edges: sub-properties of rs:actsOn and every action's agent edge."""
@@ -649,6 +668,18 @@ class Ontology:
     def __repr__(self) -> str:
         where = self.path or "an rdflib graph"
         return f"<Ontology of {where}: {len(self._rank)} terms>"
+
+
+_BUNDLED: dict = {}  # (resource finder, use_cache) -> (path, its stat key, index): the bundled file's index
+
+
+def _stat_key(path: str) -> tuple[int, int] | None:
+    """(mtime ns, size) of a file, None when it cannot be read (a zip install's temporary copy)."""
+    try:
+        st = os.stat(path)
+    except OSError:
+        return None
+    return st.st_mtime_ns, st.st_size
 
 
 def _role_key(iri: str) -> tuple[int, str]:

@@ -25,23 +25,11 @@ from rsk.kb.graph.store import (
     syntax_message,
 )
 from rsk.kb.graph.timeindex import ClipSpan, TimeIndex
-from rsk.kb.rdf import RDF_NS, RS_NS, to_rdflib
+from rsk.kb.rdf import RDF_NS, RS_NS, ox_format, to_rdflib
 from rsk.kb.safe_parse import load_oxigraph
 
-OX_FORMATS = {
-    "turtle": ox.RdfFormat.TURTLE, "ttl": ox.RdfFormat.TURTLE, "trig": ox.RdfFormat.TRIG,
-    "nquads": ox.RdfFormat.N_QUADS, "nq": ox.RdfFormat.N_QUADS, "nt": ox.RdfFormat.N_TRIPLES,
-    "json-ld": ox.RdfFormat.JSON_LD, "xml": ox.RdfFormat.RDF_XML,
-}
 _TYPE = ox.NamedNode(RDF_NS + "type")
 _CLIP, _START, _END = (ox.NamedNode(RS_NS + n) for n in ("Clip", "startSeconds", "endSeconds"))
-
-
-def ox_format(fmt: str) -> ox.RdfFormat:
-    try:
-        return OX_FORMATS[fmt]
-    except KeyError:
-        raise UsageError(f"unknown RDF format {fmt!r} (use {', '.join(OX_FORMATS)})") from None
 
 
 class MemoryStore(Store):

@@ -149,7 +149,7 @@ class RemoteStore(Store):
 
     def load(self, data: bytes | str, fmt: str, batch: int = 20000) -> None:
         """Parsed here, sent in INSERT requests of `batch` quads each."""
-        from rsk.kb.graph.backends.memory import ox_format
+        from rsk.kb.rdf import ox_format
 
         default: list[str] = []
         graphs: dict[str, list[str]] = {}

@@ -34,6 +34,7 @@ def forget() -> None:
     index._LOADED.clear()
     index._STAT.clear()
     index._OF_GRAPH.clear()
+    index._BUNDLED.clear()
 
 
 @pytest.fixture(scope="module")
