@@ -177,4 +177,26 @@ def test_one_open_store_and_a_thin_caption_command():
     assert defined.get("load_source", []) == ["rsk.kb.rules.shacl"] and "load_file" not in defined
     assert "open_store(" in modules()["rsk.kb.rules.shacl"].read_text()
     # 40, + --runtime (issue 20), + --expect/--no-expect (issue 19): one declared option a line
-    assert len((ROOT / "cli" / "caption.py").read_text().splitlines()) <= 42
+    caption = (ROOT / "cli" / "caption.py").read_text()
+    assert len(caption.splitlines()) <= 42
+    # the growth is declarations only: every parameter a typer option, the body one library call
+    (fn,) = [n for n in ast.parse(caption).body if isinstance(n, ast.FunctionDef)]
+    assert all(isinstance(d, ast.Call) and ast.unparse(d.func).startswith("typer.") for d in fn.args.defaults)
+    body = fn.body[1:]  # after the docstring
+    calls = [ast.unparse(n) for n in ast.walk(ast.Module(body=body, type_ignores=[]))
+             if isinstance(n, ast.Call) and ast.unparse(n.func) in ("record_run", "caption_clips")]
+    assert len(body) <= 6 and len(calls) == 2, [ast.unparse(n)[:60] for n in body]
+
+
+def test_the_architecture_table_names_every_module_of_kb():
+    """docs/architecture.md says where to change what; a module it does not name is one a newcomer
+    cannot find from the docs (named by its path, its file name, or its folder as a whole)."""
+    text = (ROOT / "docs" / "architecture.md").read_text()
+    missing = []
+    for path in sorted((ROOT / "kb").rglob("*.py")):
+        rel = path.relative_to(ROOT)
+        if path.name == "__init__.py":
+            continue
+        if str(rel) not in text and f"`{path.name}`" not in text and f"`{rel.parent}/`" not in text:
+            missing.append(str(rel))
+    assert missing == []

@@ -156,6 +156,19 @@ def test_inference_settings_come_from_the_checkpoint_and_the_caller():
         model.inference(window=0)
 
 
+def test_inference_settings_are_not_training_settings():
+    """How a model is run (per run, InferenceConfig) is no part of how it was trained (saved in the
+    checkpoint, TrainConfig): the clip length and the backbone it was trained on only give defaults."""
+    from dataclasses import fields
+
+    from rsk.captioner.config import InferenceConfig, TrainConfig
+
+    per_run = {f.name for f in fields(InferenceConfig)} - {"window", "backbone"}
+    assert per_run == {"tail", "runtime", "backbone_weights", "beam_size", "batch"}
+    assert not per_run & {f.name for f in fields(TrainConfig)}
+    assert "window" not in {f.name for f in fields(TrainConfig)}  # TrainConfig says clip_len: what it saw
+
+
 def test_caption_source_opens_the_source_before_the_checkpoint(tmp_path: Path):
     from rsk.captioner.pipeline import caption_source
 
