@@ -43,9 +43,8 @@ def info(
         typer.echo(f"{source}: moved {done.records} set-aside record(s) to {done.moved_to}" if done.moved_to
                    else f"{source}: nothing set aside", err=True)
     store = open_store(source, read_only=True)
-    recovery = getattr(store, "recovery", None)
-    if recovery is not None and recovery.bodies:
-        typer.echo(f"rsk: note: {source}: loaded {recovery.bodies} clip(s) an interrupted writer left in "
+    if store.recovered_clips:
+        typer.echo(f"rsk: note: {source}: loaded {store.recovered_clips} clip(s) an interrupted writer left in "
                    "its clip log", err=True)
     try:
         summary = describe(store, source)

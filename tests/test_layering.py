@@ -161,6 +161,24 @@ def test_only_the_registry_and_the_endpoint_know_a_backend():
     assert knows <= {"rsk.kb.graph.serve"}, knows
 
 
+def test_stores_are_used_through_the_protocol_only():
+    """Outside the backends (and the protocol), nothing hangs attributes on a store object or asks it
+    for one the protocol lacks by getattr: a cache or a backend's own field belongs beside it."""
+    found = []
+    for name, path in modules().items():
+        if inside(name, "rsk.kb.graph.backends") or name == "rsk.kb.graph.store":
+            continue
+        for node in ast.walk(ast.parse(path.read_text())):
+            targets = node.targets if isinstance(node, ast.Assign) else [node.target] if isinstance(node, ast.AugAssign) else []
+            for t in targets:
+                if isinstance(t, ast.Attribute) and isinstance(t.value, ast.Name) and t.value.id == "store":
+                    found.append(f"{path.relative_to(ROOT)}:{node.lineno}: {ast.unparse(t)} =")
+            if (isinstance(node, ast.Call) and ast.unparse(node.func) in ("getattr", "setattr", "hasattr")
+                    and node.args and ast.unparse(node.args[0]) == "store"):
+                found.append(f"{path.relative_to(ROOT)}:{node.lineno}: {ast.unparse(node)}")
+    assert found == []
+
+
 def test_the_rs_namespace_is_spelled_only_in_terms():
     spelled = {str(p.relative_to(ROOT)) for p in modules().values() if "w3id.org/rsk/onto#" in p.read_text()}
     assert spelled <= NAMESPACE_ALLOWED and "kb/ontology/terms.py" in spelled

@@ -489,10 +489,10 @@ def write_episodes(store, episodes: Sequence[Episode], grammar: TaskGrammar | No
 
 
 def _forget_indexes(store) -> None:
-    """The step indexes `ask` keeps on a store object describe the steps it had (they are rebuilt)."""
-    for name in ("_rsk_step_index", "_rsk_last_steps", "_rsk_step_roles"):
-        if getattr(store, name, None) is not None:
-            setattr(store, name, None)
+    """The step index `ask` keeps for a store object describes the steps it had (it is rebuilt)."""
+    from rsk.kb.episodes.question import forget_step_index
+
+    forget_step_index(store)
 
 
 def has_steps(store) -> bool:

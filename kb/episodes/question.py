@@ -19,6 +19,7 @@ import csv
 import io
 import json
 import re
+import weakref
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -485,16 +486,25 @@ class StepIndex:
             return None
 
 
+# store object -> its StepIndex; kept beside the store, not on it (the Store protocol has no room for it)
+_STEP_INDEXES: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
+
+
+def forget_step_index(store) -> None:
+    """After the store's steps were rewritten: the index of the old ones is rebuilt when next asked."""
+    _STEP_INDEXES.pop(store, None)
+
+
 def question_index(store) -> StepIndex:
-    """The StepIndex of a store, cached on the store object and, for a store directory, in a file inside it."""
+    """The StepIndex of a store, cached per store object and, for a store directory, in a file inside it."""
     from rsk.kb.graph.timeindex import store_stamp
 
-    index = getattr(store, "_rsk_step_index", None)
+    index = _STEP_INDEXES.get(store)
     if index is not None:
         return index
-    directory = getattr(store, "path", None)
+    directory = Path(store.location) if store.persistent and store.location else None
     cache = stamp = None
-    if isinstance(directory, Path) and directory.is_dir():
+    if directory is not None and directory.is_dir():
         cache, stamp = directory / INDEX_CACHE, store_stamp(directory)
         if stamp is not None:
             index = StepIndex.load(cache, stamp)
@@ -505,7 +515,7 @@ def question_index(store) -> StepIndex:
                 index.save(cache, stamp)
             except OSError:  # a read-only directory: just no cache
                 pass
-    store._rsk_step_index = index  # type: ignore[attr-defined]
+    _STEP_INDEXES[store] = index
     return index
 
 

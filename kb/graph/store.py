@@ -206,6 +206,12 @@ class Store(ABC):
         r = self.query("SELECT (COUNT(*) AS ?n) WHERE { { ?s ?p ?o } UNION { GRAPH ?g { ?s ?p ?o } } }")
         return int(r.rows[0][0]) if r.rows and r.rows[0][0] is not None else 0
 
+    @property
+    def recovered_clips(self) -> int:
+        """Clips an interrupted writer left in the store's clip log, loaded when it was opened (0
+        for a store without a clip log)."""
+        return 0
+
     # --- the time index ----------------------------------------------------------------------
 
     _index: TimeIndex | None = None

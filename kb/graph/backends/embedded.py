@@ -217,6 +217,10 @@ class EmbeddedStore(MemoryStore):
                 self.log = ClipLog(self._ox, self.path)
         self._note_set_aside()
 
+    @property
+    def recovered_clips(self) -> int:
+        return self.recovery.bodies if self.recovery is not None else 0
+
     def _note_set_aside(self) -> None:
         """Every open of a store with set-aside clip-log records says so, until they are moved out."""
         found = note_set_aside(self.path)
