@@ -492,7 +492,7 @@ def _train_videos(videos, data, out, model_cfg, train_cfg, names, step, features
                   world: World) -> dict[str, TrainResult]:
     """Features (computed by rank 0 where missing), clips, then one model per variant name."""
     from rsk.captioner.config import variant_config
-    from rsk.captioner.features import clip_box, dataset_features, recoloured, sample_clips
+    from rsk.captioner.features import clip_box, dataset_features, default_features_dir, recoloured, sample_clips
 
     def features():
         return dataset_features(videos, train_cfg.backbone, train_cfg.frame_stride, Path(data), features_dir,
@@ -519,7 +519,11 @@ def _train_videos(videos, data, out, model_cfg, train_cfg, names, step, features
             # the held-out videos once more in a look of their own, for the calibration (never trained on)
             copies = [dataclasses.replace(v, key=f.key, frames=f) for v in videos if v.key in held
                       for f in [recoloured(v.frames, 1, train_cfg.seed)]]
-            again = dataset_features(copies, train_cfg.backbone, train_cfg.frame_stride, Path(data), features_dir,
+            # in rsk's cache beside the dataset's default features, never in a --features folder (that one
+            # is read as it is: `rsk features` made it, and training must not change it)
+            looks = default_features_dir(Path(data), train_cfg.backbone, train_cfg.frame_stride)
+            looks = looks.with_name(looks.name + "-calibration")
+            again = dataset_features(copies, train_cfg.backbone, train_cfg.frame_stride, Path(data), looks,
                                      threads=train_cfg.threads, progress=progress) if copies else None
             calibrate_checkpoint(results[name].best, store, [c for c in clips if c.video in held], again)
     return results

@@ -57,7 +57,8 @@ def test_install_without_train_extra_captions_video(tmp_path: Path):
     records = [json.loads(line) for line in out.read_text().splitlines()]
     assert len(records) == 20 and all(r["caption"] for r in records)
     assert any(r["action"] and r["action"].endswith("#Pouring") for r in records)  # the video shows a pour
-    assert not (tmp_path / "cache").exists()  # the shipped ONNX files ran as they are: nothing exported
+    # the shipped ONNX files ran as they are: nothing exported (the ontology index cache is JSON, not a model)
+    assert not [p for p in (tmp_path / "cache").rglob("*") if ".onnx" in p.name]
     # the same captions as this (development) install gives
     from typer.testing import CliRunner
 

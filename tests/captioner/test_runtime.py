@@ -102,6 +102,11 @@ def test_shipped_checkpoint_same_captions_on_both_runtimes():
             assert_same(onnx.caption_batch(x, r, beam_size=beam), reference.caption_batch(x, r, beam_size=beam))
 
 
+def exports(cache: Path) -> list[Path]:
+    """The ONNX exports in a cache folder (the ontology index beside them is JSON, not an export)."""
+    return [p for p in cache.rglob("*") if ".onnx" in p.name] if cache.exists() else []
+
+
 def test_export_is_made_once_into_the_cache_keyed_by_the_checkpoint_hash(tmp_path: Path, monkeypatch):
     cache = tmp_path / "cache"
     monkeypatch.setenv("RSK_CACHE_DIR", str(cache))
@@ -127,7 +132,7 @@ def test_export_beside_the_checkpoint_is_used_and_a_stale_one_ignored(tmp_path: 
     beside = export_captioner(load_checkpoint(path), export_path(path))
     assert beside.name == "seq2seq-concat.onnx.zip"
     model = load_captioner(path)
-    assert not cache.exists() and model.source == path  # the .pt carried its export: nothing else made
+    assert not exports(cache) and model.source == path  # the .pt carried its export: nothing else made
     assert load_captioner(beside).sha256_12 == model.sha256_12  # the .onnx.zip alone works too
     net, vocab = fit(variant_config("seq2seq-concat", TINY), steps=1)
     save_checkpoint(path, checkpoint_dict(net, vocab, TrainConfig(clip_len=4), BACKBONE))  # best.pt replaced
@@ -209,7 +214,7 @@ def test_caption_without_torch_gives_the_torch_captions(tmp_path: Path):
     run = run_torch_free(["caption", "examples/pour.mp4", "--tail", "--out", str(onnx_out), "--no-progress"], cache)
     assert run.returncode == 0, run.stderr
     assert "LOADED []" in run.stderr
-    assert not cache.exists()
+    assert not exports(cache)
     from typer.testing import CliRunner
 
     from rsk.cli.main import app

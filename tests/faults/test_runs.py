@@ -202,11 +202,14 @@ def test_unwritable_outputs_are_one_line(tmp_path, argv):
 @pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="reads CPU time from /proc")
 def test_no_wrote_when_nothing_was_written(media, tmp_path):
     """Ctrl-C before the first clip: the summary must not claim a file. With --realtime and a
-    window of 1,800 frames the first clip cannot come before 60 s of video have been read."""
+    window of 1,800 frames the first clip cannot come before 60 s of video have been read, so the
+    signal goes at 4 s of CPU or 20 s of wall clock, whichever comes first (on a busy machine
+    --realtime drops frames, and a stream read to its end before the signal would be shorter than
+    one window: another error)."""
     out = tmp_path / "none.trig"
     proc = caption(media, out, "--realtime", "--window", "1800")
     started = time.monotonic()
-    while proc.poll() is None and cpu_seconds(proc.pid) < 4.0 and time.monotonic() - started < 40:
+    while proc.poll() is None and cpu_seconds(proc.pid) < 4.0 and time.monotonic() - started < 20:
         time.sleep(0.2)
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=120)
