@@ -63,17 +63,21 @@ class Result:
     start: float | None = None
     end: float | None = None
     entities: tuple[str, ...] = ()
+    confidence: float | None = None  # the confidence of the clip the result rests on (rs:confidence)
 
     @property
     def rule(self) -> str:
         return local(URIRef(self.shape))
 
     def line(self) -> str:
-        """`[Violation] clip 42 (21.0–22.0 s): <message>`"""
+        """`[Violation] clip 42 (21.0–22.0 s, confidence 0.41): <message>`"""
         if self.clip_index is not None:
             where = f"clip {self.clip_index}"
-            if self.start is not None and self.end is not None:
-                where += f" ({self.start:.1f}–{self.end:.1f} s)"
+            parts = [f"{self.start:.1f}–{self.end:.1f} s"] if self.start is not None and self.end is not None else []
+            if self.confidence is not None:
+                parts.append(f"confidence {self.confidence:.2f}")
+            if parts:
+                where += f" ({', '.join(parts)})"
         else:
             where = local(URIRef(self.focus)) if not self.focus.startswith("_:") else self.focus
         text = f"[{self.severity}] {where}: {self.message}"
@@ -118,6 +122,8 @@ class ValidationReport:
             g.add((node, SH.sourceShape, BNode(r.shape[2:]) if r.shape.startswith("_:") else URIRef(r.shape)))
             if r.path and not r.path.startswith("_:"):
                 g.add((node, SH.resultPath, URIRef(r.path)))
+            if r.confidence is not None:  # how far the clip it rests on can be trusted
+                g.add((node, RS.confidence, Literal(r.confidence, datatype=XSD.double)))
         return g
 
 
@@ -595,7 +601,8 @@ ROLE_PROPERTIES = (RS.hasAgent, RS.hasPatient, RS.hasSource, RS.hasDestination)
 class _Context:
     """Where results sit in time: clip of each event, index and seconds of each clip."""
 
-    clips: dict[Node, tuple[int | None, float | None, float | None]] = field(default_factory=dict)
+    # clip -> (index, start seconds, end seconds, confidence)
+    clips: dict[Node, tuple[int | None, float | None, float | None, float | None]] = field(default_factory=dict)
     clip_of: dict[Node, Node] = field(default_factory=dict)
     roles: dict[Node, list[Node]] = field(default_factory=dict)
     first_clip: dict[Node, Node] = field(default_factory=dict)
@@ -621,8 +628,9 @@ class _Context:
 
         def clip(c) -> None:
             if c not in ctx.clips:
-                found = [objects(c, p) for p in (RS.clipIndex, RS.startSeconds, RS.endSeconds)]
-                ctx.clips[c] = tuple(_num(v[0] if v else None, kind) for v, kind in zip(found, (int, float, float)))
+                found = [objects(c, p) for p in (RS.clipIndex, RS.startSeconds, RS.endSeconds, RS.confidence)]
+                ctx.clips[c] = tuple(_num(v[0] if v else None, kind)
+                                     for v, kind in zip(found, (int, float, float, float)))
 
         roles = (*ROLE_PROPERTIES, RS.hasInstrument)
         for focus in set(foci):
@@ -644,7 +652,7 @@ class _Context:
         return ctx
 
     def index(self, clip: Node) -> int | None:
-        return self.clips.get(clip, (None, None, None))[0]
+        return self.clips.get(clip, (None,) * 4)[0]
 
 
 def _num(term, kind):
@@ -670,13 +678,13 @@ def _place(raw: list[dict], ctx: _Context) -> list[Result]:
         # the entities a result is about: those of the event its message names (all, if it names none)
         named = tuple(n for n in names if re.search(rf"(?<![\w]){re.escape(n)}(?![\w])", r["message"]))
         entities = r["entities"] or named or names
-        index, start, end = ctx.clips.get(clip, (None, None, None)) if clip is not None else (None, None, None)
+        index, start, end, confidence = ctx.clips.get(clip, (None,) * 4) if clip is not None else (None,) * 4
         out.append(Result(
             severity=r["severity"], message=r["message"], focus=_n3(focus), shape=_n3(r["shape"]),
             path=_n3(r["path"]) if r["path"] is not None else None,
             value=str(r["value"]) if r["value"] is not None else None,
             clip=str(clip) if clip is not None else None,
-            clip_index=index, start=start, end=end, entities=tuple(entities),
+            clip_index=index, start=start, end=end, entities=tuple(entities), confidence=confidence,
         ))
     order = {"Violation": 0, "Warning": 1, "Info": 2}
     out.sort(key=lambda r: (r.clip_index is None, r.clip_index or 0, order.get(r.severity, 3), r.rule, r.message))
@@ -827,7 +835,8 @@ class StreamValidator:
             parts.append(tracker.clip(str(clip), index, event))
         parts.append(self._cone_text(facts.classes))
         raw = self._run("".join(parts), core)
-        ctx = _Context(clips={clip: (index, start, end)})
+        stated = re.search(re.escape(f"<{clip}> <{RS.confidence}> ") + r'"([^"]+)"', text)
+        ctx = _Context(clips={clip: (index, start, end, _num(stated.group(1) if stated else None, float))})
         for node, (_, roles) in facts.events.items():
             ctx.clip_of[node] = clip
             ctx.roles[node] = [x for p, x in roles if p != RS.hasInstrument]

@@ -183,13 +183,17 @@ def test_graph_built_by_the_dynamic_graph(tmp_path):
     for k, caption in enumerate(["wam grasp glass_cup", "wam pour cold_water from glass_cup to centric_bowl",
                                  "wam release glass_cup", "wam release glass_cup", "none",
                                  "wam pour cold_water from glass_cup to centric_bowl"]):
-        dg.add_clip(caption, 15 * k, 15 * k + 29, 30.0, confidence=0.9)
+        dg.add_clip(caption, 15 * k, 15 * k + 29, 30.0, confidence=0.9 - 0.1 * k)
     report = validate(dg.store)
     assert [(r.clip_index, r.rule) for r in report.results] == [(5, "PourSourceNotReleasedShape")]
+    # a violation says how far the clip it rests on can be trusted: clip 5's confidence is 0.4
     assert report.results[0].line() == (
-        "[Violation] clip 5 (2.5–3.5 s): wam pours cold_water from glass_cup, but released glass_cup "
-        "in clip 3 and did not grasp it again")
-    assert [(r.clip_index, r.message) for r in streamed] == [(r.clip_index, r.message) for r in report.results]
+        "[Violation] clip 5 (2.5–3.5 s, confidence 0.40): wam pours cold_water from glass_cup, but released "
+        "glass_cup in clip 3 and did not grasp it again")
+    assert report.results[0].confidence == pytest.approx(0.4)
+    assert json.loads(report.to_json())["results"][0]["confidence"] == pytest.approx(0.4)
+    assert [(r.clip_index, r.message, r.confidence) for r in streamed] == \
+        [(r.clip_index, r.message, r.confidence) for r in report.results]
 
 
 def test_report_formats(tbox):
