@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import re
+from pathlib import Path
 
 import pytest
 from rdflib import Graph, URIRef
@@ -108,3 +109,41 @@ def test_nothing_recognised_means_an_empty_move():
     g = Grounder.default()
     empty = Scene((), 0.3, None, 0.0, 0.0, 0.2, 10)
     assert g.ground(empty).text == "robot empty_move"
+
+
+@pytest.mark.slow
+def test_the_ontology_names_a_real_crop_and_an_edited_mapping_renames_it(tmp_path):
+    """A real frame (the paper's RS-RGBD example, validation only): the ImageNet head finds the bottle,
+    the bundled ontology names it; the same region, named through a copy of the ontology whose
+    water-bottle synset now means a teapot, gets the word `teapot`."""
+    import json
+
+    import cv2
+    import numpy as np
+
+    from rsk.captioner.imagenet import imagenet_index
+    from rsk.captioner.perception.regions import load_region_scorer, regions
+
+    real = Path(__file__).resolve().parents[3].parent / "shared" / "realvideo"
+    if not (real / "labels.jsonl").is_file():
+        pytest.skip(f"{real} not present (the real development clips live outside the repository)")
+    entry = next(json.loads(line) for line in (real / "labels.jsonl").read_text().splitlines() if "human_rgb" in line)
+    ok, frame = cv2.VideoCapture(str(real / entry["clip"])).read()
+    assert ok
+    index = imagenet_index()
+    namer = ObjectNamer(load_graph(None))
+    keep = np.array(sorted(index[s] for s in namer.synsets if s in index))  # those ImageNet-1k has
+    found = regions(load_region_scorer().logits(cv2.cvtColor(frame, cv2.COLOR_BGR2RGB)), keep=keep)
+    bottle = next(r for r in found if r.top(1, keep)[0][0] == WATER_BOTTLE)
+    evidence = dict(bottle.top(5, keep))
+    assert namer.name(evidence).token in {"bottle", "water_bottle"}
+
+    with ontology_file() as path:
+        text = path.read_text(encoding="utf-8")
+    wn = f"{WN30}04557648-n"
+    edited = re.sub(rf'<skos:(exact|close)Match rdf:resource="{re.escape(wn)}"/>', "", text)
+    edited = edited.replace(f'<skos:exactMatch rdf:resource="{WN30}04398044-n"/>',
+                            f'<skos:exactMatch rdf:resource="{WN30}04398044-n"/><skos:exactMatch rdf:resource="{wn}"/>')
+    copy = tmp_path / "edited.owl"
+    copy.write_text(edited, encoding="utf-8")
+    assert ObjectNamer(Graph().parse(copy, format="xml")).name(evidence).token == "teapot"
