@@ -109,3 +109,14 @@ def test_doc_commands_run(doc: Path, tmp_path: Path, monkeypatch: pytest.MonkeyP
         if shown:
             assert shown_output_matches(shown, result.output), (
                 f"{doc.name}: `{text}` printed\n{result.output}\nbut the doc shows\n" + "\n".join(shown))
+
+
+def test_the_example_graphs_name_the_shipped_model():
+    """The docs' example runs are the shipped checkpoint's (tools/make_demo_graph.py regenerates them
+    when the checkpoint changes): every clip names the model by its file's hash."""
+    from rsk.kb.graph.dynamic_graph import model_iri
+
+    shipped = model_iri(ROOT / "captioner" / "checkpoints" / "rsk-seq2seq-concat-att.pt")
+    for name in ("demo_graph.trig", "demo_human.trig"):
+        named = set(re.findall(r"urn:rsk:model:[0-9a-f]{12}", (ROOT / "examples" / name).read_text()))
+        assert named == {shipped}, f"examples/{name} names {sorted(named)}; run tools/make_demo_graph.py"
