@@ -33,60 +33,60 @@ CASES = {
     "pour source never grasped": (
         [clip(0, "pouring", "wam", "cold_water", "glass_cup", "centric_bowl")],
         "PourSourceGraspedShape",
-        "[Violation] clip 0 (0.0–1.0 s): wam pours cold_water from glass_cup, but glass_cup was never grasped",
+        "[Violation] clip 0 (0.0–1.0 s, confidence 0.90): wam pours cold_water from glass_cup, but glass_cup was never grasped",
     ),
     "pour source grasped by another agent": (
         [clip(0, "grasping", "human", "glass_cup"),
          clip(1, "pouring", "wam", "cold_water", "glass_cup", "centric_bowl")],
         "PourSourceGraspedShape",
-        "[Violation] clip 1 (0.5–1.5 s): wam pours cold_water from glass_cup, but glass_cup was never grasped",
+        "[Violation] clip 1 (0.5–1.5 s, confidence 0.90): wam pours cold_water from glass_cup, but glass_cup was never grasped",
     ),
     "pour source released in between": (
         [clip(0, "grasping", "wam", "glass_cup"), clip(1, "releasing", "wam", "glass_cup"),
          clip(2, "moving", "wam", "glass_cup"),
          clip(3, "pouring", "wam", "cold_water", "glass_cup", "centric_bowl")],
         "PourSourceNotReleasedShape",
-        "[Violation] clip 3 (1.5–2.5 s): wam pours cold_water from glass_cup, but released glass_cup "
+        "[Violation] clip 3 (1.5–2.5 s, confidence 0.90): wam pours cold_water from glass_cup, but released glass_cup "
         "in clip 1 and did not grasp it again",
     ),
     "release without grasp": (
         [clip(0, "releasing", "human", "paper_cup")],
         "ReleaseAfterGraspShape",
-        "[Violation] clip 0 (0.0–1.0 s): human releases paper_cup, but had not grasped paper_cup since it last let go of it",
+        "[Violation] clip 0 (0.0–1.0 s, confidence 0.90): human releases paper_cup, but had not grasped paper_cup since it last let go of it",
     ),
     "release after an earlier release": (
         [clip(0, "grasping", "human", "paper_cup"), clip(1, "releasing", "human", "paper_cup"),
          clip(2, "moving", "human", "glass_cup"), clip(3, "releasing", "human", "paper_cup")],
         "ReleaseAfterGraspShape",
-        "[Violation] clip 3 (1.5–2.5 s): human releases paper_cup, but had not grasped paper_cup since it last let go of it",
+        "[Violation] clip 3 (1.5–2.5 s, confidence 0.90): human releases paper_cup, but had not grasped paper_cup since it last let go of it",
     ),
     "hold without grasp": (
         [clip(0, "holding", "wam", "plastic_bottle")],
         "HoldAfterGraspShape",
-        "[Warning] clip 0 (0.0–1.0 s): wam holds plastic_bottle, but had not grasped plastic_bottle since it last let go of it",
+        "[Warning] clip 0 (0.0–1.0 s, confidence 0.90): wam holds plastic_bottle, but had not grasped plastic_bottle since it last let go of it",
     ),
     "wam holds two objects": (
         [clip(0, "grasping", "wam", "glass_cup"), clip(1, "grasping", "wam", "plastic_bottle")],
         "HandCapacityShape",
-        "[Violation] clip 1 (0.5–1.5 s): wam would hold 2 objects at once, but a WAMArm holds at most 1",
+        "[Violation] clip 1 (0.5–1.5 s, confidence 0.90): wam would hold 2 objects at once, but a WAMArm holds at most 1",
     ),
     "human holds three objects": (
         [clip(0, "grasping", "human", "glass_cup"), clip(1, "grasping", "human", "paper_cup"),
          clip(2, "grasping", "human", "plastic_bottle")],
         "HandCapacityShape",
-        "[Violation] clip 2 (1.0–2.0 s): human would hold 3 objects at once, but a HumanHand holds at most 2",
+        "[Violation] clip 2 (1.0–2.0 s, confidence 0.90): human would hold 3 objects at once, but a HumanHand holds at most 2",
     ),
     "burning-hot water into a paper cup": (
         [clip(0, "grasping", "human", "glass_cup"),
          clip(1, "pouring", "human", "burning_hot_water", "glass_cup", "paper_cup")],
         "PourTemperatureShape",
-        "[Violation] clip 1 (0.5–1.5 s): human pours burning_hot_water into paper_cup, but paper_cup "
+        "[Violation] clip 1 (0.5–1.5 s, confidence 0.90): human pours burning_hot_water into paper_cup, but paper_cup "
         "cannot withstand BurningHot",
     ),
     "wam grasps what only a human can": (
         [clip(0, "grasping", "wam", "centric_bowl")],
         "GraspableShape",
-        "[Violation] clip 0 (0.0–1.0 s): wam grasps centric_bowl, but the ontology says only other "
+        "[Violation] clip 0 (0.0–1.0 s, confidence 0.90): wam grasps centric_bowl, but the ontology says only other "
         "manipulators can grasp it (rs:isGraspableBy)",
     ),
 }
@@ -214,7 +214,7 @@ def test_streaming_check_runs_core_shapes_on_the_clip_graph(tbox):
                              RS.hasPatient: (URIRef("urn:rsk:run:t/entity/glass_cup"), RS.GlassCup)},
                             graph=g)
     assert [r.line() for r in results] == [
-        "[Violation] clip 0 (0.0–1.0 s): a clip's rs:confidence is at most one xsd:double in [0, 1] (value: 1.5)"]
+        "[Violation] clip 0 (0.0–1.0 s, confidence 1.50): a clip's rs:confidence is at most one xsd:double in [0, 1] (value: 1.5)"]
 
 
 def test_bundled_rule_queries_are_valid_sparql():

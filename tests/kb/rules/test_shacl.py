@@ -89,7 +89,8 @@ def test_clip_metadata_shapes(tbox, case, engine):
     report = check(tbox, trig(clip(0, "grasping", "wam", "glass_cup", metadata=metadata)), engine)
     assert [(r.rule, r.message, r.clip_index) for r in report.results] == [(rule, message, 0)]
     assert report.results[0].line().startswith("[Violation] clip 0 (")
-    assert f" s): {message}" in report.results[0].line()
+    confidence = "1.30" if case == "confidence above one" else "0.90"  # the clip's own, as the line says
+    assert f" s, confidence {confidence}): {message}" in report.results[0].line()
     assert not report.conforms
 
 
