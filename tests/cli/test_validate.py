@@ -17,7 +17,7 @@ EXAMPLE = str(ROOT / "examples" / "violations.trig")
 def test_violations_exit_1_with_one_line_each():
     result = runner.invoke(app, ["validate", EXAMPLE])
     assert result.exit_code == 1, result.output
-    assert ("[Violation] clip 10 (5.0–6.0 s): human pours cold_oil from oil_bottle, "
+    assert ("[Violation] clip 10 (5.0–6.0 s, confidence 0.90): human pours cold_oil from oil_bottle, "
             "but oil_bottle was never grasped") in result.output
     assert result.output.strip().endswith("does not conform: 6 violations")
 
