@@ -237,6 +237,9 @@ def test_ctrl_c_keeps_every_finished_clip(media, tmp_path):
         [str(Path(sys.executable).with_name("rsk")), "caption", str(long_video), "--checkpoint", str(media["ckpt"]),
          "--out", str(out), "--realtime", "--no-progress"],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
+        # Ctrl-C as at a terminal, even when the suite runs in the background (which ignores SIGINT,
+        # and a child inheriting that never raises KeyboardInterrupt)
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )
     partial = out.with_name(f".{out.name}.{proc.pid}.partial")  # the run's own: a next run never overwrites it
     deadline = time.time() + 60

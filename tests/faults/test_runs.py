@@ -48,7 +48,14 @@ def caption(media, out: Path, *extra: str) -> subprocess.Popen:
     env = dict(os.environ, RSK_CACHE_DIR=os.environ.get("RSK_CACHE_DIR", str(ROOT / ".rsk-cache")))
     return subprocess.Popen([str(RSK), "caption", str(media["long"]), "--checkpoint", str(media["ckpt"]),
                              "--out", str(out), "--no-progress", *extra],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
+                            preexec_fn=interruptible)
+
+
+def interruptible() -> None:
+    """In the child: Ctrl-C (SIGINT) as at a terminal. A suite started in the background (`make test &`,
+    nohup) ignores SIGINT, children inherit that, and Python then never raises KeyboardInterrupt."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
 def clips_in(path: Path, fmt: str) -> int:
