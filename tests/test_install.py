@@ -57,7 +57,11 @@ def test_install_without_train_extra_captions_video(tmp_path: Path):
     records = [json.loads(line) for line in out.read_text().splitlines()]
     assert len(records) == 20 and all(r["caption"] for r in records)
     assert any(r["action"] and r["action"].endswith("#Pouring") for r in records)  # the video shows a pour
-    assert not (tmp_path / "cache").exists()  # the shipped ONNX files ran as they are: nothing exported
+    # the shipped ONNX files ran as they are: nothing exported (the ontology's JSON index and triples are
+    # the only cache a run writes)
+    cache = tmp_path / "cache"
+    written = [p.relative_to(cache) for p in cache.rglob("*") if p.is_file()]
+    assert written and all(p.parts[0] == "ontology" and p.suffix == ".json" for p in written), written
     # the same captions as this (development) install gives
     from typer.testing import CliRunner
 

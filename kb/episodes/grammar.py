@@ -60,7 +60,7 @@ class TaskGrammar:
     def load(cls, ontology: Graph | None = None, transitions: dict | None = None) -> "TaskGrammar":
         """The grammar of `ontology` (the bundled one by default) with `transitions` (the bundled table)."""
         if ontology is None:
-            from rsk.kb.ontology.knowledge import load_graph
+            from rsk.kb.ontology.index import load_graph
 
             ontology = load_graph(None)
         if transitions is None:

@@ -136,7 +136,7 @@ class _Vocabulary:
     def __init__(self):
         from rdflib import RDFS, URIRef
 
-        from rsk.kb.ontology.knowledge import load_graph
+        from rsk.kb.ontology.index import load_graph
         from rsk.kb.ontology.linking import Linker
 
         self.graph = load_graph(None)

@@ -241,7 +241,7 @@ class Grounder:
 
     @classmethod
     def default(cls, hop: float = 0.5) -> "Grounder":
-        from rsk.kb.ontology.knowledge import load_graph
+        from rsk.kb.ontology.index import load_graph
 
         return cls(load_graph(None), hop=hop)
 

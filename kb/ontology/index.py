@@ -102,6 +102,18 @@ def _load(path: str, mtime_ns: int, size: int) -> Graph:
     fmt = guess_format(path) or "xml"
     if path.endswith((".owl", ".rdf")):
         fmt = "xml"
+    digest = _digest(Path(path), size, fmt)
+    graph = _cached_graph(digest) if digest is not None else None
+    if graph is None:
+        graph = _parse(path, fmt)
+        if digest is not None:
+            _write_cache(_graph_cache_file(digest), _graph_data(graph, digest))
+    _GRAPH_FILES[id(graph)] = Path(path)  # so Ontology.of(graph) is the file's (cached) index
+    weakref.finalize(graph, _GRAPH_FILES.pop, id(graph), None)
+    return graph
+
+
+def _parse(path: str, fmt: str) -> Graph:
     graph = Graph()
     try:
         parse_rdflib(graph, path, fmt, error=OntologyLoadError)  # bounded, nothing fetched
@@ -116,8 +128,82 @@ def _load(path: str, mtime_ns: int, size: int) -> Graph:
         ) from None
     if len(graph) == 0:
         raise OntologyLoadError(f"{path}: no triples in the file; is it an ontology?")
-    _GRAPH_FILES[id(graph)] = Path(path)  # so Ontology.of(graph) is the file's (cached) index
-    weakref.finalize(graph, _GRAPH_FILES.pop, id(graph), None)
+    return graph
+
+
+# The parsed triples of a file, cached as JSON keyed by the SHA-256 of its bytes (no pickles): rebuilding
+# the graph from it takes a tenth of parsing the RDF/XML again (about 35 ms against 0.3 s for the bundled
+# ontology's 3,000 triples), which every process that names clips or writes G_e pays. Only files the
+# bounded parser accepted are cached, and only formats whose acceptance depends on the bytes alone
+# (a JSON-LD file's local contexts depend on --allow-imports, so it is always parsed).
+GRAPH_CACHE_VERSION = "ontology-triples-1"
+GRAPH_CACHE_MAX_BYTES = 64 << 20  # larger files are parsed each time (their JSON would be larger still)
+
+
+def _digest(path: Path, size: int, fmt: str) -> str | None:
+    """The SHA-256 of a file that may be served from the triple cache, else None."""
+    from rsk.kb.safe_parse import max_bytes
+
+    if fmt == "json-ld" or size > min(GRAPH_CACHE_MAX_BYTES, max_bytes()):
+        return None
+    try:
+        return hashlib.sha256(path.read_bytes()).hexdigest()
+    except OSError:
+        return None  # the parser words the error
+
+
+def _graph_cache_file(digest: str) -> Path:
+    return cache_dir() / "triples" / f"{digest[:40]}.json"
+
+
+def _graph_data(graph: Graph, digest: str) -> dict:
+    """A graph as JSON: a table of terms (an IRI string, ["b", id], ["l", text, datatype, lang]) and
+    the triples as a flat list of indices into it."""
+    index: dict = {}
+    terms: list = []
+    flat: list[int] = []
+    for triple in graph:
+        for term in triple:
+            i = index.get(term)
+            if i is None:
+                i = index[term] = len(terms)
+                if isinstance(term, URIRef):
+                    terms.append(str(term))
+                elif isinstance(term, BNode):
+                    terms.append(["b", str(term)])
+                else:
+                    terms.append(["l", str(term), str(term.datatype or ""), term.language or ""])
+            flat.append(i)
+    return {"version": GRAPH_CACHE_VERSION, "sha256": digest, "namespaces": [[p, str(ns)] for p, ns in graph.namespaces()],
+            "terms": terms, "triples": flat}
+
+
+def _cached_graph(digest: str) -> Graph | None:
+    """The graph of a file from the triple cache, or None (no cache, a damaged or foreign one)."""
+    from rsk.kb.safe_parse import max_triples
+
+    try:
+        data = json.loads(_graph_cache_file(digest).read_text(encoding="utf-8"))
+        if data.get("version") != GRAPH_CACHE_VERSION or data.get("sha256") != digest:
+            return None
+        terms = []
+        for item in data["terms"]:
+            if isinstance(item, str):
+                terms.append(URIRef(item))
+            elif item[0] == "b":
+                terms.append(BNode())  # fresh, as a parse makes them: graphs of two loads share none
+            else:
+                _, text, datatype, lang = item
+                terms.append(Literal(text, datatype=URIRef(datatype) if datatype else None, lang=lang or None))
+        flat = data["triples"]
+        if len(flat) % 3 or not flat or len(flat) // 3 > max_triples():
+            return None
+        graph = Graph()
+        for prefix, namespace in data["namespaces"]:
+            graph.bind(prefix, namespace, override=True, replace=True)
+        graph.addN((terms[flat[i]], terms[flat[i + 1]], terms[flat[i + 2]], graph) for i in range(0, len(flat), 3))
+    except (OSError, ValueError, KeyError, TypeError, IndexError):
+        return None
     return graph
 
 

@@ -50,7 +50,7 @@ def wnid(iri: str) -> str | None:
 def synset_matches(ontology: Graph | None = None) -> dict[str, tuple[SynsetMatch, ...]]:
     """{wnid: the classes it stands for, exact matches first}, for every WordNet 3.0 synset mapped."""
     if ontology is None:
-        from rsk.kb.ontology.knowledge import load_graph
+        from rsk.kb.ontology.index import load_graph
 
         ontology = load_graph(None)
     key = id(ontology)

@@ -130,3 +130,42 @@ def test_a_files_graph_has_the_files_index():
     graph = load_graph(None)
     onto = Ontology.of(graph)
     assert onto is Ontology.load() and onto.path is not None  # so HermiT's report for the file is found
+
+
+def test_a_files_triples_are_cached_as_json_by_content(tmp_path, monkeypatch):
+    from rdflib.compare import isomorphic
+
+    monkeypatch.setenv("RSK_CACHE_DIR", str(tmp_path / "cache"))
+    path = tmp_path / "o.ttl"
+    path.write_text(SMALL)
+    parsed = load_graph(path)
+    [cached] = (cache_dir() / "triples").glob("*.json")
+    index._load.cache_clear()  # as in a new process
+    path.write_text(SMALL + "# the same triples, other bytes\n")
+    assert not isomorphic(load_graph(path), Graph()) and len(list((cache_dir() / "triples").glob("*.json"))) == 2
+    path.write_text(SMALL)
+    cached.unlink()
+    index._load.cache_clear()
+    again = load_graph(path)  # parsed again, and cached again
+    assert again is not parsed and isomorphic(again, parsed)
+    assert set(again.namespaces()) == set(parsed.namespaces())
+    index._load.cache_clear()
+    from_cache = load_graph(path)
+    assert isomorphic(from_cache, parsed) and set(from_cache.namespaces()) == set(parsed.namespaces())
+    assert Ontology.of(from_cache).ancestors(EX.GlassCup) == {EX.Cup, EX.Container}
+    cached.write_text("{not json")  # damaged: parsed again
+    index._load.cache_clear()
+    assert isomorphic(load_graph(path), parsed)
+
+
+def test_the_bundled_ontology_from_the_triple_cache_equals_the_parse(tmp_path, monkeypatch):
+    from rdflib.compare import isomorphic
+
+    monkeypatch.setenv("RSK_CACHE_DIR", str(tmp_path / "cache"))
+    index._load.cache_clear()
+    parsed = load_graph(None)
+    index._load.cache_clear()
+    cached = load_graph(None)
+    index._load.cache_clear()
+    assert cached is not parsed and len(cached) == len(parsed) > 2000
+    assert isomorphic(cached, parsed) and set(cached.namespaces()) == set(parsed.namespaces())
