@@ -56,6 +56,33 @@ def file_sha256(path: Path) -> str:
     return digest.hexdigest()
 
 
+def weights_sha256(path: Path) -> str:
+    """file_sha256 of a large weights file, remembered in the cache by its path, size, mtime and inode
+    (as git's index does), so a run does not hash 19 MB of EfficientNet weights (40-100 ms) to find
+    the ONNX file exported from them. Any change of the four hashes the file again."""
+    import json
+
+    path = Path(path)
+    stat = path.stat()
+    key = [str(path.resolve()), stat.st_size, stat.st_mtime_ns, stat.st_ino]
+    memo = cache_dir() / "sha256" / (hashlib.sha256(key[0].encode()).hexdigest()[:32] + ".json")
+    try:
+        seen = json.loads(memo.read_text(encoding="utf-8"))
+        if seen.get("key") == key and isinstance(seen.get("sha256"), str) and len(seen["sha256"]) == 64:
+            return seen["sha256"]
+    except (OSError, ValueError, AttributeError):
+        pass
+    sha = file_sha256(path)
+    try:  # best effort: a read-only cache only costs the next run the hashing
+        memo.parent.mkdir(parents=True, exist_ok=True)
+        tmp = memo.with_name(f".{memo.name}.{os.getpid()}.tmp")
+        tmp.write_text(json.dumps({"key": key, "sha256": sha}), encoding="utf-8")
+        tmp.replace(memo)
+    except OSError:
+        pass
+    return sha
+
+
 def resize_frames(images: Sequence[np.ndarray], size: int = 224) -> np.ndarray:
     """RGB uint8 images of any size -> (B, size, size, 3) uint8, squashed to the square input.
 
@@ -322,7 +349,7 @@ def load_backbone(
             path = None
     if path is not None and not path.is_file():
         raise CheckpointError(f"{path}: backbone weights file not found")
-    sha = file_sha256(path) if path is not None else None
+    sha = weights_sha256(path) if path is not None else None
     build = _resnet50_module if name == "resnet50" else partial(_efficientnet_module, name=name)
     if runtime == "torch":
         if not _torch_available():

@@ -183,11 +183,14 @@ class CaptionedStream:
         return int(getattr(self._src, "dropped", 0))
 
     def __iter__(self) -> Iterator[ClipObservation]:
-        from tqdm import tqdm
-
         video = AttentionVideo(self._video_path, self.fps) if self._video_path is not None else None
-        bar = tqdm(total=getattr(self._src, "frame_count", None), unit="frame", desc="caption",
-                   file=self._progress, disable=self._progress is None, mininterval=0.5, leave=False)
+        if self._progress is None:  # no bar: tqdm is not even imported
+            bar: Any = _NoBar()
+        else:
+            from tqdm import tqdm
+
+            bar = tqdm(total=getattr(self._src, "frame_count", None), unit="frame", desc="caption",
+                       file=self._progress, mininterval=0.5, leave=False)
 
         def seen(_frame) -> None:
             self.frames += 1
@@ -213,6 +216,28 @@ class CaptionedStream:
         getattr(self._src, "close", lambda: None)()
 
 
+class _NoBar:
+    def update(self, n: int = 1) -> None: ...
+
+    def set_postfix_str(self, text: str, refresh: bool = True) -> None: ...
+
+    def close(self) -> None: ...
+
+
+class DeferredWatcher:
+    """A scene watcher made when the first clip needs measuring (`make()` -> a SceneWatcher), so a run
+    whose clips all look familiar imports no perception and loads none of its networks."""
+
+    def __init__(self, make: Callable[[], Any]):
+        self._make = make
+        self.watcher: Any = None
+
+    def observe(self, images: Sequence[np.ndarray], new_from: int = 0) -> Any:
+        if self.watcher is None:
+            self.watcher = self._make()
+        return self.watcher.observe(images, new_from)
+
+
 MAX_WINDOW = 3600  # frames in one clip; a larger window is a typo (and allocates its features)
 
 
@@ -229,15 +254,16 @@ def caption_source(
     topic: str | None = None,
     attention_video: Path | None = None,
     progress: IO[str] | None = None,
-    perception: Sequence[str] | None = None,
+    perception: Sequence[str] | Callable[[], Sequence[str]] | None = None,
 ) -> CaptionedStream:
     """Open SOURCE (a video, camera index, frame folder, image glob or bag) for captioning with a
     checkpoint (the shipped one if None; a .pt or its .onnx.zip): the source first, so a bad one
     fails before the model loads, then the model and its backbone. The inference settings are the
     checkpoint's (its window and backbone) unless given; `runtime` ("onnx", the default, or "torch")
     runs both the captioner and the backbone. `perception`: the WordNet synsets of the objects to look
-    for in clips the model does not find familiar (real camera footage; see perception/scene.py), or
-    None for none."""
+    for in clips the model does not find familiar (real camera footage; see perception/scene.py), or a
+    function giving them, or None for none. The watcher is made, and perception imported, at the first
+    unfamiliar clip: a run the model finds familiar throughout never loads it."""
     from rsk.captioner.runtime import load_captioner
     from rsk.captioner.stream import open_source
 
@@ -256,10 +282,15 @@ def caption_source(
         raise
     watcher = None
     if perception is not None:
-        from rsk.captioner.perception.hands import load_hand_finder
-        from rsk.captioner.perception.scene import SceneWatcher
+        fps = float(getattr(src, "fps", 30.0) or 30.0)
 
-        watcher = SceneWatcher(synsets=list(perception), make_hands=load_hand_finder,
-                               fps=float(getattr(src, "fps", 30.0) or 30.0))
+        def make_watcher():
+            from rsk.captioner.perception.hands import load_hand_finder
+            from rsk.captioner.perception.scene import SceneWatcher
+
+            synsets = perception() if callable(perception) else perception
+            return SceneWatcher(synsets=list(synsets), make_hands=load_hand_finder, fps=fps)
+
+        watcher = DeferredWatcher(make_watcher)
     return CaptionedStream(src, model, backbone, settings, spec=source, attention_video=attention_video,
                            progress=progress, watcher=watcher)

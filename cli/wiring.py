@@ -15,5 +15,6 @@ def caption_clips(source: str, checkpoint=None, *, perception: bool = True, **op
     from rsk.captioner.pipeline import caption_source
     from rsk.kb.ontology.grounding import GroundedStream, object_synsets
 
-    synsets = object_synsets() if perception else None
-    return GroundedStream(caption_source(source, checkpoint, perception=synsets, **options))
+    # the synsets are read when a first clip looks unfamiliar (the watcher is made then), not before
+    return GroundedStream(caption_source(source, checkpoint, perception=object_synsets if perception else None,
+                                         **options))

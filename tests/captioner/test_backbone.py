@@ -2,6 +2,8 @@
 from __future__ import annotations
 
 import importlib.util
+import json
+import os
 from pathlib import Path
 
 import numpy as np
@@ -154,7 +156,23 @@ def test_early_maps_are_the_networks_own_block_outputs(tmp_path: Path, monkeypat
     assert taps[tap + 1].shape[-1] == shape[-1] // 2  # the next block halves the map: the finest map of its width
     shipped = bb.bundled_onnx(name, fast.weights_sha256)
     if shipped is not None:  # the shipped checkpoint's backbone ships exported: nothing goes to the cache
-        assert fast.onnx_path == shipped and not (tmp_path / "cache").exists()
+        assert fast.onnx_path == shipped and not list((tmp_path / "cache").rglob("*.onnx*"))
     else:
         (cached,) = (tmp_path / "cache").glob("*.onnx")
         assert cached.name.startswith(f"{name}-")  # its own ONNX file beside the full network's
+
+
+def test_a_weights_files_hash_is_remembered_until_the_file_changes(tmp_path: Path, monkeypatch):
+    monkeypatch.setenv("RSK_CACHE_DIR", str(tmp_path / "cache"))
+    weights = tmp_path / "w.pth"
+    weights.write_bytes(b"a" * 4096)
+    assert bb.weights_sha256(weights) == bb.file_sha256(weights)
+    (memo,) = (tmp_path / "cache" / "sha256").glob("*.json")
+    record = json.loads(memo.read_text())
+    memo.write_text(json.dumps({**record, "sha256": "f" * 64}))  # what the memo says is what a run uses...
+    assert bb.weights_sha256(weights) == "f" * 64
+    weights.write_bytes(b"b" * 4096)  # ...until the file changes (here its mtime; same size)
+    os.utime(weights, ns=(record["key"][2] + 10**9, record["key"][2] + 10**9))
+    assert bb.weights_sha256(weights) == bb.file_sha256(weights) != record["sha256"]
+    memo.write_text("{damaged")
+    assert bb.weights_sha256(weights) == bb.file_sha256(weights)

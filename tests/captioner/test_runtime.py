@@ -209,7 +209,9 @@ def test_caption_without_torch_gives_the_torch_captions(tmp_path: Path):
     run = run_torch_free(["caption", "examples/pour.mp4", "--tail", "--out", str(onnx_out), "--no-progress"], cache)
     assert run.returncode == 0, run.stderr
     assert "LOADED []" in run.stderr
-    assert not cache.exists()
+    # nothing exported: the ontology's JSON index and triples are all a torch-free run caches
+    written = [p.relative_to(cache) for p in cache.rglob("*") if p.is_file()]
+    assert all(p.parts[0] == "ontology" and p.suffix == ".json" for p in written), written
     from typer.testing import CliRunner
 
     from rsk.cli.main import app
