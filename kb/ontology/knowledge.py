@@ -26,14 +26,16 @@ from __future__ import annotations
 import subprocess
 import weakref
 from pathlib import Path
-from typing import Iterable
+from typing import TYPE_CHECKING, Iterable
 
-import networkx as nx
 from rdflib import OWL, RDF, RDFS, SKOS, BNode, Graph, Literal, URIRef
 
 from rsk.errors import RenderError, UnknownEntityError, UsageError
 from rsk.kb.ontology.index import EDGE_ANNOTATIONS, Ontology, load_graph
 from rsk.kb.ontology.names import local_name
+
+if TYPE_CHECKING:  # networkx is imported when a G_e graph is asked for, not for its triples
+    import networkx as nx
 
 __all__ = ["load_graph", "entity_graph", "entity_rdf", "entity_triples", "entity_dot", "entity_json",
            "entity_text", "render_dot", "resolve_entity", "query", "edge_text", "iter_edges"]
@@ -76,7 +78,7 @@ def entity_triples(term: URIRef, ontology: Graph | None = None, depth: int | Non
     Blank nodes are the ontology's, so the union of several G_e shares each axiom once (eq. 3).
     Inferred superclasses are added as plain rdfs:subClassOf triples.
     """
-    return _index(ontology).entity(term, depth, inferred, individuals)[1]
+    return _index(ontology).triples(term, depth, inferred, individuals)
 
 
 def entity_rdf(term: URIRef, ontology: Graph | None = None, depth: int | None = None,
@@ -168,7 +170,8 @@ class _Index:
         self.fast = _Triples(graph)
         self.onto = Ontology.of(graph)
         self._descriptions: dict[URIRef, tuple] = {}
-        self.cache: dict[tuple, tuple[nx.MultiDiGraph, frozenset]] = {}
+        self.cache: dict[tuple, tuple[_Sketch, frozenset]] = {}
+        self.graphs: dict[tuple, nx.MultiDiGraph] = {}
         self._inferred: dict[URIRef, set[URIRef]] | None = None
         self.all_disjoint: dict[URIRef, list[BNode]] = {}
         for axiom in graph.subjects(RDF.type, OWL.AllDisjointClasses):
@@ -176,7 +179,19 @@ class _Index:
                 for member in _items(graph, members):
                     self.all_disjoint.setdefault(member, []).append(axiom)
 
-    def entity(self, term, depth, inferred, individuals):
+    def entity(self, term, depth, inferred, individuals) -> tuple[nx.MultiDiGraph, frozenset]:
+        """G_e as a frozen networkx graph and as triples."""
+        key, (sketch, triples) = self._built(term, depth, inferred, individuals)
+        graph = self.graphs.get(key)
+        if graph is None:
+            graph = self.graphs[key] = sketch.graph()
+        return graph, triples
+
+    def triples(self, term, depth, inferred, individuals) -> frozenset:
+        """G_e's triples alone (what a dynamic graph writes): networkx is not needed for them."""
+        return self._built(term, depth, inferred, individuals)[1][1]
+
+    def _built(self, term, depth, inferred, individuals) -> tuple[tuple, tuple["_Sketch", frozenset]]:
         if depth is not None and depth < 1:
             raise UsageError(f"depth must be 1 or more, got {depth}")
         if not isinstance(term, URIRef):
@@ -189,9 +204,9 @@ class _Index:
                                        "pass the ontology that defines it with --ontology")
             builder = _Builder(self, term, inferred)
             builder.run(depth, individuals)
-            hit = (nx.freeze(builder.nx), frozenset(builder.triples))
+            hit = (builder.nx, frozenset(builder.triples))
             self.cache[key] = hit
-        return hit
+        return key, hit
 
     def description(self, term: URIRef) -> tuple:
         found = self._descriptions.get(term)
@@ -215,13 +230,48 @@ class _Index:
 _INDEXES: dict[int, _Index] = {}
 
 
+class _Sketch:
+    """A G_e's nodes and edges in insertion order, as the builder adds them; `graph()` makes the networkx
+    MultiDiGraph of it (the same graph the builder used to make directly), so writing a G_e's triples
+    never imports networkx."""
+
+    def __init__(self, **attrs):
+        self.attrs = attrs
+        self.nodes: dict = {}
+        self.edges: dict[tuple, dict] = {}  # (source, target, key) -> attributes
+        self.pairs: set[tuple] = set()
+
+    def __contains__(self, node) -> bool:
+        return node in self.nodes
+
+    def add_node(self, node, **attrs) -> None:
+        self.nodes.setdefault(node, {}).update(attrs)
+
+    def has_edge(self, source, target, key=None) -> bool:
+        return (source, target) in self.pairs if key is None else (source, target, key) in self.edges
+
+    def add_edge(self, source, target, key, **attrs) -> None:
+        for node in (source, target):
+            self.nodes.setdefault(node, {})
+        self.pairs.add((source, target))
+        self.edges.setdefault((source, target, key), {}).update(attrs)
+
+    def graph(self) -> nx.MultiDiGraph:
+        import networkx as nx
+
+        out = nx.MultiDiGraph(**self.attrs)
+        out.add_nodes_from(self.nodes.items())
+        out.add_edges_from((s, t, k, attrs) for (s, t, k), attrs in self.edges.items())
+        return nx.freeze(out)
+
+
 class _Builder:
     def __init__(self, index: _Index, term: URIRef, inferred: bool):
         self.index = index
         self.g = index.fast
         self.term = term
         self.inferred = inferred
-        self.nx = nx.MultiDiGraph(entity=term)
+        self.nx = _Sketch(entity=term)
         self.triples: set = set()
         self._expanded: set = set()
 
@@ -623,6 +673,8 @@ def entity_json(graph: nx.MultiDiGraph, link=None) -> dict:
 
 def entity_text(graph: nx.MultiDiGraph, link=None) -> str:
     """G_e for people: a header (how the name was linked), then one edge a line."""
+    import networkx as nx
+
     labels = nx.get_node_attributes(graph, "label")
     entity = graph.graph.get("entity")
     lines = []

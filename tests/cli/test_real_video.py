@@ -102,3 +102,43 @@ def test_min_confidence_leaves_clips_out_and_counts_them(media):
     assert "4 clips below confidence 0.99 left out" in result.stderr
     bad = runner.invoke(app, ["caption", str(media["video"]), "--min-confidence", "1.5"])
     assert bad.exit_code == 2 and "--min-confidence 1.5" in bad.stderr
+
+
+LOADED = """
+import sys
+from rsk.cli.launch import main
+sys.argv = ["rsk", *sys.argv[1:]]
+try:
+    main()
+finally:
+    heavy = ("torch", "networkx", "tqdm", "ai_edge_litert", "rsk.captioner.perception")
+    print("LOADED", " ".join(sorted(m for m in sys.modules if m.split(".")[0] in heavy[:4] or m.startswith(heavy[4]))),
+          file=sys.stderr)
+"""
+
+
+def loaded_by_caption(video: Path, checkpoint: Path, cache: Path) -> set[str]:
+    import os
+    import subprocess
+    import sys
+
+    run = subprocess.run([sys.executable, "-c", LOADED, "caption", str(video), "--checkpoint", str(checkpoint),
+                          "--emit", "jsonl", "--no-progress"], capture_output=True, text=True,
+                         env=dict(os.environ, RSK_CACHE_DIR=str(cache)), timeout=600)
+    assert run.returncode == 0, run.stderr
+    [line] = [line for line in run.stderr.splitlines() if line.startswith("LOADED")]
+    return set(line.split()[1:])
+
+
+def test_perception_is_imported_only_when_a_clip_looks_unfamiliar(media, tmp_path, monkeypatch):
+    """What `rsk caption` imports, as a new process: a familiar run no perception (nor torch, networkx
+    for G_e's triples, tqdm without a progress bar); an unfamiliar one the scene watcher."""
+    from rsk.captioner.backbone import load_backbone
+    from rsk.captioner.runtime import load_captioner
+
+    monkeypatch.setenv("RSK_CACHE_DIR", str(tmp_path / "cache"))
+    for name in ("familiar", "unfamiliar"):  # exported here once, so the runs below need no torch
+        load_backbone(load_captioner(media[name]).inference().backbone)
+    assert loaded_by_caption(media["video"], media["familiar"], tmp_path / "cache") == set()
+    unfamiliar = loaded_by_caption(media["video"], media["unfamiliar"], tmp_path / "cache")
+    assert "rsk.captioner.perception.scene" in unfamiliar and not unfamiliar & {"torch", "networkx"}
