@@ -15,7 +15,7 @@ import pytest
 
 from rsk.captioner.backbone import load_backbone
 from rsk.captioner.extraction import extract_dataset
-from rsk.captioner.features import FeatureStore, load_labelled, writing
+from rsk.captioner.features import LOOK, FeatureStore, load_labelled, parent_key, writing
 from rsk.errors import DatasetError, UsageError
 
 from ._media import ROOT
@@ -137,11 +137,18 @@ def test_training_reads_the_folder_without_recomputing(dataset: Path, tmp_path: 
     made = runner.invoke(app, ["features", str(dataset), "--out", str(out), "--preset", "tiny", "--workers", "2", "-q"])
     assert made.exit_code == 0, made.output
     assert "6 computed" in made.output
-    stamp = (out / "index.json").stat().st_mtime_ns
+    extracted = json.loads((out / "index.json").read_text())["videos"]
     trained = runner.invoke(app, ["train", str(dataset), "--preset", "tiny", "--features", str(out), "--out",
                                   str(tmp_path / "model"), "--device", "cpu", "-q"])
     assert trained.exit_code == 0, trained.output
-    assert (out / "index.json").stat().st_mtime_ns == stamp  # nothing computed again
+    after = json.loads((out / "index.json").read_text())["videos"]
+    assert {k: after[k] for k in extracted} == extracted  # nothing computed again...
+    import torch
+
+    held = set(torch.load(tmp_path / "model" / "best.pt", weights_only=True)["info"]["val_videos"])
+    # ...only the held-out videos' recoloured copies were added, for the calibration (rsk train)
+    assert {parent_key(k) for k in set(after) - set(extracted)} == held and all(LOOK in k for k in set(after) - set(extracted))
+    stamp = (out / "index.json").stat().st_mtime_ns
     scored = runner.invoke(app, ["evaluate", str(dataset), "--checkpoint", str(tmp_path / "model" / "best.pt"),
                                  "--features", str(out), "--no-meteor", "-q"])
     assert scored.exit_code == 0, scored.output
