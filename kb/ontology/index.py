@@ -9,7 +9,8 @@ Built once from the ontology's triples (rdflib), then held in plain dicts of IRI
 methods take and return rdflib terms. For a file, the index is cached on disk as JSON keyed by the
 SHA-256 of the file's bytes, under `$RSK_CACHE_DIR/ontology/` (default `~/.cache/rsk/ontology/`),
 so a process that only links words (`rsk caption`'s start) reads the JSON instead of parsing the
-RDF/XML. The rdflib graph itself is parsed only when something asks for `.graph` (G_e does).
+RDF/XML. The rdflib graph itself is built only when something asks for `.graph` (G_e does), or
+`load_graph`: from the file's triples, cached as JSON the same way (`ontology/triples/`), else parsed.
 
 Hierarchy: the told named superclasses of a class are its `rdfs:subClassOf` classes, the classes it
 is `owl:equivalentClass` to (either way round) and the named parts of an intersection it is a
