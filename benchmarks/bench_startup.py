@@ -10,12 +10,12 @@ files cached as they are after a first run (an untimed warm-up run of every row 
 
 - familiar: examples/pour.mp4 (rendered like the training data) cut to its first 30 frames and
   scaled to 640 x 480;
-- unfamiliar: a textured 640 x 480 scene with moving shapes (bench_caption.make_video), with the
-  shipped checkpoint, which keeps no familiarity statistics and so never runs perception;
-- unfamiliar, perception: the same video with the shipped checkpoint given statistics by which every
+- made scene: a textured 640 x 480 scene with moving shapes (bench_caption.make_video), with the
+  shipped checkpoint (which finds it familiar enough to keep its own words: see the last table);
+- made scene, perception: the same video with the shipped checkpoint given statistics by which every
   clip is unfamiliar (and a calibration that trusts its own words at 1e-9), so the clip goes through
   perception (the ImageNet region scorer, the hand models on LiteRT, optical flow) and is named
-  through the ontology: the most `rsk caption` does for a clip.
+  through the ontology: the most `rsk caption` does for a clip, as for real camera footage.
 
 `--runtime torch` of the familiar video is the PyTorch path beside them. CPU is user + system seconds
 of the process, the figure that does not depend on the load. The import tables run `python -X
@@ -134,15 +134,18 @@ def familiar_video(path: Path) -> Path:
     return path
 
 
-def everything_unfamiliar(path: Path) -> Path:
+def everything_unfamiliar(folder: Path) -> Path:
     """The shipped checkpoint with familiarity statistics by which no clip is familiar (energy >= 0 > p99)
-    and a calibration that trusts its own sentence at sigmoid(-20): every clip goes through perception."""
+    and a calibration that trusts its own sentence at sigmoid(-20): every clip goes through perception.
+    Named by the shipped checkpoint's hash, so a new shipped checkpoint makes a new one."""
     import numpy as np
     import torch
 
+    from rsk.captioner.backbone import file_sha256
     from rsk.captioner.familiarity import validation_statistics
     from rsk.captioner.runtime import default_checkpoint
 
+    path = folder / f"everything-unfamiliar-{file_sha256(default_checkpoint())[:12]}.pt"
     if path.exists():
         return path
     ckpt = torch.load(default_checkpoint(), weights_only=True)
@@ -173,7 +176,7 @@ def main(argv: list[str] | None = None) -> None:
     bench = ROOT / "build" / "bench"
     familiar = familiar_video(bench / "pour_640x480_30.mp4")
     unfamiliar = make_video(bench / "caption_640x480_30.mp4", 30)
-    perceiving = everything_unfamiliar(bench / "everything-unfamiliar.pt")
+    perceiving = everything_unfamiliar(bench)
     out = work / "one.trig"
     trees = {"this tree": "-"}
     compiled(ROOT)
@@ -189,16 +192,16 @@ def main(argv: list[str] | None = None) -> None:
         "`python -c pass`": lambda tree: [sys.executable, "-c", "pass"],
         "`rsk --help`": lambda tree: rsk(tree, "--help"),
         "`rsk caption` familiar 1 s": lambda tree: rsk(tree, caption[0], str(familiar), *caption[1:]),
-        "`rsk caption` unfamiliar 1 s (shipped checkpoint: no perception)":
+        "`rsk caption` made scene 1 s":
             lambda tree: rsk(tree, caption[0], str(unfamiliar), *caption[1:]),
-        "`rsk caption` unfamiliar 1 s, perception on every clip":
+        "`rsk caption` made scene 1 s, perception on every clip":
             lambda tree: rsk(tree, caption[0], str(unfamiliar), *caption[1:], "--checkpoint", str(perceiving)),
     }
     if args.long:
         long_video = make_video(bench / f"caption_640x480_{args.long}.mp4", args.long)
-        commands[f"`rsk caption` unfamiliar {args.long} frames (shipped checkpoint)"] = \
+        commands[f"`rsk caption` made scene {args.long} frames"] = \
             lambda tree: rsk(tree, caption[0], str(long_video), *caption[1:])
-        commands[f"`rsk caption` unfamiliar {args.long} frames, perception on every clip"] = \
+        commands[f"`rsk caption` made scene {args.long} frames, perception on every clip"] = \
             lambda tree: rsk(tree, caption[0], str(long_video), *caption[1:], "--checkpoint", str(perceiving))
     rows: dict[str, list[str]] = {}
     for name, make in commands.items():
@@ -243,6 +246,22 @@ def main(argv: list[str] | None = None) -> None:
         frames = args.long if f" {args.long} frames" in name else 30 if "1 s" in name else None
         rate = f"{frames / statistics.median(walls):.0f}" if frames else ""
         print(f"| {name} | {statistics.median(walls):.2f} | {min(walls):.2f} | {statistics.median(cpus):.2f} | {rate} |")
+    print()
+    print("What the model made of each video (this tree; `--emit jsonl`):")
+    print()
+    print("| video, checkpoint | clips | named by | familiarity |")
+    print("| --- | ---: | --- | ---: |")
+    import json
+
+    for name, extra in (("familiar, shipped", (str(familiar),)), ("made scene, shipped", (str(unfamiliar),)),
+                        ("made scene, everything unfamiliar", (str(unfamiliar), "--checkpoint", str(perceiving)))):
+        lines = work / "clips.jsonl"
+        timed(rsk("-", "caption", *extra, "--emit", "jsonl", "--out", str(lines), "--no-progress"))
+        records = [json.loads(line) for line in lines.read_text().splitlines() if line.strip()]
+        named = sorted({r.get("named_by") or "?" for r in records})
+        known = [r["familiarity"] for r in records if r.get("familiarity") is not None]
+        print(f"| {name} | {len(records)} | {', '.join(named)} | "
+              f"{'none' if not known else f'{min(known):.2f}-{max(known):.2f}'} |")
     for label in trees:
         print()
         print(f"`python -X importtime`, {label}: cumulative import seconds of each package; - = never imported")
