@@ -11,7 +11,8 @@ files cached as they are after a first run (an untimed warm-up run of every row 
 - familiar: examples/pour.mp4 (rendered like the training data) cut to its first 30 frames and
   scaled to 640 x 480;
 - made scene: a textured 640 x 480 scene with moving shapes (bench_caption.make_video), with the
-  shipped checkpoint (which finds it familiar enough to keep its own words: see the last table);
+  shipped checkpoint (which finds it familiar enough to keep its own words: see the table of who
+  named each clip);
 - made scene, perception: the same video with the shipped checkpoint given statistics by which every
   clip is unfamiliar (and a calibration that trusts its own words at 1e-9), so the clip goes through
   perception (the ImageNet region scorer, the hand models on LiteRT, optical flow) and is named
@@ -170,7 +171,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--baseline-name", default="baseline", help="what to call it in the tables")
     parser.add_argument("--no-torch", action="store_true", help="leave out the --runtime torch row")
     parser.add_argument("--long", type=int, default=0, metavar="FRAMES",
-                        help="also time whole runs over the unfamiliar scene this long, with frames/s (throughput)")
+                        help="also time whole runs over the made scene this long, with frames/s (throughput)")
     args = parser.parse_args(argv)
     work = Path(tempfile.mkdtemp(prefix="rsk-bench-startup-"))
     bench = ROOT / "build" / "bench"
