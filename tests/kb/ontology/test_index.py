@@ -177,3 +177,42 @@ def test_no_module_builds_a_hierarchy_index_of_its_own():
             elif node.func.attr == "subject_objects" and names & WHOLE_GRAPH_READS:
                 found.append(f"{rel}:{node.lineno}: subject_objects({', '.join(sorted(names))})")
     assert found == [], "use rsk.kb.ontology.index.Ontology (ancestors, descendants, mapped): " + "; ".join(found)
+
+
+def test_a_files_triples_are_cached_as_json_by_content(tmp_path, monkeypatch):
+    from rdflib.compare import isomorphic
+
+    monkeypatch.setenv("RSK_CACHE_DIR", str(tmp_path / "cache"))
+    path = tmp_path / "o.ttl"
+    path.write_text(SMALL)
+    parsed = load_graph(path)
+    [cached] = (cache_dir() / "triples").glob("*.json")
+    index._load.cache_clear()  # as in a new process
+    path.write_text(SMALL + "# the same triples, other bytes\n")
+    assert not isomorphic(load_graph(path), Graph()) and len(list((cache_dir() / "triples").glob("*.json"))) == 2
+    path.write_text(SMALL)
+    cached.unlink()
+    index._load.cache_clear()
+    again = load_graph(path)  # parsed again, and cached again
+    assert again is not parsed and isomorphic(again, parsed)
+    assert set(again.namespaces()) == set(parsed.namespaces())
+    index._load.cache_clear()
+    from_cache = load_graph(path)
+    assert isomorphic(from_cache, parsed) and set(from_cache.namespaces()) == set(parsed.namespaces())
+    assert Ontology.of(from_cache).ancestors(EX.GlassCup) == {EX.Cup, EX.Container}
+    cached.write_text("{not json")  # damaged: parsed again
+    index._load.cache_clear()
+    assert isomorphic(load_graph(path), parsed)
+
+
+def test_the_bundled_ontology_from_the_triple_cache_equals_the_parse(tmp_path, monkeypatch):
+    from rdflib.compare import isomorphic
+
+    monkeypatch.setenv("RSK_CACHE_DIR", str(tmp_path / "cache"))
+    index._load.cache_clear()
+    parsed = load_graph(None)
+    index._load.cache_clear()
+    cached = load_graph(None)
+    index._load.cache_clear()
+    assert cached is not parsed and len(cached) == len(parsed) > 2000
+    assert isomorphic(cached, parsed) and set(cached.namespaces()) == set(parsed.namespaces())
