@@ -23,7 +23,7 @@ def ask(
     question: str = typer.Argument(..., help="The question, e.g. \"what did the human pour into the centric_bowl?\""),
     emit: AskEmit = typer.Option(AskEmit.table, "--emit", help="table, json or csv."),
     out: Optional[Path] = typer.Option(None, "--out", "-o", help="Write the answer to FILE instead of stdout."),
-    show_sparql: bool = typer.Option(False, "--show-sparql", help="Print the SPARQL the question compiles to (on stderr)."),
+    show_sparql: bool = typer.Option(False, "--show-sparql", help="Print the SPARQL the question compiles to (on stderr) and answer by it, not from the step table."),
 ) -> None:
     """Answer a question about what happened, when, to what, and what comes next.
 
@@ -45,7 +45,9 @@ def ask(
     if not has_steps(store):
         store = with_episodes(store, causal=False).store
     try:
-        answer = ask_question(store, question)
+        # --show-sparql answers by the SPARQL it prints (the reference path); otherwise a store folder is
+        # answered from its step table, the same rows
+        answer = ask_question(store, question, fast=False if show_sparql else None)
     finally:
         store.close()
     if show_sparql:

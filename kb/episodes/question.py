@@ -74,6 +74,7 @@ class Question:
     match: "Match | None" = None  # what ?step's event must be: the role index binds ?step to the steps that are
     latest: bool = False  # only the latest matching step answers (contents)
     until: float | None = None  # ... the latest that starts by then
+    pattern: str | None = None  # what GRAPH ?step must hold (contents, before / after: the step table's query)
 
 
 @dataclass
@@ -93,6 +94,7 @@ class Answer:
     rows: list[list]
     summary: str | None = None
     steps_bound: list[str] = field(default_factory=list)
+    path: str = "sparql"  # "index": answered from the step table (rsk.kb.episodes.answering), else by the SPARQL
 
     @property
     def values(self) -> list[str]:
@@ -308,14 +310,16 @@ def compile_question(text: str) -> Question:
         upto = f"FILTER(?start <= {t!r}) " if t is not None else ""
         # the latest step that tells what is in C, and what it tells (a step tells one substance); the
         # substance is ordered before the unbound one a hold without `with` leaves, to pick the row that says it
+        pattern = (f"{cflt}{{ ?c rs:contains ?substance }} UNION {{ ?substance rs:pouredInto ?c }} UNION "
+                   "{ ?e rs:hasPatient ?c ; a ?k FILTER(?k IN (rs:Holding, rs:Moving)) }")
+        # ties (one start, one substance) go to the latest end, then the greatest step IRI: one answer, always
         sparql = (PREFIXES + "SELECT ?substanceName ?start ?end ?step WHERE { "
                   "{ SELECT ?step ?start ?end ?substance WHERE { " + _STEP + " " + upto +
-                  f"GRAPH ?step {{ {cflt}{{ ?c rs:contains ?substance }} UNION {{ ?substance rs:pouredInto ?c }} UNION "
-                  "{ ?e rs:hasPatient ?c ; a ?k FILTER(?k IN (rs:Holding, rs:Moving)) } } } "
-                  "ORDER BY DESC(?start) DESC(?substance) LIMIT 1 } "
+                  f"GRAPH ?step {{ {pattern} }} }} "
+                  "ORDER BY DESC(?start) DESC(?substance) DESC(?end) DESC(?step) LIMIT 1 } "
                   "BIND (REPLACE(STR(?substance), \"^.*[/#]\", \"\") AS ?substanceName) }")
         return Question(text, "contents", sparql, ["substance", "from (s)", "to (s)", "step"], match=match,
-                        latest=True, until=t)
+                        latest=True, until=t, pattern=pattern)
     # what happened before/after A verb X
     if r := m(rf"what happened (before|after) {ent} {verb}(?: at| to)?(?: {ent})?"):
         which, agent, action, obj = r.group(1), r.group(2), VERBS[r.group(3)], r.group(4)
@@ -326,7 +330,7 @@ def compile_question(text: str) -> Question:
         sparql = (PREFIXES + "SELECT ?text ?ostart ?oend ?ostep WHERE { ?step a rs:Step . "
                   f"GRAPH ?step {{ {ev} }} GRAPH {graph_of_link} {{ {link} }} GRAPH ?ostep {{ ?other rs:inStep ?ostep }} "
                   "?ostep rs:captionText ?text ; rs:startSeconds ?ostart ; rs:endSeconds ?oend } ORDER BY ?ostart")
-        return Question(text, which, sparql, ["step", "from (s)", "to (s)", "iri"], match=match)
+        return Question(text, which, sparql, ["step", "from (s)", "to (s)", "iri"], match=match, pattern=ev)
     # how many times / how long / when
     for prefix, form in (("how many times", "how many"), ("how often", "how many"), ("how long", "how long"),
                          ("when", "when")):
@@ -458,7 +462,11 @@ class StepIndex:
     CLASSES = f"""SELECT DISTINCT ?x ?c WHERE {{ ?step a <{RS}Step>
       GRAPH ?step {{ ?ev <{RS}inStep> ?step ; ?role ?x . ?x a ?c }} VALUES ?role {{ {" ".join(f"<{RS}{r}>" for r in ROLES)} }} }}"""
 
-    def __init__(self, spans: list[tuple[str, float, float]], last: list[str], roles: StepRoles):
+    LAST = f"""SELECT ?run (MAX(?i) AS ?last) WHERE {{ ?step a <{RS}Step> ; <{RS}stepIndex> ?i ; <{RS}inRun> ?run }}
+      GROUP BY ?run"""
+    VERSION = 2  # of the kept file: 2 adds the step table
+
+    def __init__(self, spans: list[tuple[str, float, float]], last: list[str], roles: StepRoles, table=None):
         from rsk.kb.graph.timeindex import ClipSpan, TimeIndex
 
         self.spans = spans
@@ -466,9 +474,22 @@ class StepIndex:
         self.start_of = {step: a for step, a, _ in spans}
         self.last = last
         self.roles = roles
+        self.table = table  # rsk.kb.episodes.answering.StepTable: what the fast path answers from (None: none)
+        self.changes = 0  # the store's change count it was built or loaded at
 
     @classmethod
-    def from_store(cls, store) -> "StepIndex":
+    def from_store(cls, store, table: bool = True) -> "StepIndex":
+        """The index of a store; `table`: with the step table (three queries that read every step's graph;
+        the role index is then derived from them), else the role index only (two queries, for an endpoint)."""
+        from rsk.kb.episodes.answering import StepTable
+
+        found = StepTable.build(store) if table else None
+        if found is not None:
+            types, roles, classes = found.role_rows
+            spans = [(step, a, b) for i, step in enumerate(found.steps) for a in found.starts[i] for b in found.ends[i]
+                     if isinstance(a, (int, float)) and isinstance(b, (int, float))]
+            last = [f"{str(run)[:-len('run')]}step/{int(str(i))}" for run, i in sorted(store.query(cls.LAST).rows)]
+            return cls(spans, last, StepRoles(types, roles, classes), found)
         spans, latest, types, roles = [], {}, [], []
         for step, a, b, i, run, said in store.query(cls.STEPS).rows:
             step, run = str(step), str(run)
@@ -488,9 +509,10 @@ class StepIndex:
 
     def save(self, path: Path, stamp: str) -> None:
         tmp = path.with_name(path.name + ".tmp")
-        tmp.write_text(json.dumps({"stamp": stamp, "spans": self.spans, "last": self.last, "types": self.roles.types,
-                                   "roles": self.roles.roles,
-                                   "classes": {x: sorted(cs) for x, cs in self.roles.classes.items()}}))
+        tmp.write_text(json.dumps({"version": self.VERSION, "stamp": stamp, "spans": self.spans, "last": self.last,
+                                   "types": self.roles.types, "roles": self.roles.roles,
+                                   "classes": {x: sorted(cs) for x, cs in self.roles.classes.items()},
+                                   "table": self.table.to_json() if self.table is not None else None}))
         tmp.replace(path)
 
     @classmethod
@@ -500,35 +522,51 @@ class StepIndex:
             data = json.loads(path.read_text())
         except (OSError, ValueError):
             return None
-        if not isinstance(data, dict) or data.get("stamp") != stamp:
+        from rsk.kb.episodes.answering import StepTable
+
+        if not isinstance(data, dict) or data.get("stamp") != stamp or data.get("version") != cls.VERSION:
             return None
         try:
+            table = StepTable.from_json(data["table"]) if data["table"] is not None else None
             return cls([tuple(x) for x in data["spans"]], data["last"],
-                       StepRoles([tuple(x) for x in data["types"]], [tuple(x) for x in data["roles"]], data["classes"]))
-        except (KeyError, TypeError, ValueError):
+                       StepRoles([tuple(x) for x in data["types"]], [tuple(x) for x in data["roles"]], data["classes"]),
+                       table)
+        except (KeyError, TypeError, ValueError, AttributeError):
             return None
+
+
+def store_directory(store) -> Path | None:
+    """The folder of an on-disk store (where its step index is kept), else None."""
+    directory = getattr(store, "path", None)
+    return directory if isinstance(directory, Path) and directory.is_dir() else None
 
 
 def question_index(store) -> StepIndex:
-    """The StepIndex of a store, cached on the store object and, for a store directory, in a file inside it."""
+    """The StepIndex of a store, cached on the store object while nothing is written through it and, for a
+    store directory, in a file inside it, valid while the store's data files are unchanged (a stale one is
+    rebuilt, never used). A store that is no endpoint gets the step table too."""
+    from rsk.kb.graph.store import is_url
     from rsk.kb.graph.timeindex import store_stamp
 
+    changes = getattr(store, "changes", 0)
     index = getattr(store, "_rsk_step_index", None)
-    if index is not None:
+    if index is not None and index.changes == changes:
         return index
-    directory = getattr(store, "path", None)
+    index = None
+    directory = store_directory(store)
     cache = stamp = None
-    if isinstance(directory, Path) and directory.is_dir():
+    if directory is not None:
         cache, stamp = directory / INDEX_CACHE, store_stamp(directory)
         if stamp is not None:
             index = StepIndex.load(cache, stamp)
     if index is None:
-        index = StepIndex.from_store(store)
+        index = StepIndex.from_store(store, table=not is_url(getattr(store, "location", "")))
         if cache is not None and stamp is not None and stamp == store_stamp(directory):
             try:
                 index.save(cache, stamp)
             except OSError:  # a read-only directory: just no cache
                 pass
+    index.changes = changes
     store._rsk_step_index = index  # type: ignore[attr-defined]
     return index
 
@@ -552,9 +590,11 @@ LATEST = 32  # a contents question reads the latest steps about its container fi
 BATCH = 500  # steps bound in one query
 
 
-def _start_of(row: list) -> tuple:
+def _row_order(row: list) -> tuple:
+    """The order of an answer's rows: by their start (the queries' ORDER BY), ties by the whole row (one
+    order for both paths, and for batches merged back)."""
     start = row[1] if len(row) > 1 else None
-    return (start if isinstance(start, (int, float)) else float("inf"), str(row[-1]))
+    return (start if isinstance(start, (int, float)) else float("inf"), tuple("" if v is None else str(v) for v in row))
 
 
 def _latest_first(store, steps: set[str], until: float | None = None) -> list[str]:
@@ -571,11 +611,27 @@ def _bind_inner(sparql: str, steps: list[str]) -> str:
     return sparql[:i] + "VALUES ?step { " + " ".join(f"<{s}>" for s in steps) + " } " + sparql[i:]
 
 
-def ask(store, text: str) -> Answer:
-    """Answer one question over a store that holds steps (see rsk.kb.episodes.episode.with_episodes)."""
+def ask(store, text: str, fast: bool | None = None) -> Answer:
+    """Answer one question over a store that holds steps (see rsk.kb.episodes.episode.with_episodes).
+
+    `fast`: answer from the step table (rsk.kb.episodes.answering; the same rows, in the same order) or
+    by the SPARQL over the store (the reference path; `--show-sparql` shows it). None: the table for a
+    store folder (whose index is kept beside it), the SPARQL for an endpoint or a store in memory (a file).
+    What comes next is always asked by the SPARQL: it reads only the last step of each run."""
     from rsk.kb.graph.timeindex import bind_graphs
 
     question = compile_question(text)
+    if fast is None:
+        fast = store_directory(store) is not None
+    if fast and not question.last_step:
+        index = question_index(store)
+        if index.table is not None:
+            at_steps = list(dict.fromkeys(index.time.at(question.at))) if question.at is not None else None
+            rows = index.table.answer(question, at_steps)
+            if rows is not None:
+                if at_steps is not None:
+                    question.sparql = bind_graphs(question.sparql, at_steps, var="step")
+                return _answer(question, sorted(rows, key=_row_order), at_steps or [], "index")
     sparql = question.sparql
     bound: list[str] = []
     found_rows = None
@@ -607,19 +663,25 @@ def ask(store, text: str) -> Answer:
         found_rows = []
         for i in range(0, len(bound), BATCH):
             found_rows += store.query(bind_graphs(question.sparql, bound[i:i + BATCH], var="step")).rows
-        rows = sorted(([_value(v) for v in row] for row in found_rows), key=_start_of)
+        rows = [[_value(v) for v in row] for row in found_rows]
     else:
         rows = [[_value(v) for v in row] for row in store.query(sparql).rows]
     if "clips" in question.columns:
         i = question.columns.index("clips")
         for r in rows:
             r[i] = " ".join(sorted((r[i] or "").split(), key=_clip_order))
-    answer = Answer(question, question.columns, rows, steps_bound=bound)
+    if not question.last_step:
+        rows.sort(key=_row_order)
+    question.sparql = sparql
+    return _answer(question, rows, bound, "sparql")
+
+
+def _answer(question: Question, rows: list[list], bound: list[str], path: str) -> Answer:
+    answer = Answer(question, question.columns, rows, steps_bound=bound, path=path)
     if question.scalar == "count":
         answer.summary = f"{len(rows)} time{'s' if len(rows) != 1 else ''}"
     elif question.scalar == "duration":
         answer.summary = f"{sum(r[2] - r[1] for r in rows):.2f} s in all"
-    question.sparql = sparql
     return answer
 
 

@@ -209,6 +209,7 @@ class Store(ABC):
     # --- the time index ----------------------------------------------------------------------
 
     _index: TimeIndex | None = None
+    changes: int = 0  # counts the writes, updates and loads through this object (what caches of it compare)
 
     @property
     def index(self) -> TimeIndex:
@@ -222,6 +223,7 @@ class Store(ABC):
 
     def _took(self, clips: Sequence[ClipSpan] | None) -> None:
         """Bring the time index up to date after a write that added `clips` (None: unknown)."""
+        self.changes += 1
         if self._index is None:
             return
         if clips is None:

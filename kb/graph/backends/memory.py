@@ -96,6 +96,7 @@ class MemoryStore(Store):
             run_with_timeout(run, timeout)
         finally:
             self._index = None
+            self.changes += 1
 
     def load(self, data: bytes | str, fmt: str) -> None:
         self._refuse("load")
@@ -106,6 +107,7 @@ class MemoryStore(Store):
             raise StoreError(f"{self.location}: rejected a load: {exc}") from None
         finally:
             self._index = None
+            self.changes += 1
 
     def read_file(self, path: Path) -> None:
         """Parse one saved graph into this store; GraphLoadError names the file and line."""
@@ -124,6 +126,7 @@ class MemoryStore(Store):
         except (OSError, ValueError) as exc:
             raise GraphLoadError(f"{path}: cannot read ({exc})") from None
         self._index = None
+        self.changes += 1
 
     # --- reading ---------------------------------------------------------------------------
 

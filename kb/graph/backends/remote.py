@@ -146,6 +146,7 @@ class RemoteStore(Store):
             self._request(self.update_url, _form("update", sparql), _FORM, "*/*", timeout or self.timeout)
         finally:
             self._index = None
+            self.changes += 1
 
     def load(self, data: bytes | str, fmt: str, batch: int = 20000) -> None:
         """Parsed here, sent in INSERT requests of `batch` quads each."""
@@ -171,6 +172,7 @@ class RemoteStore(Store):
             raise StoreError(f"{self.location}: rejected a load: {exc}") from None
         finally:
             self._index = None
+            self.changes += 1
 
     def query(self, sparql: str, timeout: float | None = None) -> QueryResult:
         accept = "application/sparql-results+json, application/n-triples;q=0.9"
