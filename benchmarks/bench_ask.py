@@ -11,7 +11,9 @@ by DynamicGraph.add_clip (no captioner: the records are the captioner's) through
 an on-disk store, smoothed and written back (as `rsk episodes --write` does); then questions generated from
 that day's steps are asked against it, each timed, with the number of rows (steps) it answers with.
 --store keeps the day store (and reuses it when it already holds steps); the first question builds the
-step index, kept beside the store, which a second reader loads (both timed apart).
+step index, kept beside the store, which a second reader loads (both timed apart). Each question is asked
+both ways, side by side in one run: from the step table (what `rsk ask STORE` does on a store folder) and by
+the SPARQL over the store (the reference path, `ask(..., fast=False)`); their rows must be equal.
 """
 from __future__ import annotations
 
@@ -176,7 +178,14 @@ def day_store(videos, captions: Path, grammar, hours: float, path: Path):
     return store, eps
 
 
-def latency(store, path: Path, questions) -> None:
+def load_average() -> str:
+    try:
+        return Path("/proc/loadavg").read_text().split()[0]
+    except OSError:
+        return "?"
+
+
+def latency(store, path: Path, questions, reference: bool = True) -> None:
     from rsk.kb.episodes.question import INDEX_CACHE, ask, question_index
     from rsk.kb.graph.store import open_store
 
@@ -191,25 +200,47 @@ def latency(store, path: Path, questions) -> None:
     t = time.perf_counter()
     question_index(store)
     loaded = time.perf_counter() - t
-    print(f"step index: built in {built:.1f} s by the first reader, loaded by the next in {loaded:.1f} s", file=sys.stderr)
+    size = (path / INDEX_CACHE).stat().st_size / 2**20
+    print(f"step index: built in {built:.1f} s by the first reader, loaded by the next in {loaded:.1f} s "
+          f"({size:.1f} MiB); load average {load_average()}", file=sys.stderr)
     lat: dict[str, list[float]] = {}
+    ref: dict[str, list[float]] = {}
     rows: dict[str, list[int]] = {}
+    paths: Counter = Counter()
+    differ = []
     for form, text, _ in questions:
         t = time.perf_counter()
-        answer = ask(store, text)
+        answer = ask(store, text)  # a store folder: from the step table
         lat.setdefault(form, []).append(time.perf_counter() - t)
         rows.setdefault(form, []).append(len(answer.rows))
+        paths[answer.path] += 1
+        if reference:
+            t = time.perf_counter()
+            sparql = ask(store, text, fast=False)
+            ref.setdefault(form, []).append(time.perf_counter() - t)
+            if sparql.rows != answer.rows:
+                differ.append(text)
     store.close()
-    everything = sorted(x for v in lat.values() for x in v)
-    print("| form | questions | rows (median) | median ms | p95 ms |")
-    print("|---|---|---|---|---|")
+    print(f"answered from the step table: {paths['index']}, by the SPARQL: {paths['sparql']}; rows different from "
+          f"the SPARQL path's: {len(differ)} of {len(questions)}; load average at the end {load_average()}",
+          file=sys.stderr)
+    for text in differ[:10]:
+        print("DIFFERENT", text, file=sys.stderr)
+
+    def ms(xs: list[float]) -> str:
+        xs = sorted(xs)
+        return f"{statistics.median(xs) * 1000:.1f} | {xs[int(0.95 * (len(xs) - 1))] * 1000:.1f}"
+
+    print("| form | questions | rows (median) | step table median ms | p95 ms |"
+          + (" SPARQL median ms | p95 ms |" if reference else ""))
+    print("|---|---|---|---|---|" + ("---|---|" if reference else ""))
     for form, xs in sorted(lat.items()):
-        xs.sort()
-        print(f"| {form} | {len(xs)} | {statistics.median(rows[form]):.0f} | {statistics.median(xs) * 1000:.1f} | "
-              f"{xs[int(0.95 * (len(xs) - 1))] * 1000:.1f} |")
+        print(f"| {form} | {len(xs)} | {statistics.median(rows[form]):.0f} | {ms(xs)} |"
+              + (f" {ms(ref[form])} |" if reference else ""))
+    everything = [x for v in lat.values() for x in v]
     all_rows = [n for v in rows.values() for n in v]
-    print(f"| all | {len(everything)} | {statistics.median(all_rows):.0f} | {statistics.median(everything) * 1000:.1f} | "
-          f"{everything[int(0.95 * (len(everything) - 1))] * 1000:.1f} |")
+    print(f"| all | {len(everything)} | {statistics.median(all_rows):.0f} | {ms(everything)} |"
+          + (f" {ms([x for v in ref.values() for x in v])} |" if reference else ""))
 
 
 def main() -> int:
@@ -221,6 +252,7 @@ def main() -> int:
     ap.add_argument("--questions", type=int, default=300, help="questions timed on the day store")
     ap.add_argument("--store", type=Path, default=None, help="keep the day store here (reused when it holds steps)")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--no-reference", action="store_true", help="time the step table only, not the SPARQL path too")
     args = ap.parse_args()
 
     from rsk.captioner.datasets import load_rsrgbd
@@ -231,10 +263,11 @@ def main() -> int:
     videos = [v for s in args.splits for v in load_rsrgbd(args.data, split_filter=s)]
     rng = random.Random(args.seed)
     if args.hours is None:
-        per_form, ok, failures = Counter(), Counter(), []
+        per_form, ok, failures, same = Counter(), Counter(), [], 0
         for store, eps in build_store(videos, args.captions, grammar, None, None):
             for form, text, expected in generate(eps[0], rng):
-                answer = ask(store, text)
+                answer = ask(store, text)  # a store in memory: by the SPARQL
+                same += ask(store, text, fast=True).rows == answer.rows
                 per_form[form] += 1
                 good = check(answer, form, expected)
                 ok[form] += good
@@ -246,6 +279,7 @@ def main() -> int:
             print(f"| {form} | {per_form[form]} | {ok[form] / per_form[form]:.3f} |")
         total = sum(per_form.values())
         print(f"| all | {total} | {sum(ok.values()) / total:.3f} |")
+        print(f"step table rows equal to the SPARQL path's: {same} / {total}", file=sys.stderr)
         for f in failures[:15]:
             print("FAIL", f, file=sys.stderr)
         return 0
@@ -254,7 +288,7 @@ def main() -> int:
         store, eps = day_store(videos, args.captions, grammar, args.hours, path)
         questions = generate(eps[0], rng, per_form=40)
         rng.shuffle(questions)
-        latency(store, path, questions[: args.questions])
+        latency(store, path, questions[: args.questions], reference=not args.no_reference)
     return 0
 
 
