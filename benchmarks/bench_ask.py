@@ -204,14 +204,16 @@ def latency(store, path: Path, questions, reference: bool = True) -> None:
     print(f"step index: built in {built:.1f} s by the first reader, loaded by the next in {loaded:.1f} s "
           f"({size:.1f} MiB); load average {load_average()}", file=sys.stderr)
     lat: dict[str, list[float]] = {}
+    cpu: dict[str, list[float]] = {}
     ref: dict[str, list[float]] = {}
     rows: dict[str, list[int]] = {}
     paths: Counter = Counter()
     differ = []
     for form, text, _ in questions:
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         answer = ask(store, text)  # a store folder: from the step table
         lat.setdefault(form, []).append(time.perf_counter() - t)
+        cpu.setdefault(form, []).append(time.process_time() - c)
         rows.setdefault(form, []).append(len(answer.rows))
         paths[answer.path] += 1
         if reference:
@@ -231,16 +233,16 @@ def latency(store, path: Path, questions, reference: bool = True) -> None:
         xs = sorted(xs)
         return f"{statistics.median(xs) * 1000:.1f} | {xs[int(0.95 * (len(xs) - 1))] * 1000:.1f}"
 
-    print("| form | questions | rows (median) | step table median ms | p95 ms |"
+    print("| form | questions | rows (median) | step table median ms | p95 ms | CPU median ms | CPU p95 ms |"
           + (" SPARQL median ms | p95 ms |" if reference else ""))
-    print("|---|---|---|---|---|" + ("---|---|" if reference else ""))
+    print("|---|---|---|---|---|---|---|" + ("---|---|" if reference else ""))
     for form, xs in sorted(lat.items()):
-        print(f"| {form} | {len(xs)} | {statistics.median(rows[form]):.0f} | {ms(xs)} |"
+        print(f"| {form} | {len(xs)} | {statistics.median(rows[form]):.0f} | {ms(xs)} | {ms(cpu[form])} |"
               + (f" {ms(ref[form])} |" if reference else ""))
     everything = [x for v in lat.values() for x in v]
     all_rows = [n for v in rows.values() for n in v]
-    print(f"| all | {len(everything)} | {statistics.median(all_rows):.0f} | {ms(everything)} |"
-          + (f" {ms([x for v in ref.values() for x in v])} |" if reference else ""))
+    print(f"| all | {len(everything)} | {statistics.median(all_rows):.0f} | {ms(everything)} | "
+          f"{ms([x for v in cpu.values() for x in v])} |" + (f" {ms([x for v in ref.values() for x in v])} |" if reference else ""))
 
 
 def main() -> int:

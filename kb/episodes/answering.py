@@ -26,10 +26,13 @@ rsk writes in a way this relies on: a named graph with rs:inStep to itself that 
 from __future__ import annotations
 
 import re
+from bisect import bisect_right
 from itertools import product
 from typing import Iterable
 
-from rsk.kb.rdf import RS_NS
+from rdflib import BNode, Literal, URIRef
+
+from rsk.kb.rdf import RS_NS, nt_term
 
 RS = RS_NS
 PROV = "http://www.w3.org/ns/prov#"
@@ -47,11 +50,7 @@ SELF = "urn:rsk:shape:self"
 VERSION = 1
 
 
-def _nt(term) -> str:
-    """N-Triples of an rdflib term."""
-    from rsk.kb.rdf import nt_term
-
-    return nt_term(term)
+_nt = nt_term
 
 
 def _py(term):
@@ -90,6 +89,7 @@ class StepTable:
         for g, x in instep:
             self.in_step.setdefault(x, []).append(g)
         self._store = None
+        self._by_start: dict | None = None
         self.role_rows: tuple | None = None  # (types, roles, classes) when built from a store
 
     # --- building -------------------------------------------------------------------------------------
@@ -236,16 +236,41 @@ class StepTable:
         until = question.until
         for k, sols in told.items():
             rep = self.shapes[k][0]
-            for i in self.members[k]:
+            for i, a in self._latest_members(k, until):
                 iri = self.steps[i]
-                for a, b in self.spans(i):
-                    if until is not None and not (isinstance(a, (int, float)) and a <= until):
-                        continue
+                for b in self.ends[i]:
                     for substance, name in sols:
                         key = (_order(a), _order(_moved(substance, rep, iri)), _order(b), iri)
                         if best is None or key > best:
                             best, row = key, [name, a, b, iri]
         return [row] if row is not None else []
+
+    def _latest_members(self, k: int, until: float | None) -> list[tuple[int, object]]:
+        """The members of shape k with the latest start (by `until`, if given), with that start: the only
+        ones the latest answer can come from (a start that is no number is compared as SPARQL does)."""
+        if self._by_start is None:
+            self._by_start = {}
+        found = self._by_start.get(k)
+        if found is None:
+            numbers = sorted((a, i) for i in self.members[k] for a in self.starts[i]
+                             if isinstance(a, (int, float)) and not isinstance(a, bool))
+            others = [(a, i) for i in self.members[k] for a in self.starts[i]
+                      if not (isinstance(a, (int, float)) and not isinstance(a, bool))]
+            found = self._by_start[k] = ([a for a, _ in numbers], numbers, others)
+        keys, numbers, others = found
+        if until is None and others:  # SPARQL orders literals that are no numbers after numbers
+            top = max(_order(a) for a, _ in others)
+            return [(i, a) for a, i in others if _order(a) == top]
+        end = bisect_right(keys, until) if until is not None else len(keys)
+        if end == 0:
+            return []
+        last = keys[end - 1]
+        out = []
+        j = end - 1
+        while j >= 0 and keys[j] == last:
+            out.append((numbers[j][1], numbers[j][0]))
+            j -= 1
+        return out
 
     def _follow(self, question) -> list[list]:
         """before / after: SELECT ?text ?ostart ?oend ?ostep, one row per solution (no GROUP BY)."""
@@ -300,16 +325,12 @@ def _role_rows(steps: list[str], triples: dict[int, list[tuple]]) -> tuple[list,
 
 def _node(term) -> str:
     """An IRI as its string, a blank node as `_:id` (kept apart from IRIs)."""
-    from rdflib import BNode
-
     return f"_:{term}" if isinstance(term, BNode) else str(term)
 
 
 def _normalised(step: str, triple: tuple) -> str:
     """A triple of step graph `step` with the step's own IRIs replaced by the placeholder (its own IRI only
     as the object of rs:inStep: anywhere else it stays, which makes the step a shape of its own)."""
-    from rdflib import URIRef
-
     s, p, o = triple
     out = []
     for pos, t in enumerate((s, p, o)):
@@ -337,8 +358,6 @@ def _moved(term, rep: str, step: str):
 
 def _order(v) -> tuple:
     """SPARQL's ORDER BY order (unbound, blank nodes, IRIs, literals) as a sortable key."""
-    from rdflib import BNode, Literal, URIRef
-
     if v is None:
         return (0, "")
     if isinstance(v, BNode):

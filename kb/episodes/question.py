@@ -590,11 +590,30 @@ LATEST = 32  # a contents question reads the latest steps about its container fi
 BATCH = 500  # steps bound in one query
 
 
-def _row_order(row: list) -> tuple:
-    """The order of an answer's rows: by their start (the queries' ORDER BY), ties by the whole row (one
-    order for both paths, and for batches merged back)."""
+def _start_key(row: list) -> float:
     start = row[1] if len(row) > 1 else None
-    return (start if isinstance(start, (int, float)) else float("inf"), tuple("" if v is None else str(v) for v in row))
+    return start if isinstance(start, (int, float)) else float("inf")
+
+
+def _full_key(row: list) -> tuple:
+    return tuple("" if v is None else str(v) for v in row)
+
+
+def sort_rows(rows: list[list]) -> list[list]:
+    """An answer's rows in their order: by start (the queries' ORDER BY), rows that start together by the whole
+    row as text (one order for both paths, and for batches merged back). Sorts by the number first and
+    orders only the ties by text, which are few."""
+    rows.sort(key=_start_key)
+    i, n = 0, len(rows)
+    while i < n:
+        j = i + 1
+        key = _start_key(rows[i])
+        while j < n and _start_key(rows[j]) == key:
+            j += 1
+        if j - i > 1:
+            rows[i:j] = sorted(rows[i:j], key=_full_key)
+        i = j
+    return rows
 
 
 def _latest_first(store, steps: set[str], until: float | None = None) -> list[str]:
@@ -631,7 +650,7 @@ def ask(store, text: str, fast: bool | None = None) -> Answer:
             if rows is not None:
                 if at_steps is not None:
                     question.sparql = bind_graphs(question.sparql, at_steps, var="step")
-                return _answer(question, sorted(rows, key=_row_order), at_steps or [], "index")
+                return _answer(question, sort_rows(rows), at_steps or [], "index")
     sparql = question.sparql
     bound: list[str] = []
     found_rows = None
@@ -671,7 +690,7 @@ def ask(store, text: str, fast: bool | None = None) -> Answer:
         for r in rows:
             r[i] = " ".join(sorted((r[i] or "").split(), key=_clip_order))
     if not question.last_step:
-        rows.sort(key=_row_order)
+        sort_rows(rows)
     question.sparql = sparql
     return _answer(question, rows, bound, "sparql")
 
