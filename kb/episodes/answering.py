@@ -28,7 +28,6 @@ from __future__ import annotations
 import re
 from bisect import bisect_right
 from itertools import product
-from typing import Iterable
 
 from rdflib import BNode, Literal, URIRef
 
@@ -76,6 +75,7 @@ class StepTable:
         self.steps, self.texts, self.starts, self.ends, self.clips = steps, texts, starts, ends, clips
         self.shape_of, self.shapes, self.follows, self.instep = shape_of, shapes, follows, instep
         self.id_of = {s: i for i, s in enumerate(steps)}
+        self.span_list = [list(product(a, b)) for a, b in zip(starts, ends)]  # (start, end) of each step
         self.members: list[list[int]] = [[] for _ in shapes]
         for i, k in enumerate(shape_of):
             self.members[k].append(i)
@@ -116,10 +116,12 @@ class StepTable:
                 texts.append([]), starts.append([]), ends.append([]), clips.append([])
             return i
 
-        values = " ".join(f"<{p}>" for p in STEP_PREDICATES[:4])
+        # FILTER IN, not VALUES: Oxigraph would join VALUES ?p first, reading every quad of those predicates
+        # (the clips' too): 2.6 times slower on an hour of steps
+        values = ", ".join(f"<{p}>" for p in STEP_PREDICATES[:4])
         where = {RS + "startSeconds": starts, RS + "endSeconds": ends, RS + "captionText": texts}
-        for s, p, o in store.query(f"SELECT ?s ?p ?o WHERE {{ ?s a <{RS}Step> OPTIONAL {{ ?s ?p ?o VALUES ?p "
-                                   f"{{ {values} }} }} }}").rows:
+        for s, p, o in store.query(f"SELECT ?s ?p ?o WHERE {{ ?s a <{RS}Step> OPTIONAL {{ ?s ?p ?o "
+                                   f"FILTER(?p IN ({values})) }} }}").rows:
             i = sid(str(s))
             if p is None:
                 continue
@@ -133,9 +135,9 @@ class StepTable:
         triples: dict[int, list[tuple]] = {}
         follows: list[tuple[int, str, str]] = []
         instep: list[tuple[int, str]] = []
-        values = " ".join(f"<{p}>" for p in (*SHAPE_PREDICATES, FOLLOWED))
-        for g, s, p, o in store.query(f"SELECT ?g ?s ?p ?o WHERE {{ ?g a <{RS}Step> GRAPH ?g {{ ?s ?p ?o VALUES ?p "
-                                      f"{{ {values} }} }} }}").rows:
+        values = ", ".join(f"<{p}>" for p in (*SHAPE_PREDICATES, FOLLOWED))
+        for g, s, p, o in store.query(f"SELECT ?g ?s ?p ?o WHERE {{ ?g a <{RS}Step> GRAPH ?g {{ ?s ?p ?o }} "
+                                      f"FILTER(?p IN ({values})) }}").rows:
             i = id_of[str(g)]
             if str(p) == FOLLOWED:
                 follows.append((i, _node(s), _node(o)))
@@ -192,8 +194,8 @@ class StepTable:
             self._store = store
         return self._store
 
-    def spans(self, i: int) -> Iterable[tuple]:
-        return product(self.starts[i], self.ends[i])
+    def spans(self, i: int) -> list[tuple]:
+        return self.span_list[i]
 
     def answer(self, question, at_steps: list[str] | None = None) -> list[list] | None:
         """The rows of `question` (as `ask` gives them, before sorting), or None for a form the table does
@@ -220,8 +222,8 @@ class StepTable:
             ids = [i for i in ids if self.shape_of[i] in names]
         else:
             ids = [i for k in names for i in self.members[k]]
-        steps, clips, shape_of = self.steps, self.clips, self.shape_of
-        return [[name, a, b, steps[i], clips[i]] for i in ids for a, b in self.spans(i) for name in names[shape_of[i]]]
+        steps, clips, shape_of, spans = self.steps, self.clips, self.shape_of, self.span_list
+        return [[name, a, b, steps[i], clips[i]] for i in ids for a, b in spans[i] for name in names[shape_of[i]]]
 
     def _latest(self, question) -> list[list]:
         """contents: the latest step that tells (ORDER BY DESC(?start) DESC(?substance) DESC(?end) DESC(?step))."""

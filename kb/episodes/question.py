@@ -603,12 +603,17 @@ def sort_rows(rows: list[list]) -> list[list]:
     """An answer's rows in their order: by start (the queries' ORDER BY), rows that start together by the whole
     row as text (one order for both paths, and for batches merged back). Sorts by the number first and
     orders only the ties by text, which are few."""
-    rows.sort(key=_start_key)
+    try:
+        keys = [float(r[1]) if type(r[1]) in (float, int) else _start_key(r) for r in rows]
+    except IndexError:
+        keys = [_start_key(r) for r in rows]
+    order = sorted(range(len(rows)), key=keys.__getitem__)
+    rows[:] = [rows[i] for i in order]
+    keys = [keys[i] for i in order]
     i, n = 0, len(rows)
     while i < n:
         j = i + 1
-        key = _start_key(rows[i])
-        while j < n and _start_key(rows[j]) == key:
+        while j < n and keys[j] == keys[i]:
             j += 1
         if j - i > 1:
             rows[i:j] = sorted(rows[i:j], key=_full_key)
