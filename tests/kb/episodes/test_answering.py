@@ -108,6 +108,17 @@ def test_two_runs_in_a_store_folder_and_a_stale_index_is_rebuilt(tmp_path):
         assert before.summary == "2 times"
     finally:
         reader.close()
+    # a file of the first version (no step table) under the right stamp is not used either
+    import json
+
+    from rsk.kb.episodes.question import StepIndex
+    from rsk.kb.graph.timeindex import store_stamp
+
+    kept = json.loads((path / INDEX_CACHE).read_text())
+    assert StepIndex.load(path / INDEX_CACHE, store_stamp(path)).table is not None
+    old = {k: v for k, v in kept.items() if k not in ("version", "table")}
+    (path / INDEX_CACHE).write_text(json.dumps(old))
+    assert StepIndex.load(path / INDEX_CACHE, store_stamp(path)) is None
     # the store changes: two more rounds of the human's run; the kept index no longer fits the store's files
     write_runs(path, {"a": "human"}, repeats=2, offset=len(SCRIPT) * 2)
     run = with_episodes(path, write=True, causal=False)
