@@ -214,11 +214,16 @@ class StepTable:
 
     def _select(self, question, at_steps: list[str] | None) -> list[list]:
         """step_select forms: SELECT ?xName ?start ?end ?step ?clips, one row per name and interval."""
+        from rsk.kb.graph.timeindex import bind_graphs
+
         names: dict[int, list] = {}
-        for row in self.shape_store().query(question.sparql).rows:
+        sparql = question.sparql
+        if at_steps is not None:  # only the shapes of the steps at T
+            ids = [self.id_of[s] for s in at_steps if s in self.id_of]
+            sparql = bind_graphs(sparql, sorted({self.shapes[self.shape_of[i]][0] for i in ids}), var="step")
+        for row in self.shape_store().query(sparql).rows:
             names.setdefault(self.rep_shape[str(row[3])], []).append(_py(row[0]))
         if at_steps is not None:
-            ids = [self.id_of[s] for s in at_steps if s in self.id_of]
             ids = [i for i in ids if self.shape_of[i] in names]
         else:
             ids = [i for k in names for i in self.members[k]]
