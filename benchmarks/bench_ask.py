@@ -241,8 +241,10 @@ def latency(store, path: Path, questions, reference: bool = True) -> None:
               + (f" {ms(ref[form])} |" if reference else ""))
     everything = [x for v in lat.values() for x in v]
     all_rows = [n for v in rows.values() for n in v]
-    print(f"| all | {len(everything)} | {statistics.median(all_rows):.0f} | {ms(everything)} | "
-          f"{ms([x for v in cpu.values() for x in v])} |" + (f" {ms([x for v in ref.values() for x in v])} |" if reference else ""))
+    every_cpu = [x for v in cpu.values() for x in v]
+    every_ref = [x for v in ref.values() for x in v]
+    print(f"| all | {len(everything)} | {statistics.median(all_rows):.0f} | {ms(everything)} | {ms(every_cpu)} |"
+          + (f" {ms(every_ref)} |" if reference else ""))
 
 
 def main() -> int:

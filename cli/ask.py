@@ -23,7 +23,9 @@ def ask(
     question: str = typer.Argument(..., help="The question, e.g. \"what did the human pour into the centric_bowl?\""),
     emit: AskEmit = typer.Option(AskEmit.table, "--emit", help="table, json or csv."),
     out: Optional[Path] = typer.Option(None, "--out", "-o", help="Write the answer to FILE instead of stdout."),
-    show_sparql: bool = typer.Option(False, "--show-sparql", help="Print the SPARQL the question compiles to (on stderr) and answer by it, not from the step table."),
+    show_sparql: bool = typer.Option(
+        False, "--show-sparql",
+        help="Print the SPARQL the question compiles to (on stderr) and answer by it, not from the step table."),
 ) -> None:
     """Answer a question about what happened, when, to what, and what comes next.
 

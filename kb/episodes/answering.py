@@ -46,17 +46,26 @@ STEP_PREDICATES = (RS + "startSeconds", RS + "endSeconds", RS + "captionText", P
                    RS + "stepIndex", RS + "inRun")
 KNOWN = {p.rpartition("#")[2] for p in (*SHAPE_PREDICATES[1:], *STEP_PREDICATES, FOLLOWED)} | {"a"}
 SELF = "urn:rsk:shape:self"
+PREFIXES = f"PREFIX rs: <{RS}>\nPREFIX prov: <{PROV}>\nPREFIX rdfs: <http://www.w3.org/2000/01/rdf-schema#>\n"
 VERSION = 1
 
 
 _nt = nt_term
 
 
-def _py(term):
-    """A term as the answer rows hold it (rsk.kb.episodes.question._value)."""
-    from rsk.kb.episodes.question import _value
+def value(term):
+    """A query answer's term (rdflib) as a Python value: numbers as float / int, the rest as text."""
+    if term is None:
+        return None
+    datatype = str(getattr(term, "datatype", None) or "")
+    if datatype.endswith(("#double", "#decimal", "#float")):
+        return float(str(term))
+    if datatype.endswith("#integer"):
+        return int(str(term))
+    return str(term)
 
-    return _value(term)
+
+_py = value
 
 
 def clip_order(iri: str) -> tuple:
@@ -200,8 +209,6 @@ class StepTable:
     def answer(self, question, at_steps: list[str] | None = None) -> list[list] | None:
         """The rows of `question` (as `ask` gives them, before sorting), or None for a form the table does
         not answer (what comes next: a few last steps, the SPARQL reads them directly)."""
-        from rsk.kb.episodes.question import PREFIXES
-
         body = question.sparql[len(PREFIXES):] if question.sparql.startswith(PREFIXES) else question.sparql
         used = set(re.findall(r"\b(?:rs|prov|rdfs):([a-z]\w*)", body))
         if question.last_step or not used <= KNOWN | {"wasDerivedFrom"}:
@@ -232,8 +239,6 @@ class StepTable:
 
     def _latest(self, question) -> list[list]:
         """contents: the latest step that tells (ORDER BY DESC(?start) DESC(?substance) DESC(?end) DESC(?step))."""
-        from rsk.kb.episodes.question import PREFIXES
-
         told: dict[int, list[tuple]] = {}
         sparql = (PREFIXES + "SELECT ?step ?substance (REPLACE(STR(?substance), \"^.*[/#]\", \"\") AS ?name) "
                   f"WHERE {{ ?step a rs:Step GRAPH ?step {{ {question.pattern} }} }}")
@@ -281,8 +286,6 @@ class StepTable:
 
     def _follow(self, question) -> list[list]:
         """before / after: SELECT ?text ?ostart ?oend ?ostep, one row per solution (no GROUP BY)."""
-        from rsk.kb.episodes.question import PREFIXES
-
         events: dict[int, list] = {}
         sparql = PREFIXES + f"SELECT ?step ?ev WHERE {{ ?step a rs:Step GRAPH ?step {{ {question.pattern} }} }}"
         for step, ev in self.shape_store().query(sparql).rows:

@@ -23,11 +23,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from rsk.errors import QueryError
+from rsk.kb.episodes.answering import PREFIXES  # the prefixes and answer values are the step table's too
+from rsk.kb.episodes.answering import value as _value
 from rsk.kb.rdf import RS_NS
 
 RS = RS_NS
 PROV = "http://www.w3.org/ns/prov#"
-PREFIXES = f"PREFIX rs: <{RS}>\nPREFIX prov: <{PROV}>\nPREFIX rdfs: <http://www.w3.org/2000/01/rdf-schema#>\n"
 
 VERBS = {  # word forms -> action word
     **{w: "grasp" for w in ("grasp", "grasped", "grasping", "grasps", "grab", "grabbed", "pick", "picked")},
@@ -712,15 +713,3 @@ def _answer(question: Question, rows: list[list], bound: list[str], path: str) -
 def _clip_order(iri: str) -> tuple:
     head, _, k = iri.rpartition("/")
     return (head, int(k)) if k.isdigit() else (iri, 0)
-
-
-def _value(term):
-    """A query answer's term (rdflib) as a Python value: numbers as float / int, the rest as text."""
-    if term is None:
-        return None
-    datatype = str(getattr(term, "datatype", None) or "")
-    if datatype.endswith(("#double", "#decimal", "#float")):
-        return float(str(term))
-    if datatype.endswith("#integer"):
-        return int(str(term))
-    return str(term)

@@ -164,7 +164,8 @@ def test_steps_not_as_rsk_writes_them_keep_the_sparql_path(demo):
 
     store = open_store(None)
     store.load(demo.store.dump(), "nquads")
-    store.update("PREFIX rs: <https://w3id.org/rsk/onto#> INSERT DATA { GRAPH <urn:x:g> { <urn:x:e> rs:inStep <urn:x:g> } }")
+    store.update("PREFIX rs: <https://w3id.org/rsk/onto#> "
+                 "INSERT DATA { GRAPH <urn:x:g> { <urn:x:e> rs:inStep <urn:x:g> } }")
     assert question_index(store).table is None
     answer = ask(store, "what did the wam grasp?", fast=True)
     assert answer.path == "sparql" and answer.values == ["milk_can", "plastic_bottle"]
