@@ -171,6 +171,35 @@ class StepTable:
         table.role_rows = table_roles
         return table
 
+    def role_index(self) -> tuple[list, list, dict]:
+        """The step role index's rows (as `build` derives them from every step's triples) from the shapes:
+        each representative's, renamed for every step of its shape."""
+        if self.role_rows is not None:
+            return self.role_rows
+        roles_of = {RS + r: r for r in ("hasAgent", "hasPatient", "hasSource", "hasDestination")}
+        per_shape = []
+        for rep, lines in self.shapes:
+            found = [_parse_nt(line) for line in lines]
+            events = {s for s, p, o in found if p == IN_STEP and o == rep}
+            typed: dict[str, list[str]] = {}
+            for s, p, o in found:
+                if p == RDF_TYPE:
+                    typed.setdefault(s, []).append(o)
+            per_shape.append(([o for s, p, o in found if s in events and p == RDF_TYPE],
+                              [(roles_of[p], o, typed.get(o, [])) for s, p, o in found if s in events and p in roles_of]))
+        types, roles, classes = [], [], {}
+        for i, step in enumerate(self.steps):
+            rep = self.shapes[self.shape_of[i]][0]
+            kinds, fillers = per_shape[self.shape_of[i]]
+            types += [(step, c) for c in kinds]
+            for role, x, cs in fillers:
+                x = _moved(x, rep, step)
+                roles.append((step, role, x))
+                known = classes.setdefault(x, [])
+                known += [c for c in cs if c not in known]
+        self.role_rows = (list(dict.fromkeys(types)), list(dict.fromkeys(roles)), classes)
+        return self.role_rows
+
     def to_json(self) -> dict:
         return {"version": VERSION, "steps": self.steps, "texts": self.texts, "starts": self.starts, "ends": self.ends,
                 "clips": self.clips, "shape_of": self.shape_of, "shapes": self.shapes, "follows": self.follows,
@@ -331,6 +360,14 @@ def _role_rows(steps: list[str], triples: dict[int, list[tuple]]) -> tuple[list,
                     if c not in known:
                         known.append(c)
     return list(dict.fromkeys(types)), list(dict.fromkeys(roles)), classes
+
+
+def _parse_nt(line: str) -> tuple[str, str, str]:
+    """(s, p, o) of an N-Triples line as `nt_term` writes it: IRIs without their brackets, blank nodes and
+    literals as written."""
+    s, p, o = line.split(" ", 2)
+    unwrap = lambda t: t[1:-1] if t.startswith("<") and t.endswith(">") else t  # noqa: E731
+    return unwrap(s), unwrap(p), unwrap(o)
 
 
 def _node(term) -> str:

@@ -447,9 +447,11 @@ class StepRoles:
 
 class StepIndex:
     """What `ask` looks up before it queries: the steps' intervals (a TimeIndex, for `at T`), the last
-    step of each run (for `next`), and the step role index (for everything that names an action, an agent
-    or an object). Built with two queries (one row per step); for a store directory also kept in a file
-    inside it, as the clip time index is, valid while the store's data files are unchanged."""
+    step of each run (for `next`), the step role index (for everything that names an action, an agent
+    or an object) and, but for an endpoint, the step table the fast path answers from. For a store
+    directory also kept in a file inside it, as the clip time index is, valid while the store's data files
+    are unchanged. With a table, the file keeps only the table and the last steps: the intervals come from
+    the table, the role index (which only the SPARQL path needs) from its shapes when first asked for."""
 
     # one row per step: its event's classes and role fillers as `a=<class>` / `<role>=<filler>` words (one
     # variable in both branches: an unbound one would make the whole GROUP_CONCAT an error)
@@ -465,18 +467,27 @@ class StepIndex:
 
     LAST = f"""SELECT ?run (MAX(?i) AS ?last) WHERE {{ ?step a <{RS}Step> ; <{RS}stepIndex> ?i ; <{RS}inRun> ?run }}
       GROUP BY ?run"""
-    VERSION = 2  # of the kept file: 2 adds the step table
+    VERSION = 3  # of the kept file: 2 added the step table, 3 keeps only it (and the last steps) when there is one
 
     def __init__(self, spans: list[tuple[str, float, float]], last: list[str], roles: StepRoles, table=None):
         from rsk.kb.graph.timeindex import ClipSpan, TimeIndex
 
+        if spans is None:  # from the table
+            spans = [(step, a, b) for i, step in enumerate(table.steps) for a, b in table.span_list[i]
+                     if isinstance(a, (int, float)) and isinstance(b, (int, float))]
         self.spans = spans
         self.time = TimeIndex([ClipSpan(*x) for x in spans])
         self.start_of = {step: a for step, a, _ in spans}
         self.last = last
-        self.roles = roles
+        self._roles = roles
         self.table = table  # rsk.kb.episodes.answering.StepTable: what the fast path answers from (None: none)
         self.changes = 0  # the store's change count it was built or loaded at
+
+    @property
+    def roles(self) -> StepRoles:
+        if self._roles is None:
+            self._roles = StepRoles(*self.table.role_index())
+        return self._roles
 
     @classmethod
     def from_store(cls, store, table: bool = True) -> "StepIndex":
@@ -486,11 +497,8 @@ class StepIndex:
 
         found = StepTable.build(store) if table else None
         if found is not None:
-            types, roles, classes = found.role_rows
-            spans = [(step, a, b) for i, step in enumerate(found.steps) for a in found.starts[i] for b in found.ends[i]
-                     if isinstance(a, (int, float)) and isinstance(b, (int, float))]
             last = [f"{str(run)[:-len('run')]}step/{int(str(i))}" for run, i in sorted(store.query(cls.LAST).rows)]
-            return cls(spans, last, StepRoles(types, roles, classes), found)
+            return cls(None, last, StepRoles(*found.role_rows), found)
         spans, latest, types, roles = [], {}, [], []
         for step, a, b, i, run, said in store.query(cls.STEPS).rows:
             step, run = str(step), str(run)
@@ -510,10 +518,12 @@ class StepIndex:
 
     def save(self, path: Path, stamp: str) -> None:
         tmp = path.with_name(path.name + ".tmp")
-        tmp.write_text(json.dumps({"version": self.VERSION, "stamp": stamp, "spans": self.spans, "last": self.last,
-                                   "types": self.roles.types, "roles": self.roles.roles,
-                                   "classes": {x: sorted(cs) for x, cs in self.roles.classes.items()},
-                                   "table": self.table.to_json() if self.table is not None else None}))
+        if self.table is not None:
+            data = {"table": self.table.to_json()}
+        else:
+            data = {"table": None, "spans": self.spans, "types": self.roles.types, "roles": self.roles.roles,
+                    "classes": {x: sorted(cs) for x, cs in self.roles.classes.items()}}
+        tmp.write_text(json.dumps({"version": self.VERSION, "stamp": stamp, "last": self.last, **data}))
         tmp.replace(path)
 
     @classmethod
@@ -528,10 +538,10 @@ class StepIndex:
         if not isinstance(data, dict) or data.get("stamp") != stamp or data.get("version") != cls.VERSION:
             return None
         try:
-            table = StepTable.from_json(data["table"]) if data["table"] is not None else None
+            if data["table"] is not None:
+                return cls(None, data["last"], None, StepTable.from_json(data["table"]))
             return cls([tuple(x) for x in data["spans"]], data["last"],
-                       StepRoles([tuple(x) for x in data["types"]], [tuple(x) for x in data["roles"]], data["classes"]),
-                       table)
+                       StepRoles([tuple(x) for x in data["types"]], [tuple(x) for x in data["roles"]], data["classes"]))
         except (KeyError, TypeError, ValueError, AttributeError):
             return None
 

@@ -108,11 +108,22 @@ def test_two_runs_in_a_store_folder_and_a_stale_index_is_rebuilt(tmp_path):
         assert before.summary == "2 times"
     finally:
         reader.close()
-    # a file of the first version (no step table) under the right stamp is not used either
     import json
 
     from rsk.kb.episodes.question import StepIndex
     from rsk.kb.graph.timeindex import store_stamp
+
+    # the next reader loads the kept table; its role index (for the SPARQL path) comes from the shapes
+    second = open_store(path, read_only=True)
+    try:
+        loaded, built = question_index(second), StepIndex.from_store(second)
+        assert loaded.table.role_rows is None and sorted(loaded.spans) == sorted(built.spans)
+        assert sorted(loaded.roles.roles) == sorted(built.roles.roles) and loaded.roles.classes == built.roles.classes
+        assert sorted(loaded.roles.types) == sorted(built.roles.types) and loaded.last == built.last
+        assert same_answers(second, qs[:40])
+    finally:
+        second.close()
+    # a file of the first version (no step table) under the right stamp is not used either
 
     kept = json.loads((path / INDEX_CACHE).read_text())
     assert StepIndex.load(path / INDEX_CACHE, store_stamp(path)).table is not None
