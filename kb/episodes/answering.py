@@ -288,7 +288,8 @@ class StepTable:
 
     def _latest_members(self, k: int, until: float | None) -> list[tuple[int, object]]:
         """The members of shape k with the latest start (by `until`, if given), with that start: the only
-        ones the latest answer can come from (a start that is no number is compared as SPARQL does)."""
+        ones the latest answer can come from. A start that is no number (rsk never writes one) is put after
+        the numbers here; SPARQL leaves the order of such literals to the engine."""
         if self._by_start is None:
             self._by_start = {}
         found = self._by_start.get(k)
