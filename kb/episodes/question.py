@@ -16,6 +16,7 @@ stream; the SPARQL still states every pattern, and answers the same unbound.
 from __future__ import annotations
 
 import csv
+import gc
 import io
 import json
 import re
@@ -662,11 +663,21 @@ def ask(store, text: str, fast: bool | None = None) -> Answer:
         index = question_index(store)
         if index.table is not None:
             at_steps = list(dict.fromkeys(index.time.at(question.at))) if question.at is not None else None
-            rows = index.table.answer(question, at_steps)
+            # no cyclic garbage collection while the rows are made: thousands of new lists would start
+            # collections that walk the whole index (a million objects on a day), for no garbage
+            collecting = gc.isenabled()
+            gc.disable()
+            try:
+                rows = index.table.answer(question, at_steps)
+                if rows is not None:
+                    sort_rows(rows)
+            finally:
+                if collecting:
+                    gc.enable()
             if rows is not None:
                 if at_steps is not None:
                     question.sparql = bind_graphs(question.sparql, at_steps, var="step")
-                return _answer(question, sort_rows(rows), at_steps or [], "index")
+                return _answer(question, rows, at_steps or [], "index")
     sparql = question.sparql
     bound: list[str] = []
     found_rows = None
