@@ -11,7 +11,9 @@ A word the ontology does not know raises QuestionError with the closest terms; a
 form says which forms there are. Before querying, `ask` looks the question up in the store's step index
 (StepIndex: the steps' intervals, each run's last step, each step's event classes and role fillers) and
 binds the steps that can answer as VALUES ?step, so a question's cost grows with its answer, not with the
-stream; the SPARQL still states every pattern, and answers the same unbound.
+stream; the SPARQL still states every pattern, and answers the same unbound. On a store folder `ask`
+does not query the store at all: the index's step table (rsk.kb.episodes.answering) runs the same SPARQL
+over one representative step per graph shape and gives the same rows (`ask(..., fast=False)`: the SPARQL).
 """
 from __future__ import annotations
 
