@@ -11,11 +11,14 @@ A word the ontology does not know raises QuestionError with the closest terms; a
 form says which forms there are. Before querying, `ask` looks the question up in the store's step index
 (StepIndex: the steps' intervals, each run's last step, each step's event classes and role fillers) and
 binds the steps that can answer as VALUES ?step, so a question's cost grows with its answer, not with the
-stream; the SPARQL still states every pattern, and answers the same unbound.
+stream; the SPARQL still states every pattern, and answers the same unbound. On a store folder `ask`
+does not query the store at all: the index's step table (rsk.kb.episodes.answering) runs the same SPARQL
+over one representative step per graph shape and gives the same rows (`ask(..., fast=False)`: the SPARQL).
 """
 from __future__ import annotations
 
 import csv
+import gc
 import io
 import json
 import re
@@ -26,11 +29,12 @@ from pathlib import Path
 from rdflib import URIRef
 
 from rsk.errors import QueryError
+from rsk.kb.episodes.answering import PREFIXES  # the prefixes and answer values are the step table's too
+from rsk.kb.episodes.answering import value as _value
 from rsk.kb.rdf import RS_NS
 
 RS = RS_NS
 PROV = "http://www.w3.org/ns/prov#"
-PREFIXES = f"PREFIX rs: <{RS}>\nPREFIX prov: <{PROV}>\nPREFIX rdfs: <http://www.w3.org/2000/01/rdf-schema#>\n"
 
 VERBS = {  # word forms -> action word
     **{w: "grasp" for w in ("grasp", "grasped", "grasping", "grasps", "grab", "grabbed", "pick", "picked")},
@@ -77,6 +81,7 @@ class Question:
     match: "Match | None" = None  # what ?step's event must be: the role index binds ?step to the steps that are
     latest: bool = False  # only the latest matching step answers (contents)
     until: float | None = None  # ... the latest that starts by then
+    pattern: str | None = None  # what GRAPH ?step must hold (contents, before / after: the step table's query)
 
 
 @dataclass
@@ -96,6 +101,7 @@ class Answer:
     rows: list[list]
     summary: str | None = None
     steps_bound: list[str] = field(default_factory=list)
+    path: str = "sparql"  # "index": answered from the step table (rsk.kb.episodes.answering), else by the SPARQL
 
     @property
     def values(self) -> list[str]:
@@ -285,14 +291,16 @@ def compile_question(text: str) -> Question:
         upto = f"FILTER(?start <= {t!r}) " if t is not None else ""
         # the latest step that tells what is in C, and what it tells (a step tells one substance); the
         # substance is ordered before the unbound one a hold without `with` leaves, to pick the row that says it
+        pattern = (f"{cflt}{{ ?c rs:contains ?substance }} UNION {{ ?substance rs:pouredInto ?c }} UNION "
+                   "{ ?e rs:hasPatient ?c ; a ?k FILTER(?k IN (rs:Holding, rs:Moving)) }")
+        # ties (one start, one substance) go to the latest end, then the greatest step IRI: one answer, always
         sparql = (PREFIXES + "SELECT ?substanceName ?start ?end ?step WHERE { "
                   "{ SELECT ?step ?start ?end ?substance WHERE { " + _STEP + " " + upto +
-                  f"GRAPH ?step {{ {cflt}{{ ?c rs:contains ?substance }} UNION {{ ?substance rs:pouredInto ?c }} UNION "
-                  "{ ?e rs:hasPatient ?c ; a ?k FILTER(?k IN (rs:Holding, rs:Moving)) } } } "
-                  "ORDER BY DESC(?start) DESC(?substance) LIMIT 1 } "
+                  f"GRAPH ?step {{ {pattern} }} }} "
+                  "ORDER BY DESC(?start) DESC(?substance) DESC(?end) DESC(?step) LIMIT 1 } "
                   "BIND (REPLACE(STR(?substance), \"^.*[/#]\", \"\") AS ?substanceName) }")
         return Question(text, "contents", sparql, ["substance", "from (s)", "to (s)", "step"], match=match,
-                        latest=True, until=t)
+                        latest=True, until=t, pattern=pattern)
     # what happened before/after A verb X
     if r := m(rf"what happened (before|after) {ent} {verb}(?: at| to)?(?: {ent})?"):
         which, agent, action, obj = r.group(1), r.group(2), VERBS[r.group(3)], r.group(4)
@@ -303,7 +311,7 @@ def compile_question(text: str) -> Question:
         sparql = (PREFIXES + "SELECT ?text ?ostart ?oend ?ostep WHERE { ?step a rs:Step . "
                   f"GRAPH ?step {{ {ev} }} GRAPH {graph_of_link} {{ {link} }} GRAPH ?ostep {{ ?other rs:inStep ?ostep }} "
                   "?ostep rs:captionText ?text ; rs:startSeconds ?ostart ; rs:endSeconds ?oend } ORDER BY ?ostart")
-        return Question(text, which, sparql, ["step", "from (s)", "to (s)", "iri"], match=match)
+        return Question(text, which, sparql, ["step", "from (s)", "to (s)", "iri"], match=match, pattern=ev)
     # how many times / how long / when
     for prefix, form in (("how many times", "how many"), ("how often", "how many"), ("how long", "how long"),
                          ("when", "when")):
@@ -419,9 +427,11 @@ class StepRoles:
 
 class StepIndex:
     """What `ask` looks up before it queries: the steps' intervals (a TimeIndex, for `at T`), the last
-    step of each run (for `next`), and the step role index (for everything that names an action, an agent
-    or an object). Built with two queries (one row per step); for a store directory also kept in a file
-    inside it, as the clip time index is, valid while the store's data files are unchanged."""
+    step of each run (for `next`), the step role index (for everything that names an action, an agent
+    or an object) and, but for an endpoint, the step table the fast path answers from. For a store
+    directory also kept in a file inside it, as the clip time index is, valid while the store's data files
+    are unchanged. With a table, the file keeps only the table and the last steps: the intervals come from
+    the table, the role index (which only the SPARQL path needs) from its shapes when first asked for."""
 
     # one row per step: its event's classes and role fillers as `a=<class>` / `<role>=<filler>` words (one
     # variable in both branches: an unbound one would make the whole GROUP_CONCAT an error)
@@ -435,17 +445,40 @@ class StepIndex:
     CLASSES = f"""SELECT DISTINCT ?x ?c WHERE {{ ?step a <{RS}Step>
       GRAPH ?step {{ ?ev <{RS}inStep> ?step ; ?role ?x . ?x a ?c }} VALUES ?role {{ {" ".join(f"<{RS}{r}>" for r in ROLES)} }} }}"""
 
-    def __init__(self, spans: list[tuple[str, float, float]], last: list[str], roles: StepRoles):
+    LAST = f"""SELECT ?run (MAX(?i) AS ?last) WHERE {{ ?step a <{RS}Step> ; <{RS}stepIndex> ?i ; <{RS}inRun> ?run }}
+      GROUP BY ?run"""
+    VERSION = 3  # of the kept file: 2 added the step table, 3 keeps only it (and the last steps) when there is one
+
+    def __init__(self, spans: list[tuple[str, float, float]], last: list[str], roles: StepRoles, table=None):
         from rsk.kb.graph.timeindex import ClipSpan, TimeIndex
 
+        if spans is None:  # from the table
+            spans = [(step, a, b) for i, step in enumerate(table.steps) for a, b in table.span_list[i]
+                     if isinstance(a, (int, float)) and isinstance(b, (int, float))]
         self.spans = spans
         self.time = TimeIndex([ClipSpan(*x) for x in spans])
         self.start_of = {step: a for step, a, _ in spans}
         self.last = last
-        self.roles = roles
+        self._roles = roles
+        self.table = table  # rsk.kb.episodes.answering.StepTable: what the fast path answers from (None: none)
+        self.changes = 0  # the store's change count it was built or loaded at
+
+    @property
+    def roles(self) -> StepRoles:
+        if self._roles is None:
+            self._roles = StepRoles(*self.table.role_index())
+        return self._roles
 
     @classmethod
-    def from_store(cls, store) -> "StepIndex":
+    def from_store(cls, store, table: bool = True) -> "StepIndex":
+        """The index of a store; `table`: with the step table (three queries that read every step's graph;
+        the role index is then derived from them), else the role index only (two queries, for an endpoint)."""
+        from rsk.kb.episodes.answering import StepTable
+
+        found = StepTable.build(store) if table else None
+        if found is not None:
+            last = [f"{str(run)[:-len('run')]}step/{int(str(i))}" for run, i in sorted(store.query(cls.LAST).rows)]
+            return cls(None, last, StepRoles(*found.role_rows), found)
         spans, latest, types, roles = [], {}, [], []
         for step, a, b, i, run, said in store.query(cls.STEPS).rows:
             step, run = str(step), str(run)
@@ -465,9 +498,12 @@ class StepIndex:
 
     def save(self, path: Path, stamp: str) -> None:
         tmp = path.with_name(path.name + ".tmp")
-        tmp.write_text(json.dumps({"stamp": stamp, "spans": self.spans, "last": self.last, "types": self.roles.types,
-                                   "roles": self.roles.roles,
-                                   "classes": {x: sorted(cs) for x, cs in self.roles.classes.items()}}))
+        if self.table is not None:
+            data = {"table": self.table.to_json()}
+        else:
+            data = {"table": None, "spans": self.spans, "types": self.roles.types, "roles": self.roles.roles,
+                    "classes": {x: sorted(cs) for x, cs in self.roles.classes.items()}}
+        tmp.write_text(json.dumps({"version": self.VERSION, "stamp": stamp, "last": self.last, **data}))
         tmp.replace(path)
 
     @classmethod
@@ -477,12 +513,16 @@ class StepIndex:
             data = json.loads(path.read_text())
         except (OSError, ValueError):
             return None
-        if not isinstance(data, dict) or data.get("stamp") != stamp:
+        from rsk.kb.episodes.answering import StepTable
+
+        if not isinstance(data, dict) or data.get("stamp") != stamp or data.get("version") != cls.VERSION:
             return None
         try:
+            if data["table"] is not None:
+                return cls(None, data["last"], None, StepTable.from_json(data["table"]))
             return cls([tuple(x) for x in data["spans"]], data["last"],
                        StepRoles([tuple(x) for x in data["types"]], [tuple(x) for x in data["roles"]], data["classes"]))
-        except (KeyError, TypeError, ValueError):
+        except (KeyError, TypeError, ValueError, AttributeError):
             return None
 
 
@@ -495,26 +535,38 @@ def forget_step_index(store) -> None:
     _STEP_INDEXES.pop(store, None)
 
 
+def store_directory(store) -> Path | None:
+    """The folder of an on-disk store (where its step index is kept), else None."""
+    directory = Path(store.location) if store.persistent and store.location else None
+    return directory if directory is not None and directory.is_dir() else None
+
+
 def question_index(store) -> StepIndex:
-    """The StepIndex of a store, cached per store object and, for a store directory, in a file inside it."""
+    """The StepIndex of a store, cached per store object while nothing is written through it and, for a
+    store directory, in a file inside it, valid while the store's data files are unchanged (a stale one is
+    rebuilt, never used). A store that is no endpoint gets the step table too."""
+    from rsk.kb.graph.store import is_url
     from rsk.kb.graph.timeindex import store_stamp
 
+    changes = store.changes
     index = _STEP_INDEXES.get(store)
-    if index is not None:
+    if index is not None and index.changes == changes:
         return index
-    directory = Path(store.location) if store.persistent and store.location else None
+    index = None
+    directory = store_directory(store)
     cache = stamp = None
-    if directory is not None and directory.is_dir():
+    if directory is not None:
         cache, stamp = directory / INDEX_CACHE, store_stamp(directory)
         if stamp is not None:
             index = StepIndex.load(cache, stamp)
     if index is None:
-        index = StepIndex.from_store(store)
+        index = StepIndex.from_store(store, table=not is_url(getattr(store, "location", "")))
         if cache is not None and stamp is not None and stamp == store_stamp(directory):
             try:
                 index.save(cache, stamp)
             except OSError:  # a read-only directory: just no cache
                 pass
+    index.changes = changes
     _STEP_INDEXES[store] = index
     return index
 
@@ -538,9 +590,35 @@ LATEST = 32  # a contents question reads the latest steps about its container fi
 BATCH = 500  # steps bound in one query
 
 
-def _start_of(row: list) -> tuple:
+def _start_key(row: list) -> float:
     start = row[1] if len(row) > 1 else None
-    return (start if isinstance(start, (int, float)) else float("inf"), str(row[-1]))
+    return start if isinstance(start, (int, float)) else float("inf")
+
+
+def _full_key(row: list) -> tuple:
+    return tuple("" if v is None else str(v) for v in row)
+
+
+def sort_rows(rows: list[list]) -> list[list]:
+    """An answer's rows in their order: by start (the queries' ORDER BY), rows that start together by the whole
+    row as text (one order for both paths, and for batches merged back). Sorts by the number first and
+    orders only the ties by text, which are few."""
+    try:
+        keys = [float(r[1]) if type(r[1]) in (float, int) else _start_key(r) for r in rows]
+    except IndexError:
+        keys = [_start_key(r) for r in rows]
+    order = sorted(range(len(rows)), key=keys.__getitem__)
+    rows[:] = [rows[i] for i in order]
+    keys = [keys[i] for i in order]
+    i, n = 0, len(rows)
+    while i < n:
+        j = i + 1
+        while j < n and keys[j] == keys[i]:
+            j += 1
+        if j - i > 1:
+            rows[i:j] = sorted(rows[i:j], key=_full_key)
+        i = j
+    return rows
 
 
 def _latest_first(store, steps: set[str], until: float | None = None) -> list[str]:
@@ -557,11 +635,37 @@ def _bind_inner(sparql: str, steps: list[str]) -> str:
     return sparql[:i] + "VALUES ?step { " + " ".join(f"<{s}>" for s in steps) + " } " + sparql[i:]
 
 
-def ask(store, text: str) -> Answer:
-    """Answer one question over a store that holds steps (see rsk.kb.episodes.episode.with_episodes)."""
+def ask(store, text: str, fast: bool | None = None) -> Answer:
+    """Answer one question over a store that holds steps (see rsk.kb.episodes.episode.with_episodes).
+
+    `fast`: answer from the step table (rsk.kb.episodes.answering; the same rows, in the same order) or
+    by the SPARQL over the store (the reference path; `--show-sparql` shows it). None: the table for a
+    store folder (whose index is kept beside it), the SPARQL for an endpoint or a store in memory (a file).
+    What comes next is always asked by the SPARQL: it reads only the last step of each run."""
     from rsk.kb.graph.timeindex import bind_graphs
 
     question = compile_question(text)
+    if fast is None:
+        fast = store_directory(store) is not None
+    if fast and not question.last_step:
+        index = question_index(store)
+        if index.table is not None:
+            at_steps = list(dict.fromkeys(index.time.at(question.at))) if question.at is not None else None
+            # no cyclic garbage collection while the rows are made: thousands of new lists would start
+            # collections that walk the whole index (a million objects on a day), for no garbage
+            collecting = gc.isenabled()
+            gc.disable()
+            try:
+                rows = index.table.answer(question, at_steps)
+                if rows is not None:
+                    sort_rows(rows)
+            finally:
+                if collecting:
+                    gc.enable()
+            if rows is not None:
+                if at_steps is not None:
+                    question.sparql = bind_graphs(question.sparql, at_steps, var="step")
+                return _answer(question, rows, at_steps or [], "index")
     sparql = question.sparql
     bound: list[str] = []
     found_rows = None
@@ -593,34 +697,28 @@ def ask(store, text: str) -> Answer:
         found_rows = []
         for i in range(0, len(bound), BATCH):
             found_rows += store.query(bind_graphs(question.sparql, bound[i:i + BATCH], var="step")).rows
-        rows = sorted(([_value(v) for v in row] for row in found_rows), key=_start_of)
+        rows = [[_value(v) for v in row] for row in found_rows]
     else:
         rows = [[_value(v) for v in row] for row in store.query(sparql).rows]
     if "clips" in question.columns:
         i = question.columns.index("clips")
         for r in rows:
             r[i] = " ".join(sorted((r[i] or "").split(), key=_clip_order))
-    answer = Answer(question, question.columns, rows, steps_bound=bound)
+    if not question.last_step:
+        sort_rows(rows)
+    question.sparql = sparql
+    return _answer(question, rows, bound, "sparql")
+
+
+def _answer(question: Question, rows: list[list], bound: list[str], path: str) -> Answer:
+    answer = Answer(question, question.columns, rows, steps_bound=bound, path=path)
     if question.scalar == "count":
         answer.summary = f"{len(rows)} time{'s' if len(rows) != 1 else ''}"
     elif question.scalar == "duration":
         answer.summary = f"{sum(r[2] - r[1] for r in rows):.2f} s in all"
-    question.sparql = sparql
     return answer
 
 
 def _clip_order(iri: str) -> tuple:
     head, _, k = iri.rpartition("/")
     return (head, int(k)) if k.isdigit() else (iri, 0)
-
-
-def _value(term):
-    """A query answer's term (rdflib) as a Python value: numbers as float / int, the rest as text."""
-    if term is None:
-        return None
-    datatype = str(getattr(term, "datatype", None) or "")
-    if datatype.endswith(("#double", "#decimal", "#float")):
-        return float(str(term))
-    if datatype.endswith("#integer"):
-        return int(str(term))
-    return str(term)
