@@ -560,7 +560,7 @@ def question_index(store) -> StepIndex:
         if stamp is not None:
             index = StepIndex.load(cache, stamp)
     if index is None:
-        index = StepIndex.from_store(store, table=not is_url(getattr(store, "location", "")))
+        index = StepIndex.from_store(store, table=not is_url(store.location or ""))
         if cache is not None and stamp is not None and stamp == store_stamp(directory):
             try:
                 index.save(cache, stamp)
