@@ -7,8 +7,10 @@ model, perception when it runs, graph writes), timed by its wall clock, best of 
 
 - a familiar video (examples/pour.mp4, rendered like the training data, scaled to 640 x 480): the
   model's own words, perception never runs;
-- an unfamiliar video (a textured 640 x 480 scene with moving shapes, made here; `--real` adds a real
-  camera clip): every clip is measured by perception (the ImageNet head over the frame, the hand
+- a made video (a textured 640 x 480 scene with moving shapes, made here; the shipped model finds
+  most of its clips familiar, so perception runs on few of them);
+- `--real CLIP` (repeatable): a real camera clip scaled to 640 x 480, which the shipped model finds
+  unfamiliar: every clip is measured by perception (the ImageNet head over the frame, the hand
   detector, optical flow) and named through the ontology;
 - the same two with `--no-perception`, and with `--previous` (the checkpoint shipped before real-video
   perception, which cannot tell familiar from unfamiliar and always keeps its words).
@@ -65,15 +67,16 @@ def run(video: Path, out: Path, *extra: str) -> float:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--previous", type=Path, default=None, help="the checkpoint shipped before (a row of its own)")
-    parser.add_argument("--real", type=Path, default=None, help="a real camera clip to time as well")
+    parser.add_argument("--real", type=Path, action="append", default=[],
+                        help="a real camera clip to time as well, scaled to 640x480 (repeatable)")
     parser.add_argument("--frames", type=int, default=450, help="frames of the made unfamiliar video")
     parser.add_argument("--repeat", type=int, default=2)
     args = parser.parse_args()
     work = Path(tempfile.mkdtemp(prefix="rsk-bench-real-"))
     videos = {"familiar (examples/pour.mp4 at 640x480)": scaled(ROOT / "examples" / "pour.mp4", work / "pour640.mp4"),
-              "unfamiliar (made textured scene, 640x480)": make_video(work / "scene.mp4", args.frames)}
-    if args.real is not None:
-        videos[f"real ({args.real.name})"] = args.real
+              "made textured scene, 640x480": make_video(work / "scene.mp4", args.frames)}
+    for clip in args.real:
+        videos[f"real ({clip.name} at 640x480)"] = scaled(clip, work / f"real-{clip.stem}.mp4")
     rows = []
     configs = [("default model", ()), ("default model, --no-perception", ("--no-perception",))]
     if args.previous is not None:
