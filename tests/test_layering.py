@@ -23,8 +23,10 @@ PACKAGES = {"rsk": ROOT / "rsk", "rsk.kb": ROOT / "kb", "rsk.captioner": ROOT / 
 KNOWN_CYCLES: list[set[str]] = []  # the knowledge <-> linking cycle went with the one Ontology index
 NAMESPACE_ALLOWED = {"kb/ontology/terms.py"}
 # What everything may stand on: the errors, the RDF plumbing, the names of terms (standard library
-# only, so the cached `rsk reason` reads them without rdflib), the term list and the time index.
-BOTTOM = {"rsk.errors", "rsk.kb.rdf", "rsk.kb.ontology.names", "rsk.kb.graph.timeindex", "rsk.kb.ontology.terms"}
+# only, so the cached `rsk reason` reads them without rdflib), the term list, the time index and the
+# reading back of cache files as untrusted input (standard library only).
+BOTTOM = {"rsk.errors", "rsk.kb.rdf", "rsk.kb.ontology.names", "rsk.kb.graph.timeindex", "rsk.kb.ontology.terms",
+          "rsk.kb.cachefile"}
 
 
 @lru_cache(maxsize=1)

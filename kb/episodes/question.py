@@ -23,6 +23,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from rsk.errors import QueryError
+from rsk.kb.cachefile import is_iri, is_number, read_json, write_atomic
 from rsk.kb.rdf import RS_NS
 
 RS = RS_NS
@@ -487,26 +488,37 @@ class StepIndex:
         return cls(spans, last, StepRoles(types, roles, classes))
 
     def save(self, path: Path, stamp: str) -> None:
-        tmp = path.with_name(path.name + ".tmp")
-        tmp.write_text(json.dumps({"stamp": stamp, "spans": self.spans, "last": self.last, "types": self.roles.types,
-                                   "roles": self.roles.roles,
-                                   "classes": {x: sorted(cs) for x, cs in self.roles.classes.items()}}))
-        tmp.replace(path)
+        """Write the index to `path` (atomically, never through a link planted there)."""
+        write_atomic(path, json.dumps({"stamp": stamp, "spans": self.spans, "last": self.last, "types": self.roles.types,
+                                       "roles": self.roles.roles,
+                                       "classes": {x: sorted(cs) for x, cs in self.roles.classes.items()}}).encode())
 
     @classmethod
     def load(cls, path: Path, stamp: str) -> "StepIndex | None":
-        """The kept index, or None when the file is missing, damaged or of another stamp."""
-        try:
-            data = json.loads(path.read_text())
-        except (OSError, ValueError):
-            return None
+        """The kept index, or None when the file is missing, damaged, forged or of another stamp. The
+        store folder may come from someone else and what the file names is written into queries as
+        <step>: every step must be an IRI, every time a finite number, every name a string."""
+        data = read_json(path)
         if not isinstance(data, dict) or data.get("stamp") != stamp:
             return None
-        try:
-            return cls([tuple(x) for x in data["spans"]], data["last"],
-                       StepRoles([tuple(x) for x in data["types"]], [tuple(x) for x in data["roles"]], data["classes"]))
-        except (KeyError, TypeError, ValueError):
+        spans, last, types, roles, classes = (data.get(k) for k in ("spans", "last", "types", "roles", "classes"))
+        if not (_rows(spans, 3) and _rows(types, 2) and _rows(roles, 3) and isinstance(last, list)
+                and isinstance(classes, dict)):
             return None
+        if not all(is_iri(step) and is_number(a) and is_number(b) for step, a, b in spans):
+            return None
+        if not (all(map(is_iri, last)) and all(is_iri(step) and isinstance(c, str) for step, c in types)
+                and all(is_iri(step) and role in ROLES and isinstance(x, str) for step, role, x in roles)):
+            return None
+        if not all(isinstance(cs, list) and all(isinstance(c, str) for c in cs) for cs in classes.values()):
+            return None
+        return cls([tuple(x) for x in spans], last,
+                   StepRoles([tuple(x) for x in types], [tuple(x) for x in roles], classes))
+
+
+def _rows(value, width: int) -> bool:
+    """A list of lists of `width` items each (a table read back from JSON)."""
+    return isinstance(value, list) and all(isinstance(row, list) and len(row) == width for row in value)
 
 
 def question_index(store) -> StepIndex:

@@ -14,12 +14,14 @@ from __future__ import annotations
 
 import bisect
 import json
+import math
 import re
 from array import array
 from dataclasses import dataclass
 from pathlib import Path
 
 from rsk.errors import UsageError
+from rsk.kb.cachefile import is_iri, read_bytes, write_atomic
 from rsk.kb.rdf import RS_NS
 
 INDEX_QUERY = f"""SELECT ?clip ?start ?end WHERE {{
@@ -78,42 +80,48 @@ class TimeIndex:
     # --- a cache file beside an on-disk store, so a cold reader skips the O(clips) scan -------
 
     def save(self, path: Path, stamp: str) -> None:
-        """Write the index to `path` (atomically), tagged with the store's `stamp`."""
+        """Write the index to `path` (atomically, never through a link), tagged with the store's `stamp`."""
         header = json.dumps({"stamp": stamp, "n": len(self.clips), "longest": self.longest})
-        tmp = path.with_name(path.name + ".tmp")
-        with open(tmp, "wb") as f:
-            f.write(_MAGIC + header.encode() + b"\n")
-            f.write(array("d", self.starts).tobytes())
-            f.write(array("d", self.ends).tobytes())
-            f.write("\n".join(self.clips).encode())
-        tmp.replace(path)
+        write_atomic(path, b"".join([_MAGIC, header.encode(), b"\n", array("d", self.starts).tobytes(),
+                                     array("d", self.ends).tobytes(), "\n".join(self.clips).encode()]))
 
     @classmethod
     def load(cls, path: Path, stamp: str) -> "TimeIndex | None":
-        """The cached index, or None when the file is missing, damaged or of another stamp."""
-        try:
-            data = path.read_bytes()
-        except OSError:
-            return None
-        if not data.startswith(_MAGIC):
+        """The cached index, or None when the file is missing, damaged, forged or of another stamp:
+        the store folder may come from someone else, so every number must be finite and in order and
+        every clip an IRI (it is written into queries as <clip>)."""
+        data = read_bytes(path)
+        if data is None or not data.startswith(_MAGIC):
             return None
         end = data.find(b"\n", len(_MAGIC))
-        try:
-            header = json.loads(data[len(_MAGIC):end])
-        except ValueError:
+        header = None
+        if end > 0:
+            try:
+                header = json.loads(data[len(_MAGIC):end])
+            except (ValueError, RecursionError):
+                return None
+        if not isinstance(header, dict) or header.get("stamp") != stamp:
             return None
-        if header.get("stamp") != stamp:
+        n, pos = header.get("n"), end + 1
+        if not isinstance(n, int) or isinstance(n, bool) or n < 0 or len(data) < pos + 16 * n:
             return None
-        n, pos = header["n"], end + 1
         starts, ends = array("d"), array("d")
         starts.frombytes(data[pos:pos + 8 * n])
         ends.frombytes(data[pos + 8 * n:pos + 16 * n])
-        clips = data[pos + 16 * n:].decode().split("\n") if n else []
-        if len(starts) != n or len(ends) != n or len(clips) != n:
+        try:
+            clips = data[pos + 16 * n:].decode().split("\n") if n else []
+        except UnicodeDecodeError:
+            return None
+        if len(clips) != n or not all(map(is_iri, clips)):
+            return None
+        starts_, ends_ = starts.tolist(), ends.tolist()
+        if not all(map(math.isfinite, starts_)) or not all(map(math.isfinite, ends_)):
+            return None
+        if any(b < a for a, b in zip(starts_, starts_[1:])):
             return None
         index = cls()
-        index.starts, index.ends, index.clips = starts.tolist(), ends.tolist(), clips
-        index.longest = header["longest"]
+        index.starts, index.ends, index.clips = starts_, ends_, clips
+        index.longest = max((e - s for s, e in zip(starts_, ends_)), default=0.0)  # recomputed, not trusted
         return index
 
     def add(self, clip: str, start: float, end: float) -> None:

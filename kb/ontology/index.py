@@ -39,6 +39,7 @@ from rdflib import OWL, RDF, RDFS, SKOS, BNode, Graph, Literal, URIRef
 from rdflib.util import guess_format
 
 from rsk.errors import OntologyLoadError, ReasonerError
+from rsk.kb.cachefile import is_iri, read_json, write_atomic
 from rsk.kb.ontology.names import local_name, normalise, split_name
 from rsk.kb.resources import ONTOLOGY_NS
 from rsk.kb.safe_parse import parse_rdflib
@@ -311,12 +312,11 @@ class Ontology:
     def _from_file(cls, path: Path, digest: str, use_cache: bool) -> "Ontology":
         cached = cache_dir() / f"{digest[:40]}.json"
         if use_cache:
-            try:
-                data = json.loads(cached.read_text(encoding="utf-8"))
-                if data.get("version") == CACHE_VERSION and data.get("sha256") == digest:
-                    return cls(data["index"], path=path, digest=digest)
-            except (OSError, ValueError, KeyError, TypeError):
-                pass  # no cache, or a damaged or foreign one: build it again
+            data = read_json(cached)
+            if isinstance(data, dict) and data.get("version") == CACHE_VERSION and data.get("sha256") == digest \
+                    and valid_index(data.get("index")):
+                return cls(data["index"], path=path, digest=digest)
+            # no cache, or a damaged, foreign or forged one: build it again (and replace it)
         graph = load_graph(path)
         data = _build(graph)
         if use_cache:
@@ -653,11 +653,45 @@ def _write_cache(path: Path, data: dict) -> None:
     """Best effort, atomically: a read-only cache only costs the next process its speed."""
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-        tmp.write_text(json.dumps(data, separators=(",", ":")), encoding="utf-8")
-        tmp.replace(path)
+        write_atomic(path, json.dumps(data, separators=(",", ":")).encode())
     except OSError:
         pass
+
+
+def valid_index(data) -> bool:
+    """Whether index data read back from a cache file has the layout `_build` writes, every term an
+    IRI (terms are written into SPARQL and N-Triples as <term>) and every rank a small int: a cache
+    file is untrusted input (another process, a full disk or a person may have written it)."""
+    if not isinstance(data, dict) or set(data) != _INDEX_KEYS:
+        return False
+
+    def strings(value, iri: bool = False, empty: bool = False) -> bool:
+        return isinstance(value, list) and all(is_iri(v) or (empty and v == "") if iri else isinstance(v, str)
+                                               for v in value)
+
+    def table(value, check) -> bool:
+        return isinstance(value, dict) and all(is_iri(k) and check(v) for k, v in value.items())
+
+    def row(value, width: int) -> bool:
+        return isinstance(value, list) and len(value) == width and all(isinstance(v, str) for v in value)
+
+    return (isinstance(data["namespaces"], dict)
+            and all(isinstance(k, str) and isinstance(v, str) for k, v in data["namespaces"].items())
+            and table(data["rank"], lambda r: isinstance(r, int) and not isinstance(r, bool) and 0 <= r <= 9)
+            and table(data["declared"], lambda v: strings(v) and set(v) <= set(_KIND.values()))
+            and isinstance(data["labels"], list)
+            and all(row(x, 4) and is_iri(x[0]) and x[1] in _LABELS.values() for x in data["labels"])
+            and table(data["parents"], lambda v: strings(v, iri=True))
+            and table(data["restrictions"], lambda v: isinstance(v, list) and all(
+                row(r, 3) and is_iri(r[0]) and r[1] in _QUANTIFIERS.values() and (r[2] == "" or is_iri(r[2])) for r in v))
+            and table(data["subproperties"], lambda v: strings(v, iri=True))
+            and table(data["mappings"], lambda v: isinstance(v, list) and all(row(m, 2) and m[0] in _MAPPINGS.values() and is_iri(m[1]) for m in v))
+            and table(data["edges"], lambda v: isinstance(v, dict) and all(
+                k in EDGE_ANNOTATIONS and is_iri(o) for k, o in v.items())))
+
+
+_INDEX_KEYS = {"namespaces", "rank", "declared", "labels", "parents", "restrictions", "subproperties", "mappings",
+               "edges"}
 
 
 _LOADED: dict[tuple, Ontology] = {}

@@ -27,6 +27,7 @@ from typing import Iterator
 
 from rsk.errors import OntologyLoadError, ReasonerError
 from rsk.kb import resources
+from rsk.kb.cachefile import is_number, read_json, write_atomic
 from rsk.kb.safe_parse import allowed_local, check_file
 from rsk.kb.ontology.names import local_name  # noqa: F401 - re-exported for the fast `rsk reason` path
 
@@ -224,12 +225,26 @@ def _cache_key(sources: list[bytes], imports: dict[str, Path], explain: bool = T
 
 
 def _cache_get(key: str) -> ReasonerReport | None:
-    try:
-        data = json.loads((cache_dir() / f"{key}.json").read_text())
-        report = ReasonerReport.from_dict(data)
-    except (OSError, ValueError, TypeError):
+    """The cached report, or None when it is missing, damaged or not a report (a cache file is
+    untrusted input: anything but the layout `to_dict` writes means HermiT runs again)."""
+    data = read_json(cache_dir() / f"{key}.json")
+    if not _valid_report(data):
         return None
-    return replace(report, cached=True, cache_key=key)
+    return replace(ReasonerReport.from_dict(data), cached=True, cache_key=key)
+
+
+def _valid_report(data) -> bool:
+    def texts(name: str) -> bool:
+        value = data.get(name, [])
+        return isinstance(value, list) and all(isinstance(v, str) for v in value)
+
+    return (isinstance(data, dict) and isinstance(data.get("consistent"), bool) and isinstance(data.get("inputs"), list)
+            and all(texts(k) for k in ("inputs", "unsatisfiable", "explanation", "culprits"))
+            and isinstance(data.get("inferred", []), list)
+            and all(isinstance(p, list) and len(p) == 2 and all(isinstance(v, str) for v in p)
+                    for p in data.get("inferred", []))
+            and isinstance(data.get("classes", 0), int) and not isinstance(data.get("classes", 0), bool)
+            and is_number(data.get("seconds", 0.0)) and isinstance(data.get("reasoner", ""), str))
 
 
 def _cache_put(key: str, report: ReasonerReport) -> None:
@@ -237,9 +252,7 @@ def _cache_put(key: str, report: ReasonerReport) -> None:
     directory = cache_dir()
     try:
         directory.mkdir(parents=True, exist_ok=True)
-        tmp = directory / f".{key}.{os.getpid()}.tmp"
-        tmp.write_text(json.dumps(report.to_dict()))
-        tmp.replace(directory / f"{key}.json")
+        write_atomic(directory / f"{key}.json", json.dumps(report.to_dict()).encode())
     except OSError:
         pass
 
