@@ -76,10 +76,18 @@ def streamed_clips(partial: Path) -> int:
 @pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="reads CPU time from /proc")
 def test_sigterm_during_caption_to_trig_keeps_the_clips(media, tmp_path):
     out = tmp_path / "run.trig"
+    # A .trig is written at the end, so nothing shows when the first clip is in. What one clip costs
+    # is measured instead, on this machine: a one-frame run (which also exports the checkpoint to
+    # ONNX once: a fixed threshold of 6 s, export included, saw 0 clips on a busy machine).
+    for _ in range(2):  # the second run costs what a run costs up to its first clip, export done
+        warm = run_rsk("caption", media["one_frame"], "--checkpoint", media["ckpt"], "--out", tmp_path / "one.trig",
+                       "--tail", "--no-progress", cpu=300, memory=8 << 30, wall=600,
+                       env={"RSK_CACHE_DIR": os.environ.get("RSK_CACHE_DIR", str(ROOT / ".rsk-cache"))})
+        assert warm.code == 0 and clips_in(tmp_path / "one.trig", "trig") == 1, warm.err
     proc = caption(media, out)
-    deadline = time.monotonic() + 300
-    while proc.poll() is None and cpu_seconds(proc.pid) < 6.0 and time.monotonic() < deadline:
-        time.sleep(0.2)  # first clip after ~2.5 s of CPU here; all 119 clips take ~25 s
+    deadline = time.monotonic() + 600
+    while proc.poll() is None and cpu_seconds(proc.pid) < 3 * warm.cpu + 1 and time.monotonic() < deadline:
+        time.sleep(0.2)  # first clip after ~1.5 s of CPU here; all 119 clips take ~25 s
     proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 143, err
