@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -104,6 +105,8 @@ def read_labels(path: Path) -> list[LabelledVideo]:
     """Read a labels file (JSON lines); DatasetError names the line and what is wrong with it."""
     path = Path(path)
     try:
+        if path.exists() and not path.is_file():
+            raise DatasetError(f"{path}: not a regular file (a labels file is JSON lines: clip, segments)")
         text = path.read_text(encoding="utf-8")
     except FileNotFoundError:
         raise DatasetError(f"{path}: no such labels file (JSON lines: clip, segments)") from None
@@ -120,14 +123,24 @@ def read_labels(path: Path) -> list[LabelledVideo]:
             record = json.loads(raw)
         except json.JSONDecodeError as exc:
             raise DatasetError(f"{where}: not JSON ({exc.msg}, column {exc.colno}); one object per line") from None
+        except RecursionError:
+            raise DatasetError(f"{where}: JSON nested too deeply to be a label; one flat object per line") from None
         if not isinstance(record, dict):
             raise DatasetError(f"{where}: expected a JSON object with 'clip' and 'segments'")
         clip = record.get("clip")
-        if not isinstance(clip, str) or not clip:
+        if not isinstance(clip, str) or not clip.strip() or "\x00" in clip:
             raise DatasetError(f"{where}: no 'clip' (the video's path, relative to the labels file)")
+        # a labels file is read like any input: the videos it names lie in its own folder (their frames
+        # end up in the contact sheet and the page), and are files, not a device or a pipe that never ends
+        folder = Path(os.path.abspath(path.parent))  # lexically: a link the folder's owner made is theirs
+        if not Path(os.path.normpath(folder / clip)).is_relative_to(folder):
+            raise DatasetError(f"{where}: clip {clip} lies outside the labels file's folder ({folder}); "
+                               "keep the videos beside or under it")
         video = (path.parent / clip).resolve()
         if not video.exists():
             raise DatasetError(f"{where}: clip {clip} not found at {video} (paths are relative to the labels file)")
+        if not video.is_file():
+            raise DatasetError(f"{where}: clip {clip} is not a regular file")
         if video in seen:
             raise DatasetError(f"{where}: clip {clip} is labelled twice (also on line {seen[video]})")
         seen[video] = number

@@ -21,6 +21,8 @@ from pathlib import Path
 import pyoxigraph as ox
 
 from rsk.errors import RskNote, StoreError
+from rsk.kb.cachefile import is_regular_file, read_bytes
+from rsk.kb.safe_parse import max_bytes
 
 LOG_PREFIX = "rsk-pending-"  # segment files inside the store directory (RocksDB ignores them)
 LOG_SUFFIX = ".trig"
@@ -44,6 +46,32 @@ def _complete_part(data: bytes) -> bytes:
     """The bodies of a segment up to its last end mark: a torn tail (a killed write) is dropped."""
     cut = data.rfind(b"\n" + END_MARK)  # a mark starts a line: no literal holds a raw newline
     return data[: cut + 1 + len(END_MARK)] if cut >= 0 else b""
+
+
+def _segment_bytes(path: Path) -> bytes:
+    """A segment's bytes. A store folder can come from someone else, so only a regular file rsk could
+    have written is read: a link (to a private file, which would be loaded or set aside into the
+    store) or a file past the input limit is refused, and the store is not opened until it is removed."""
+    if not is_regular_file(path):
+        raise StoreError(f"{path}: not a regular file (a link?); a clip-log segment is a file rsk writes "
+                         "itself: remove it, then open the store again")
+    data = read_bytes(path, max_bytes())
+    if data is None:
+        raise StoreError(f"{path}: cannot be read, or is over the input limit (RSK_MAX_INPUT_BYTES); move it "
+                         "out of the store folder to open the store")
+    return data
+
+
+def _append_only(path: Path):
+    """`path` opened to append, created if missing, never through a link planted at its name."""
+    try:
+        fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_APPEND | os.O_NOFOLLOW | os.O_CLOEXEC, 0o644)
+    except OSError as exc:
+        if os.path.islink(path):
+            raise StoreError(f"{path}: is a link; rsk writes set-aside records only into a file of its own: "
+                             "remove the link") from None
+        raise
+    return os.fdopen(fd, "ab")
 
 
 @dataclass
@@ -106,7 +134,7 @@ class ClipLog:
             if self._fd is None:
                 path = self._path(self._number)
                 try:
-                    self._fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_APPEND, 0o644)
+                    self._fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_APPEND | os.O_NOFOLLOW, 0o644)
                 except OSError as exc:
                     raise StoreError(f"{self.directory}: cannot write the clip log ({exc.strerror})") from None
                 self._opened_at = time.monotonic()
@@ -202,7 +230,7 @@ class ClipLog:
         """Load what a killed writer left in the clip log, then delete it (idempotent)."""
         report = Recovery()
         for path in pending_segments(directory):
-            data = path.read_bytes()
+            data = _segment_bytes(path)
             part = _complete_part(data)
             report.torn_bytes += len(data) - len(part)
             try:
@@ -284,7 +312,7 @@ def replay(store: ox.Store, segment: Path, part: bytes, end_mark: bytes) -> tupl
         store.bulk_extend(good)
     if bad:
         aside = segment.with_name(SET_ASIDE_PREFIX + segment.name[len("rsk-pending-"):])
-        with open(aside, "ab") as f:
+        with _append_only(aside) as f:
             for record, why in bad:
                 f.write(RECORD_MARK + why.replace("\n", " ").encode() + b"\n" + record)
             f.flush()
@@ -302,9 +330,8 @@ def set_aside(directory: Path) -> list[SetAside]:
     except OSError:
         return []
     for path in names:
-        try:
-            data = path.read_bytes()
-        except OSError:
+        data = read_bytes(path, max_bytes())  # a link or a device planted in the folder is not ours
+        if data is None:
             continue
         records = data.count(RECORD_MARK) or 1
         first = ""
@@ -334,10 +361,10 @@ def repair(directory: Path) -> RepairReport:
         return RepairReport(None, 0)
     target = directory.parent / f"{directory.name}.set-aside.trig"
     try:
-        with open(target, "ab") as out:
+        with _append_only(target) as out:
             for s in found:
                 out.write(f"# from {s.path.name}\n".encode())
-                out.write(s.path.read_bytes())
+                out.write(read_bytes(s.path, max_bytes()) or b"")
             out.flush()
             os.fsync(out.fileno())
     except OSError as exc:

@@ -216,3 +216,32 @@ def test_a_none_label_needs_the_same_sentence_and_has_no_kind(taxonomy, tmp_path
     clips = [Clip(str(tmp_path / "a.mp4"), 0, 9, 0.5, "none", 0.9), Clip(str(tmp_path / "a.mp4"), 5, 14, 1.5, "human empty_move", 0.9)]
     [row] = score_runs(read_labels(path), [Run("m", "m.pt", clips)], taxonomy, baseline=None).rows
     assert row.kind == 1.0 and row.sentence == 1.0  # the `none` clip is left out of the kind
+
+
+@pytest.mark.parametrize("clip, message", [
+    ("../outside.mp4", "lies outside the labels file's folder"),
+    ("{abs}", "lies outside the labels file's folder"),
+    ("clips/../../outside.mp4", "lies outside the labels file's folder"),
+    ("/dev/zero", "lies outside the labels file's folder"),
+    ("a\u0000b.mp4", "no 'clip'"),
+    ("clips", "is not a regular file"),
+])
+def test_a_labels_file_names_only_videos_in_its_own_folder(tmp_path, clip, message):
+    """Issue 18 audit: a labels file from someone else could point `rsk evaluate --real` (and its contact
+    sheet of frames) at any video on the machine, or at a device it would read for ever."""
+    (tmp_path / "outside.mp4").write_bytes(b"x")
+    labels = tmp_path / "set" / "labels.jsonl"
+    (tmp_path / "set" / "clips").mkdir(parents=True)
+    labels.write_text(json.dumps({"clip": clip.replace("{abs}", str(tmp_path / "outside.mp4")), "segments": SEGMENTS}) + "\n")
+    with pytest.raises(DatasetError) as err:
+        read_labels(labels)
+    assert message in str(err.value) and "labels.jsonl:1: " in str(err.value)
+
+
+def test_a_deeply_nested_label_line_is_one_error(tmp_path):
+    path = tmp_path / "labels.jsonl"
+    path.write_text("[" * 100_000 + "]" * 100_000 + "\n")
+    with pytest.raises(DatasetError, match="labels.jsonl:1: JSON nested too deeply"):
+        read_labels(path)
+    with pytest.raises(DatasetError, match="not a regular file"):
+        read_labels(tmp_path)
