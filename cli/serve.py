@@ -34,21 +34,24 @@ def serve(
         rsk serve run.store --port 7878
     """
     from rsk.errors import StoreError
+    from rsk.cli.signals import held_sigterm
     from rsk.kb.graph.serve import Limits, start
 
     limits = Limits(timeout=query_timeout, max_result_bytes=int(max_result_mb * (1 << 20)), max_clients=max_clients)
-    server = start(store, bind=bind, port=port, init=init, public=public, allow_service=allow_service, limits=limits)
-    if public:
-        typer.echo(f"rsk: warning: serving on {bind}, not loopback: anyone who reaches this machine can "
-                   "query the store (never write to it)", err=True)
-    typer.echo(f"serving {store} read-only at {server.query_url} (Ctrl-C to stop)", err=True)
     why = None
-    try:
-        if server.wait(duration) is not None:  # the Oxigraph server stopped by itself
-            why = server.stopped_because()
-    except KeyboardInterrupt:
-        pass
-    finally:
-        server.stop()
+    with held_sigterm() as held:  # a SIGTERM while it starts stops it once started, note removed
+        server = start(store, bind=bind, port=port, init=init, public=public, allow_service=allow_service, limits=limits)
+        try:
+            held.release()
+            if public:
+                typer.echo(f"rsk: warning: serving on {bind}, not loopback: anyone who reaches this machine can "
+                           "query the store (never write to it)", err=True)
+            typer.echo(f"serving {store} read-only at {server.query_url} (Ctrl-C to stop)", err=True)
+            if server.wait(duration) is not None:  # the Oxigraph server stopped by itself
+                why = server.stopped_because()
+        except KeyboardInterrupt:
+            pass
+        finally:
+            server.stop()
     if why is not None:
         raise StoreError(f"the Oxigraph server behind the endpoint stopped ({why}); serve the store again")

@@ -47,3 +47,44 @@ def sigterm_as_interrupt() -> Iterator[Received]:
 def exit_code(got: Received, code: int) -> int:
     """Ctrl-C's 130 becomes 143 when the stop was a SIGTERM."""
     return 128 + signal.SIGTERM if got.signal == signal.SIGTERM and code == 130 else code
+
+
+class Held:
+    """A SIGTERM that arrived inside `held_sigterm`, delivered by `release()`."""
+
+    def __init__(self, previous):
+        self.previous = previous
+        self.pending: int | None = None
+        self.released = False
+
+    def release(self) -> None:
+        """Put the usual handler back and deliver a SIGTERM that came while held (it raises
+        Terminated here, inside the caller's try, where the clean-up is in place)."""
+        if self.released:
+            return
+        self.released = True
+        signal.signal(signal.SIGTERM, self.previous)
+        if self.pending is not None:
+            self.pending = None
+            signal.raise_signal(signal.SIGTERM)
+
+
+@contextlib.contextmanager
+def held_sigterm() -> Iterator[Held]:
+    """Hold SIGTERM while something is set up that must be torn down as a whole (a server that
+    writes its note last): a SIGTERM then is delivered at `release()`, which the caller calls
+    inside the try whose finally tears it down, instead of between the set-up and that try."""
+    if threading.current_thread() is not threading.main_thread():
+        held = Held(None)
+        held.released = True
+        yield held
+        return
+
+    def hold(signum, frame):
+        held.pending = signum
+
+    held = Held(signal.signal(signal.SIGTERM, hold))
+    try:
+        yield held
+    finally:
+        held.release()

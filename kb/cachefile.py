@@ -45,9 +45,14 @@ def read_bytes(path: Path, limit: int = MAX_CACHE_BYTES) -> bytes | None:
     try:
         with os.fdopen(fd, "rb") as f:
             fd = -1
-            if not _regular(os.fstat(f.fileno())):
+            st = os.fstat(f.fileno())
+            if not _regular(st) or st.st_size > limit:
                 return None
-            data = f.read(limit + 1)
+            chunks, size = [], 0
+            while size <= limit and (chunk := f.read(min(1 << 24, limit + 1 - size))):  # never a limit-sized buffer
+                chunks.append(chunk)
+                size += len(chunk)
+            data = b"".join(chunks)
     except OSError:
         return None
     finally:

@@ -24,7 +24,7 @@ from typing import Sequence
 
 import pyoxigraph as ox
 
-from rsk.errors import UsageError
+from rsk.errors import GraphLoadError, UsageError
 from rsk.kb.episodes.decoder import (
     Expected,
     Observation,
@@ -100,10 +100,7 @@ def observations(store) -> dict[str, list[Observation]]:
     parsed: dict[str | None, Observation] = {}
     runs: dict[str, list[tuple]] = {}
     for run, c, k, s, e, cap, conf, probs in store.query(CLIPS_QUERY).rows:
-        runs.setdefault(str(run), []).append((int(term_value(k)), float(str(s)), float(str(e)), str(c),
-                                              str(cap) if cap is not None else None,
-                                              float(str(conf)) if conf is not None else None,
-                                              str(probs) if probs is not None else None))
+        runs.setdefault(str(run), []).append(_clip_row(c, k, s, e, cap, conf, probs))
     if any(r[4] is None for rows in runs.values() for r in rows):
         told = _event_sentences(store)
         runs = {run: [r if r[4] is not None else (*r[:4], told.get(r[3]), *r[5:]) for r in rows]
@@ -119,9 +116,50 @@ def observations(store) -> dict[str, list[Observation]]:
             if template.key is None:
                 obs.append(Observation(s, e, None, {}, 1.0 if conf is None else conf, clip, cap))
                 continue
-            obs.append(observation(cap, s, e, json.loads(probs) if probs else None, conf, clip, key=template.key))
+            obs.append(observation(cap, s, e, _probabilities(probs), conf, clip, key=template.key))
         out[run] = obs
     return out
+
+
+def _clip_row(c, k, s, e, cap, conf, probs) -> tuple:
+    """One clip's values, checked: a graph from elsewhere may hold anything, and a clip index that is
+    no whole number or a time that is not finite is one error naming the clip, not a traceback."""
+    import math
+
+    def number(term, what: str) -> float:
+        try:
+            value = float(str(term))
+        except ValueError:
+            value = math.nan
+        if not math.isfinite(value):
+            raise GraphLoadError(f"{c}: {what} {str(term)!r} is not a finite number; fix the clip "
+                                 "(`rsk validate SOURCE --layer clips` lists such faults)")
+        return value
+
+    index = term_value(k)
+    if not isinstance(index, int) or isinstance(index, bool):
+        raise GraphLoadError(f"{c}: rs:clipIndex {str(k)!r} is not a whole number; fix the clip "
+                             "(`rsk validate SOURCE --layer clips` lists such faults)")
+    return (index, number(s, "rs:startSeconds"), number(e, "rs:endSeconds"), str(c),
+            str(cap) if cap is not None else None,
+            number(conf, "rs:confidence") if conf is not None else None,
+            str(probs) if probs is not None else None)
+
+
+def _probabilities(text: str | None):
+    """A clip's rs:tokenProbabilities (JSON), or None when absent or not JSON: the words then count
+    as said with the clip's confidence."""
+    if not text:
+        return None
+    try:
+        value = json.loads(text)
+    except (ValueError, RecursionError):
+        return None
+    import math
+
+    ok = isinstance(value, list) and all(isinstance(v, (int, float)) and not isinstance(v, bool)
+                                         and math.isfinite(v) and 0 <= v <= 1 for v in value)
+    return value if ok else None
 
 
 def _event_sentences(store) -> dict[str, str]:

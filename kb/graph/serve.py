@@ -401,6 +401,7 @@ class Server:
     lock_fd: int
     log: object
     counters: Counters
+    serving: list = field(default_factory=list)  # the listeners whose serve_forever thread started
 
     @property
     def headers(self) -> dict[str, str]:
@@ -422,7 +423,8 @@ class Server:
 
     def stop(self) -> None:
         for listener in (self.proxy, self.private):
-            listener.shutdown()
+            if listener in self.serving:  # shutdown() waits for a serve_forever that never started
+                listener.shutdown()
             listener.server_close()
         _stop_process(self.process)
         with contextlib.suppress(FileNotFoundError):
@@ -587,19 +589,24 @@ def _start_locked(store, bind, port, timeout, loopback, allow_service, limits, l
     proxy.allowed_hosts = None if names is None else frozenset(
         [f"{n}:{real_port}" for n in names] + ([*names] if real_port == 80 else []))
     private.allowed_hosts = None
-    for listener in (proxy, private):
-        threading.Thread(target=listener.serve_forever, name="rsk-serve", daemon=True).start()
     server = Server(store=store, query_url=f"http://{shown}:{real_port}/query",
                     write_url=f"http://127.0.0.1:{private.server_address[1]}", process=process,
                     proxy=proxy, private=private, token=token, lock_fd=lock_fd, log=log, counters=counters)
-    note = {"pid": os.getpid(), "write_url": server.write_url, "query_url": server.query_url, "token": token}
-    tmp = store / f".{SERVE_FILE}.tmp"
-    with contextlib.suppress(FileNotFoundError):
-        tmp.unlink()
-    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
-    with os.fdopen(fd, "w") as f:
-        f.write(json.dumps(note))
-    tmp.replace(store / SERVE_FILE)
+    try:  # from here on a failure or a Ctrl-C stops the whole server: no note left behind, no child
+        for listener in (proxy, private):
+            threading.Thread(target=listener.serve_forever, name="rsk-serve", daemon=True).start()
+            server.serving.append(listener)
+        note = {"pid": os.getpid(), "write_url": server.write_url, "query_url": server.query_url, "token": token}
+        tmp = store / f".{SERVE_FILE}.tmp"
+        with contextlib.suppress(FileNotFoundError):
+            tmp.unlink()
+        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
+        with os.fdopen(fd, "w") as f:
+            f.write(json.dumps(note))
+        tmp.replace(store / SERVE_FILE)
+    except BaseException:
+        server.stop()
+        raise
     return server
 
 

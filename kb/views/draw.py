@@ -337,15 +337,29 @@ def read_clips(data: Quads) -> list[ClipInfo]:
             continue
         if typed and iri not in typed:  # steps and tasks have times too (rsk episodes)
             continue
-        index = int(m.get("clipIndex", -1))
-        start = float(m.get("startSeconds", index))
-        end = float(m.get("endSeconds", start))
+        index = _clip_number(iri, "clipIndex", m.get("clipIndex", -1), whole=True)
+        start = _clip_number(iri, "startSeconds", m.get("startSeconds", index))
+        end = _clip_number(iri, "endSeconds", m.get("endSeconds", start))
         conf = m.get("confidence")
-        clips.append(ClipInfo(iri, index, start, end, str(m.get("captionText", "")),
-                              None if conf is None else float(conf),
+        clips.append(ClipInfo(iri, int(index), start, end, str(m.get("captionText", "")),
+                              None if conf is None else _clip_number(iri, "confidence", conf),
                               None if "attentionFile" not in m else str(m["attentionFile"])))
     clips.sort(key=lambda c: (c.start, c.index))
     return clips
+
+
+def _clip_number(iri: str, key: str, value, whole: bool = False) -> float:
+    """A clip's number, checked: a graph from elsewhere may say anything, and a clip index that is no
+    whole number or a time that is not finite is one error naming the clip, not a traceback."""
+    try:
+        number = float(value) if not isinstance(value, bool) else math.nan
+    except (TypeError, ValueError):
+        number = math.nan
+    if not math.isfinite(number) or (whole and not number.is_integer()):
+        kind = "a whole number" if whole else "a finite number"
+        raise GraphLoadError(f"{iri}: rs:{key} {str(value)!r} is not {kind}; fix the clip "
+                             "(`rsk validate SOURCE --layer clips` lists such faults)")
+    return number
 
 
 def select_clips(clips: list[ClipInfo], at: float | None = None,

@@ -335,6 +335,38 @@ def test_the_oxigraph_server_dies_with_rsk_serve(tmp_path, how):
         proc.wait(timeout=60)
 
 
+@pytest.mark.slow
+@pytest.mark.skipif(not Path("/proc/self/status").exists(), reason="finds the Oxigraph child in /proc")
+def test_a_sigterm_the_moment_the_server_is_up_stops_it_whole(tmp_path):
+    """Issue 18 audit: a SIGTERM that came after the note was written but before `rsk serve` entered
+    the block that stops the server exited 143 with the note left behind (2 of 10 tries on a busy
+    machine). It is now held while the server starts and delivered once the clean-up is in place."""
+    store = make_store(tmp_path / "s")
+    for delay in (0.0, 0.0, 0.0, 0.3, 0.6, 1.0):  # at the note, and while the server starts
+        port_sock = socket.socket()
+        port_sock.bind(("127.0.0.1", 0))
+        port = port_sock.getsockname()[1]
+        port_sock.close()
+        proc = subprocess.Popen([str(RSK), "serve", str(store), "--port", str(port)],
+                                stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+        started = time.monotonic()
+        while not (store / SERVE_FILE).exists() and proc.poll() is None and time.monotonic() - started < max(delay, 60):
+            if delay and time.monotonic() - started >= delay:
+                break
+            time.sleep(0.001)
+        children = _children(proc.pid)
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=120)
+        # -15: the signal came before Python had loaded the command (nothing started yet)
+        assert proc.returncode in (0, 143) or (proc.returncode == -signal.SIGTERM and not children), err
+        assert "Traceback" not in err, err
+        assert not (store / SERVE_FILE).exists(), f"the note outlived the server (SIGTERM after {delay} s)"
+        deadline = time.monotonic() + 30
+        while time.monotonic() < deadline and any(_alive(c) for c in children):
+            time.sleep(0.1)
+        assert not any(_alive(c) for c in children)
+
+
 def _alive(pid: int) -> bool:
     try:
         with open(f"/proc/{pid}/stat") as f:
