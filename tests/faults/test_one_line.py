@@ -102,3 +102,38 @@ def test_help_and_version_are_untouched():
     assert run.code == 0 and "--allow-service" in run.out
     run = run_rsk()
     assert "Usage" in run.out and run.code == 2
+
+
+# --- a graph that parses but says odd things about its clips (issue 18 audit after the merges) ------
+
+def odd_clips(tmp_path, name: str) -> str:
+    import re
+
+    text = (ROOT / "examples" / "demo_graph.trig").read_text()
+    text = {"index": lambda t: re.sub(r"rs:clipIndex \d+", 'rs:clipIndex "abc"', t, count=3),
+            "time": lambda t: re.sub(r'rs:startSeconds "?[0-9.e+-]+"?(\^\^xsd:double)?',
+                                     'rs:startSeconds "NaN"^^xsd:double', t, count=5),
+            "confidence": lambda t: re.sub(r"rs:confidence [^;]+;", 'rs:confidence "high" ;', t)}[name](text)
+    path = tmp_path / f"odd-{name}.trig"
+    path.write_text(text)
+    return str(path)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name, words", [("index", "is not a whole number"), ("time", "is not a finite number"),
+                                         ("confidence", "is not a finite number")])
+@pytest.mark.parametrize("argv", [
+    ["episodes", "{g}"],
+    ["ask", "{g}", "what did the wam pour into the glass_cup?"],
+    ["validate", "{g}", "--layer", "steps"],
+    ["view", "{g}", "-o", "{tmp}/v.html"],
+    ["draw", "{g}", "-o", "{tmp}/g.dot"],
+], ids=lambda a: a[0] if isinstance(a, list) else a)
+def test_odd_clip_values_are_one_line(tmp_path, name, words, argv):
+    """Before: ValueError tracebacks (`int('abc')`, `int(nan)`, `float('high')`) in the episode reader and
+    the viewer's clip reader, new ways in through rsk episodes/ask and the viewer's steps."""
+    graph = odd_clips(tmp_path, name)
+    run = run_rsk(*[a.format(g=graph, tmp=tmp_path) for a in argv], cpu=60, memory=4 << 30)
+    assert run.code == 3, (run.code, run.err[-500:])
+    assert run.one_line and words in run.err and "urn:rsk:run:demo-wam/clip/" in run.err, run.err[-500:]
+    assert not (tmp_path / "v.html").exists()
