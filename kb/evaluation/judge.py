@@ -500,11 +500,17 @@ class RealReport:
         return [r for r in self.rows if not r.constant]
 
 
+MAX_BINS = 1000
+
+
 def check_settings(baseline: str | None, bins: int, linker: Linker | None = None) -> None:
-    """UsageError for a constant caption the grammar rejects or fewer than one confidence bin
-    (called before any captioning, so a typo costs nothing)."""
+    """UsageError for a constant caption the grammar rejects or a number of confidence bins outside
+    1-1000 (called before any captioning, so a typo costs nothing: a billion bins, found only when
+    scoring, ran out of memory after every video had been captioned)."""
     if bins < 1:
         raise UsageError(f"--bins {bins}: must be at least 1")
+    if bins > MAX_BINS:
+        raise UsageError(f"--bins {bins}: must be at most {MAX_BINS:,} (equal-width bins of a confidence in [0, 1])")
     if baseline is not None:
         try:
             parse(baseline, linker)

@@ -76,7 +76,11 @@ def hostile(request, tmp_path):
     ["merge", "{f}", "-o", "{tmp}/out.trig"],
     ["draw", "{f}", "-o", "{tmp}/g.dot"],
     ["view", "{f}", "-o", "{tmp}/v.html"],
-], ids=lambda a: a[0])
+    # ways in the merged branches added (issue 18 audit): the steps, the questions, the clip state
+    ["episodes", "{f}"],
+    ["ask", "{f}", "what did the wam pour into the glass_cup?"],
+    ["validate", "{f}", "--state", "derive", "--layer", "steps"],
+], ids=lambda a: " ".join(a[:1] + [x for x in a if x.startswith("--")]))
 def test_a_hostile_graph_file_is_refused_within_limits(hostile, tmp_path, argv):
     """Case 6: `sparql info validate merge draw view` grew to 5-10 GB on the quadratic file."""
     run = run_rsk(*[a.format(f=hostile, tmp=tmp_path) for a in argv])
@@ -146,7 +150,8 @@ def test_a_remote_json_ld_context_is_never_fetched(tmp_path):
     try:
         doc = tmp_path / "remote.jsonld"
         doc.write_text(json.dumps({"@context": trap.url + "/context.jsonld", "@id": "urn:a", "name": "x"}))
-        for argv in (["stats", "--ontology", doc], ["sparql", doc, "ASK { ?s ?p ?o }"], ["info", doc]):
+        for argv in (["stats", "--ontology", doc], ["sparql", doc, "ASK { ?s ?p ?o }"], ["info", doc],
+                     ["episodes", doc], ["ask", doc, "what did the wam grasp?"]):
             run = run_rsk(*argv)
             assert trap.hits == [], argv
             assert run.code == 3 and run.one_line and "never fetches" in run.err, run.err

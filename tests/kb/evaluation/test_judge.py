@@ -245,3 +245,12 @@ def test_a_deeply_nested_label_line_is_one_error(tmp_path):
         read_labels(path)
     with pytest.raises(DatasetError, match="not a regular file"):
         read_labels(tmp_path)
+
+
+def test_settings_are_checked_before_any_captioning():
+    from rsk.kb.evaluation.judge import check_settings
+
+    for bins, words in ((0, "--bins 0: must be at least 1"), (10 ** 9, "--bins 1000000000: must be at most 1,000")):
+        with pytest.raises(UsageError, match=words):
+            check_settings(None, bins)
+    check_settings(None, 1000)
