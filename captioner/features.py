@@ -18,6 +18,7 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+import re
 import sys
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass
@@ -123,6 +124,40 @@ class ShardWriter:
             self._fh = None
 
 
+def read_index(path: Path) -> dict[str, Any]:
+    """A feature folder's index.json, checked: it is read back from a cache folder, so damage (a full
+    disk, a hand edit, someone else's folder) is one DatasetError, and every shard it names is a plain
+    file name inside the folder (never a path elsewhere that np.memmap would map)."""
+    def bad(why: str) -> DatasetError:
+        return DatasetError(f"{path}: {why}; delete the folder to recompute the features")
+
+    try:
+        index = json.loads(path.read_bytes())
+    except OSError as exc:
+        raise bad(f"cannot be read ({exc.strerror})") from None
+    except (ValueError, RecursionError):
+        raise bad("not a valid index (not JSON)") from None
+    if not isinstance(index, dict) or not isinstance(index.get("videos"), dict):
+        raise bad("not a feature index (no 'videos' table)")
+    if "feature_shape" in index and not _shape(index["feature_shape"]):
+        raise bad("its feature_shape is not three positive whole numbers")
+    for key, entry in index["videos"].items():
+        ok = (isinstance(entry, dict) and isinstance(entry.get("file"), str)
+              and re.fullmatch(r"shard-[A-Za-z0-9_.-]*\.f16", entry["file"]) is not None
+              and all(_count(entry.get(k, 0)) for k in ("offset", "rows", "frames")) and "frames" in entry)
+        if not ok:
+            raise bad(f"its entry for video {key!r} is damaged")
+    return index
+
+
+def _count(value: Any) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool) and value >= 0
+
+
+def _shape(value: Any) -> bool:
+    return isinstance(value, list) and len(value) == 3 and all(_count(v) and v > 0 for v in value)
+
+
 class Manifest:
     """The index.json of a feature folder: what is stored where, rewritten atomically per video."""
 
@@ -130,7 +165,7 @@ class Manifest:
         self.root = Path(root)
         self.root.mkdir(parents=True, exist_ok=True)
         self.path = self.root / INDEX
-        self.index = (json.loads(self.path.read_text()) if self.path.is_file()
+        self.index = (read_index(self.path) if self.path.is_file()
                       else {"backbone": backbone, "frame_step": frame_step, "videos": {}})
         if self.index.get("backbone") != backbone or self.index.get("frame_step", 1) != frame_step:
             raise DatasetError(f"{self.root}: features of backbone {self.index.get('backbone')!r} every "
@@ -194,10 +229,9 @@ class FeatureStore:
         path = self.root / INDEX
         if not path.is_file():
             raise DatasetError(f"{self.root}: no {INDEX}; compute features first (rsk train does it)")
-        try:
-            self.index = json.loads(path.read_text())
-        except json.JSONDecodeError as exc:
-            raise DatasetError(f"{path}:{exc.lineno}: not valid JSON ({exc.msg}); delete the folder to recompute") from None
+        self.index = read_index(path)
+        if not isinstance(self.index.get("backbone"), str) or not _shape(self.index.get("feature_shape")):
+            raise DatasetError(f"{path}: no backbone or feature shape in the index; delete the folder to recompute")
         self.backbone: str = self.index["backbone"]
         self.shape: tuple[int, int, int] = tuple(self.index["feature_shape"])
         self._maps: dict[str, np.memmap] = {}

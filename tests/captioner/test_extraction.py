@@ -175,3 +175,24 @@ def test_iit_v2c_features_train_and_evaluate(tmp_path: Path):
                                  "--features", str(out), "--no-meteor", "-q"])
     assert scored.exit_code == 0, scored.output
     assert "| test |" in scored.output
+
+
+@pytest.mark.parametrize("text, words", [
+    ("{not json", "not a valid index"),
+    ("[" * 100_000 + "]" * 100_000, "not a valid index"),
+    ('{"backbone": "b", "frame_step": 1}', "no 'videos' table"),
+    ('{"backbone": "b", "frame_step": 1, "feature_shape": [1280, "x", 1], "videos": {}}', "feature_shape"),
+    ('{"backbone": "b", "frame_step": 1, "videos": {"v": {"file": "../../etc/passwd", "frames": 3}}}', "video 'v'"),
+    ('{"backbone": "b", "frame_step": 1, "videos": {"v": {"file": "shard-a.f16", "frames": -1}}}', "video 'v'"),
+])
+def test_a_damaged_feature_index_is_one_error(tmp_path, text, words):
+    """Issue 18 audit: index.json is read back from a cache folder; damage was a traceback (JSONDecodeError,
+    KeyError, RecursionError), and a shard named outside the folder would have been memory-mapped."""
+    from rsk.captioner.features import INDEX, FeatureStore, Manifest
+    from rsk.errors import DatasetError
+
+    (tmp_path / INDEX).write_text(text)
+    with pytest.raises(DatasetError, match=words):
+        FeatureStore(tmp_path)
+    with pytest.raises(DatasetError, match=words):
+        Manifest(tmp_path, "b", 1)
