@@ -197,7 +197,7 @@ def read_export(path: Path) -> dict[str, Any]:
             meta = json.loads(archive.read("checkpoint.json"))
     except FileNotFoundError:
         raise CheckpointError(f"{path}: ONNX export not found") from None
-    except (zipfile.BadZipFile, KeyError, OSError, ValueError) as exc:
+    except (zipfile.BadZipFile, KeyError, OSError, ValueError, RecursionError) as exc:
         raise CheckpointError(f"{path}: not an rsk ONNX export ({str(exc).splitlines()[0][:120]}); "
                               "export the .pt again (a run of `rsk caption --checkpoint FILE.pt` with torch does it)") from None
     if not isinstance(meta, dict) or meta.get("kind") != EXPORT_KIND:
@@ -258,6 +258,13 @@ def onnx_captioner(checkpoint: Path, threads: int | None = 1) -> OnnxCaptioner:
         raise CheckpointError(f"{checkpoint}: checkpoint not found (train one with `rsk train` or omit --checkpoint)")
     sha = file_sha256(checkpoint)
     found = find_export(checkpoint, sha)
+    if found is not None:
+        try:
+            return load_export(found, threads, source=checkpoint)
+        except CheckpointError:
+            if found != cached_export_path(sha) or not _torch_available():
+                raise
+            found = None  # the cache's copy is damaged (its graphs do not load): made again below
     if found is None:
         if not _torch_available():
             raise CheckpointError(

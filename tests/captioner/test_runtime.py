@@ -261,3 +261,28 @@ def test_only_training_and_export_modules_need_torch():
     run = subprocess.run([sys.executable, "-c", IMPORT_ALL], capture_output=True, text=True, cwd=ROOT, timeout=300)
     assert run.returncode == 0, run.stderr
     assert set(run.stdout.split()) == TORCH_MODULES
+
+
+def test_a_damaged_export_in_the_cache_is_made_again(tmp_path: Path, monkeypatch):
+    """Issue 18 audit: the cache's export is read back as untrusted; graphs that do not load (a full
+    disk, a hand edit) were `export the .pt again` for every run, and a deeply nested checkpoint.json a
+    RecursionError traceback. A damaged copy in the cache is now exported again."""
+    cache = tmp_path / "cache"
+    monkeypatch.setenv("RSK_CACHE_DIR", str(cache))
+    path = tiny_checkpoint(tmp_path, "seq2seq-att")
+    first = load_captioner(path)
+    made = cached_export_path(file_sha256(path))
+    with zipfile.ZipFile(made) as archive:
+        members = {name: archive.read(name) for name in archive.namelist()}
+    with zipfile.ZipFile(made, "w") as archive:  # the same checkpoint.json, broken graphs
+        for name, data in members.items():
+            archive.writestr(name, data if name == "checkpoint.json" else b"\x00 not onnx")
+    again = load_captioner(path)
+    assert again.sha256_12 == first.sha256_12
+    assert set(zipfile.ZipFile(made).namelist()) == set(members)
+    assert zipfile.ZipFile(made).read("encode_step.onnx") != b"\x00 not onnx"  # exported again
+    with zipfile.ZipFile(made, "w") as archive:
+        archive.writestr("checkpoint.json", "[" * 100_000 + "]" * 100_000)
+    with pytest.raises(CheckpointError, match="not an rsk ONNX export"):
+        read_export(made)
+    assert load_captioner(path).sha256_12 == first.sha256_12
