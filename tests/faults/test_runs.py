@@ -197,7 +197,11 @@ def test_an_unwritable_out_is_refused_before_captioning(media, tmp_path):
     ["draw", str(DEMO), "-o", "{bad}.dot"],
     ["view", str(DEMO), "-o", "{bad}"],
     ["merge", str(DEMO), "-o", "{bad}.trig"],
-], ids=lambda a: a[0])
+    # commands the merged branches added (issue 18 audit)
+    ["episodes", str(DEMO), "-o", "{bad}"],
+    ["ask", str(DEMO), "what did the wam pour into the glass_cup?", "-o", "{bad}"],
+    ["validate", str(DEMO), "--layer", "steps", "-o", "{bad}"],
+], ids=lambda a: " ".join(a[:1] + [x for x in a if x.startswith("--")]))
 def test_unwritable_outputs_are_one_line(tmp_path, argv):
     blocker = tmp_path / "a-file"
     blocker.write_text("")
