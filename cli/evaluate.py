@@ -97,6 +97,7 @@ def _evaluate_real(labels: Path, checkpoints: List[Path], variants: Optional[Pat
     from rsk.kb.ontology.grounding import ground_clips, object_synsets
 
     check_settings(baseline.strip() or None, bins)
+    previous = _previous_page(markdown)  # before the captioning: a page that cannot be read costs nothing
     videos = read_labels(labels)
     with MeteorJar() if meteor else nullcontext() as jar:  # first: no Java fails before the captioning
         runs = caption_checkpoints([v.path for v in videos], checkpoint_paths(checkpoints, variants), tail=tail,
@@ -108,11 +109,21 @@ def _evaluate_real(labels: Path, checkpoints: List[Path], variants: Optional[Pat
     if sheet is not None:
         write_output(contact_sheet(sheet_picks(report)), sheet)
     if markdown is not None:
-        previous = markdown.read_text(encoding="utf-8") if markdown.is_file() else None
         write_output(real_video_page(report, " ".join(["rsk", *sys.argv[1:]]), previous,
                                      str(sheet) if sheet else None), markdown)
     if predictions is not None:
         write_output(predictions_jsonl(report), predictions)
+
+
+def _previous_page(markdown: Optional[Path]) -> Optional[str]:
+    """The page --markdown replaces (its hand-written block is kept), read before any work."""
+    if markdown is None or not markdown.is_file():
+        return None
+    try:
+        return markdown.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise UsageError(f"--markdown {markdown}: cannot read the page it would replace ({exc}); "
+                         "give another file") from None
 
 
 evaluate.__doc__ = inspect.cleandoc(evaluate.__doc__ or "") + "\n\n" + EXIT_CODES_HELP

@@ -102,6 +102,13 @@ def test_bad_usage_and_bad_labels(labelled, tmp_path):
     assert page.read_text() == "earlier page"  # nothing written over
     result = run("--real", labelled["labels"], "--checkpoint", labelled["grasp"], "--baseline", "robot", "-q")
     assert result.exit_code == 2 and "--baseline 'robot'" in result.output
+    # issue 18 audit: a page that is not text was read only after every video had been captioned
+    page.write_bytes(b"\xff\xfe\x00 not text")
+    result = run("--real", labelled["labels"], "--checkpoint", labelled["grasp"], "--markdown", page, "-q")
+    assert result.exit_code == 2 and "cannot read the page it would replace" in result.output
+    assert result.output.count("\n") == 1 and page.read_bytes() == b"\xff\xfe\x00 not text"
+    result = run("--real", labelled["labels"], "--bins", "1000000000", "-q")
+    assert result.exit_code == 2 and "--bins 1000000000: must be at most 1,000" in result.output
 
 
 @pytest.mark.slow
