@@ -29,6 +29,7 @@ from pathlib import Path
 from rdflib import URIRef
 
 from rsk.errors import QueryError
+from rsk.kb.cachefile import is_iri, is_number, read_json, write_atomic
 from rsk.kb.episodes.answering import PREFIXES  # the prefixes and answer values are the step table's too
 from rsk.kb.episodes.answering import value as _value
 from rsk.kb.rdf import RS_NS
@@ -497,33 +498,78 @@ class StepIndex:
         return cls(spans, last, StepRoles(types, roles, classes))
 
     def save(self, path: Path, stamp: str) -> None:
-        tmp = path.with_name(path.name + ".tmp")
+        """Write the index to `path` (atomically, never through a link planted there)."""
         if self.table is not None:
             data = {"table": self.table.to_json()}
         else:
             data = {"table": None, "spans": self.spans, "types": self.roles.types, "roles": self.roles.roles,
                     "classes": {x: sorted(cs) for x, cs in self.roles.classes.items()}}
-        tmp.write_text(json.dumps({"version": self.VERSION, "stamp": stamp, "last": self.last, **data}))
-        tmp.replace(path)
+        write_atomic(path, json.dumps({"version": self.VERSION, "stamp": stamp, "last": self.last, **data}).encode())
 
     @classmethod
     def load(cls, path: Path, stamp: str) -> "StepIndex | None":
-        """The kept index, or None when the file is missing, damaged or of another stamp."""
-        try:
-            data = json.loads(path.read_text())
-        except (OSError, ValueError):
-            return None
+        """The kept index, or None when the file is missing, damaged, forged or of another stamp. The
+        store folder may come from someone else and what the file names is written into queries as
+        <step>: every step must be an IRI, every time a finite number, every name a string."""
         from rsk.kb.episodes.answering import StepTable
 
+        data = read_json(path)
         if not isinstance(data, dict) or data.get("stamp") != stamp or data.get("version") != cls.VERSION:
             return None
-        try:
-            if data["table"] is not None:
-                return cls(None, data["last"], None, StepTable.from_json(data["table"]))
-            return cls([tuple(x) for x in data["spans"]], data["last"],
-                       StepRoles([tuple(x) for x in data["types"]], [tuple(x) for x in data["roles"]], data["classes"]))
-        except (KeyError, TypeError, ValueError, AttributeError):
+        last = data.get("last")
+        if not (isinstance(last, list) and all(map(is_iri, last))):
             return None
+        if data.get("table") is not None:
+            table = data["table"]
+            if not _sound_table(table):
+                return None
+            try:
+                found = StepTable.from_json(table)
+                found.shape_store()  # the shapes' lines must parse as what rsk wrote
+            except Exception:  # noqa: BLE001 - anything a forged table can raise: rebuilt, never trusted
+                return None
+            return cls(None, last, None, found)
+        spans, types, roles, classes = (data.get(k) for k in ("spans", "types", "roles", "classes"))
+        if not (_rows(spans, 3) and _rows(types, 2) and _rows(roles, 3) and isinstance(classes, dict)):
+            return None
+        if not all(is_iri(step) and is_number(a) and is_number(b) for step, a, b in spans):
+            return None
+        if not (all(is_iri(step) and isinstance(c, str) for step, c in types)
+                and all(is_iri(step) and role in ROLES and isinstance(x, str) for step, role, x in roles)):
+            return None
+        if not all(isinstance(cs, list) and all(isinstance(c, str) for c in cs) for cs in classes.values()):
+            return None
+        return cls([tuple(x) for x in spans], last,
+                   StepRoles([tuple(x) for x in types], [tuple(x) for x in roles], classes))
+
+
+def _sound_table(table) -> bool:
+    """A step table read back from JSON has the types and the sizes rsk writes (answering.StepTable)."""
+    if not isinstance(table, dict):
+        return False
+    steps, texts, starts, ends, clips = (table.get(k) for k in ("steps", "texts", "starts", "ends", "clips"))
+    shape_of, shapes, follows, instep = (table.get(k) for k in ("shape_of", "shapes", "follows", "instep"))
+    if not all(isinstance(v, list) for v in (steps, texts, starts, ends, clips, shape_of, shapes, follows, instep)):
+        return False
+    n = len(steps)
+    if not all(len(v) == n for v in (texts, starts, ends, clips, shape_of)):
+        return False
+    def numbers(rows) -> bool:
+        return all(isinstance(r, list) and all(map(is_number, r)) for r in rows)
+
+    return (all(map(is_iri, steps)) and all(isinstance(t, list) and all(isinstance(x, str) for x in t) for t in texts)
+            and numbers(starts) and numbers(ends) and all(isinstance(c, str) for c in clips)
+            and all(isinstance(k, int) and 0 <= k < len(shapes) for k in shape_of)
+            and all(isinstance(x, list) and len(x) == 2 and is_iri(x[0]) and isinstance(x[1], list)
+                    and all(isinstance(line, str) and "\n" not in line for line in x[1]) for x in shapes)
+            and all(isinstance(x, list) and len(x) == 3 and isinstance(x[0], int) and 0 <= x[0] < n
+                    and is_iri(x[1]) and is_iri(x[2]) for x in follows)
+            and all(isinstance(x, list) and len(x) == 2 and isinstance(x[0], int) and 0 <= x[0] < n
+                    and isinstance(x[1], str) for x in instep))
+
+def _rows(value, width: int) -> bool:
+    """A list of lists of `width` items each (a table read back from JSON)."""
+    return isinstance(value, list) and all(isinstance(row, list) and len(row) == width for row in value)
 
 
 # store object -> its StepIndex; kept beside the store, not on it (the Store protocol has no room for it)
