@@ -156,6 +156,23 @@ class TorchBackbone(Backbone):
             return self.module(torch.from_numpy(batch).to(self.device)).float().cpu().contiguous().numpy()
 
 
+def cpu_session(model: "Path | bytes", threads: int | None = None):
+    """An onnxruntime session on the CPU, as every network of rsk runs (backbone, captioner steps, the
+    ImageNet region head): all graph optimisations, quiet, `threads` intra-op threads when given. Idle
+    workers do not spin: the model, perception and the graph writer run between a network's calls."""
+    import onnxruntime as ort
+
+    options = ort.SessionOptions()
+    options.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
+    options.log_severity_level = 3
+    options.add_session_config_entry("session.intra_op.allow_spinning", "0")
+    if threads:
+        options.intra_op_num_threads = threads
+        options.inter_op_num_threads = 1
+    return ort.InferenceSession(model if isinstance(model, bytes) else str(model), options,
+                                providers=["CPUExecutionProvider"])
+
+
 class OnnxBackbone(Backbone):
     """The exported network run by onnxruntime on the CPU."""
 
@@ -163,17 +180,7 @@ class OnnxBackbone(Backbone):
 
     def __init__(self, onnx_path: Path, name: str, weights_sha256: str, feature_shape: tuple[int, int, int], threads: int | None = None):
         super().__init__()
-        import onnxruntime as ort
-
-        options = ort.SessionOptions()
-        options.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
-        options.log_severity_level = 3
-        # The model and the graph writer run between backbone batches: idle workers must not spin.
-        options.add_session_config_entry("session.intra_op.allow_spinning", "0")
-        if threads:
-            options.intra_op_num_threads = threads
-            options.inter_op_num_threads = 1
-        self.session = ort.InferenceSession(str(onnx_path), options, providers=["CPUExecutionProvider"])
+        self.session = cpu_session(onnx_path, threads)
         self.input_name = self.session.get_inputs()[0].name
         # one file per backbone name, with named outputs: "features" (the map captioning reads) and
         # whatever else the export adds beside it

@@ -31,7 +31,7 @@ from typing import Any
 
 import numpy as np
 
-from rsk.captioner.backbone import cache_dir, file_sha256
+from rsk.captioner.backbone import cache_dir, cpu_session, file_sha256
 from rsk.captioner.captions import (EXPORT_FORMAT, EXPORT_KIND, EXPORT_SUFFIX, ONNX_OPSET, SHIPPED,  # noqa: F401
                                     Caption, Captioner, default_checkpoint)
 from rsk.captioner.config import ModelConfig, TrainConfig
@@ -43,20 +43,6 @@ RUNTIMES = ("onnx", "torch")
 # word probabilities within 2e-6, attention within 1e-6); the tests hold them to these bounds
 PROB_TOLERANCE = 1e-4
 ATTENTION_TOLERANCE = 1e-4
-
-
-def _session(model: bytes, threads: int | None):
-    import onnxruntime as ort
-
-    options = ort.SessionOptions()
-    options.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
-    options.log_severity_level = 3
-    # the backbone and the graph writer run between the model's steps: idle workers must not spin
-    options.add_session_config_entry("session.intra_op.allow_spinning", "0")
-    if threads:
-        options.intra_op_num_threads = threads
-        options.inter_op_num_threads = 1
-    return ort.InferenceSession(model, options, providers=["CPUExecutionProvider"])
 
 
 @dataclass
@@ -212,7 +198,7 @@ def load_export(path: Path, threads: int | None = 1, source: Path | None = None)
     meta = read_export(path)
     try:
         with zipfile.ZipFile(path) as archive:
-            encode_step, decode_step = (_session(archive.read(name), threads) for name in ("encode_step.onnx", "decode_step.onnx"))
+            encode_step, decode_step = (cpu_session(archive.read(name), threads) for name in ("encode_step.onnx", "decode_step.onnx"))
         model_config = ModelConfig(**meta["model_config"])
         train_config = TrainConfig(**meta["train_config"])
         vocab = Vocabulary(meta["vocab"])

@@ -22,7 +22,7 @@ from typing import Sequence
 
 import numpy as np
 
-from rsk.captioner.backbone import (IMAGENET_MEAN, IMAGENET_STD, ONNX_OPSET, cache_dir, efficientnet_weights,
+from rsk.captioner.backbone import (IMAGENET_MEAN, IMAGENET_STD, ONNX_OPSET, cache_dir, cpu_session, efficientnet_weights,
                                     file_sha256)
 from rsk.captioner.imagenet import imagenet_classes
 from rsk.errors import CheckpointError
@@ -113,16 +113,7 @@ class RegionScorer:
     input whose sides are multiples of 32 (its 'same' paddings are then those of 224 px)."""
 
     def __init__(self, onnx_path: Path, threads: int | None = None):
-        import onnxruntime as ort
-
-        options = ort.SessionOptions()
-        options.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
-        options.log_severity_level = 3
-        options.add_session_config_entry("session.intra_op.allow_spinning", "0")
-        if threads:
-            options.intra_op_num_threads = threads
-            options.inter_op_num_threads = 1
-        self.session = ort.InferenceSession(str(onnx_path), options, providers=["CPUExecutionProvider"])
+        self.session = cpu_session(onnx_path, threads)
         self.onnx_path = onnx_path
 
     def logits(self, image: np.ndarray) -> np.ndarray:
