@@ -198,7 +198,7 @@ class OnnxBackbone(Backbone):
         return dict(zip(self.output_names, values))
 
 
-def _feature_module(net, extract):
+def feature_module(net, extract):
     """nn.Module: uint8 (B, S, S, 3) RGB -> ImageNet-normalised NCHW -> the last feature map.
 
     Normalisation is inside the module, so the ONNX graph takes raw resized pixels.
@@ -231,7 +231,8 @@ def efficientnet_weights() -> Path:
     return Path(EfficientnetLite0ModelFile.get_model_file_path())
 
 
-def _efficientnet_module(weights: Path, name: str = "efficientnet-lite0"):
+def efficientnet_net(weights: Path):
+    """EfficientNet-Lite0 (efficientnet_lite_pytorch) with these ImageNet weights, every key matching."""
     import torch
     from efficientnet_lite_pytorch import EfficientNet
 
@@ -242,8 +243,13 @@ def _efficientnet_module(weights: Path, name: str = "efficientnet-lite0"):
     except (RuntimeError, OSError, KeyError, ValueError) as exc:
         first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
         raise CheckpointError(f"{weights}: not EfficientNet-Lite0 ImageNet weights ({first})") from None
+    return net.eval()
+
+
+def _efficientnet_module(weights: Path, name: str = "efficientnet-lite0"):
+    net = efficientnet_net(weights)
     if name not in PARTIAL_BLOCKS:
-        return _feature_module(net, lambda inner, x: inner.extract_features(x)), FEATURE_SHAPES["efficientnet-lite0"]
+        return feature_module(net, lambda inner, x: inner.extract_features(x)), FEATURE_SHAPES["efficientnet-lite0"]
     blocks = PARTIAL_BLOCKS[name]
 
     def early_map(inner, x):  # the stem and the first `blocks` blocks of extract_features (eval: no drop-connect)
@@ -252,7 +258,7 @@ def _efficientnet_module(weights: Path, name: str = "efficientnet-lite0"):
             x = block(x, drop_connect_rate=0.0)
         return x
 
-    return _feature_module(net, early_map), FEATURE_SHAPES[name]
+    return feature_module(net, early_map), FEATURE_SHAPES[name]
 
 
 def _resnet50_module(weights: Path):
@@ -271,7 +277,7 @@ def _resnet50_module(weights: Path):
         first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
         raise CheckpointError(f"{weights}: not torchvision ResNet-50 weights ({first})") from None
     body = torch.nn.Sequential(*list(net.children())[:-2])  # up to layer4: (B, 2048, 7, 7)
-    return _feature_module(body, lambda inner, x: inner(x)), FEATURE_SHAPES["resnet50"]
+    return feature_module(body, lambda inner, x: inner(x)), FEATURE_SHAPES["resnet50"]
 
 
 def export_onnx(module, path: Path, size: int = 224, outputs: Sequence[str] = ("features",)) -> Path:

@@ -22,8 +22,8 @@ from typing import Sequence
 
 import numpy as np
 
-from rsk.captioner.backbone import (IMAGENET_MEAN, IMAGENET_STD, ONNX_OPSET, cache_dir, cpu_session, efficientnet_weights,
-                                    file_sha256)
+from rsk.captioner.backbone import (ONNX_OPSET, cache_dir, cpu_session, efficientnet_net, efficientnet_weights,
+                                    feature_module, file_sha256)
 from rsk.captioner.imagenet import imagenet_classes
 from rsk.errors import CheckpointError
 
@@ -127,30 +127,15 @@ class RegionScorer:
 
 
 def _region_module(weights: Path):
+    """uint8 (B, H, W, 3) RGB -> (B, 1000, H/32, W/32): the ImageNet classifier applied to every cell of
+    the last feature map (the backbones' normalising wrapper, captioner.backbone.feature_module)."""
     import torch
-    from efficientnet_lite_pytorch import EfficientNet
 
-    net = EfficientNet.from_name("efficientnet-lite0")
-    try:
-        net.load_state_dict(torch.load(weights, map_location="cpu", weights_only=True), strict=True)
-    except (RuntimeError, OSError, KeyError, ValueError) as exc:
-        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        raise CheckpointError(f"{weights}: not EfficientNet-Lite0 ImageNet weights ({first})") from None
-    net.eval()
+    def cell_logits(inner, x):
+        f = inner.extract_features(x)  # (B, 1280, H/32, W/32)
+        return torch.einsum("kc,bchw->bkhw", inner._fc.weight, f) + inner._fc.bias.view(1, -1, 1, 1)
 
-    class CellLogits(torch.nn.Module):
-        def __init__(self):
-            super().__init__()
-            self.net = net
-            self.register_buffer("scale", torch.from_numpy(1.0 / (255.0 * IMAGENET_STD)).view(1, 3, 1, 1))
-            self.register_buffer("shift", torch.from_numpy(-IMAGENET_MEAN / IMAGENET_STD).view(1, 3, 1, 1))
-
-        def forward(self, images):  # (B, H, W, 3) uint8
-            x = images.permute(0, 3, 1, 2).float() * self.scale + self.shift
-            f = self.net.extract_features(x)  # (B, 1280, H/32, W/32)
-            return torch.einsum("kc,bchw->bkhw", self.net._fc.weight, f) + self.net._fc.bias.view(1, -1, 1, 1)
-
-    return CellLogits().eval()
+    return feature_module(efficientnet_net(weights), cell_logits).eval()
 
 
 REGION_MODEL = "efficientnet-lite0-cells"  # the ONNX file's name, beside the backbones' (backbone.onnx_file_name)
