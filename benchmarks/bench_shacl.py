@@ -121,6 +121,19 @@ def timed(fn, *args, **kwargs):
     return out, time.perf_counter() - t, time.process_time() - c
 
 
+def command_time(argv: list[str]) -> tuple[float, float]:
+    """(wall seconds, CPU seconds) of a command run to its end (its output discarded)."""
+    import resource
+    import subprocess
+
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    t = time.perf_counter()
+    subprocess.run(argv, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, check=False)
+    wall = time.perf_counter() - t
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return wall, (after.ru_utime + after.ru_stime) - (before.ru_utime + before.ru_stime)
+
+
 def captions(n_clips: int) -> list[str]:
     """The generated stream as command sentences (what the captioner would have said)."""
     out = []
@@ -277,6 +290,9 @@ def main(argv: list[str] | None = None) -> int:
         rep, wall, cpu = timed(validate, today)
         rows.append(("auto, the stream as `rsk caption` records it today (word senses, expected next; load + validate)",
                      args.clips, len(load_source(today)), wall, cpu, len(rep.results)))
+        wall, cpu = command_time([str(Path(sys.executable).parent / "rsk"), "validate", str(today)])
+        rows.append(("`rsk validate` of that file, the whole process (start-up, load, validate, report)",
+                     args.clips, rows[-1][2], wall, cpu, len(rep.results)))
         for engine, n in (("auto", args.small), ("auto", args.pyshacl_clips), ("pyshacl", args.pyshacl_clips)):
             small = Path(tmp) / f"small{n}.trig"
             small.write_text(stream_trig(n))

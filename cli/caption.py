@@ -1,6 +1,4 @@
 """`rsk caption SOURCE`: caption a video, camera, frame folder or bag clip by clip into the dynamic graph."""
-from __future__ import annotations
-
 import sys
 from pathlib import Path
 

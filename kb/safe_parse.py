@@ -377,6 +377,24 @@ def load_oxigraph(store, path: str | Path, fmt, *, error: type[RskError] = Graph
         store.extend(batch)
 
 
+def read_graph_file(store, path: Path, fmt) -> None:
+    """Parse one saved graph file into the pyoxigraph `store` (bounded as load_oxigraph), with the
+    error a user reads: GraphLoadError `file:line:column: not valid FORMAT: why (fix the file)`."""
+    if not path.exists():
+        raise GraphLoadError(f"{path}: no such file")
+    try:
+        load_oxigraph(store, path, fmt)  # bounded: entities, nesting, bytes, triples; nothing fetched
+    except SyntaxError as exc:
+        where = ""
+        if exc.lineno:
+            where = f":{exc.lineno}" + (f":{exc.offset}" if exc.offset else "")
+        msg = str(exc.args[0] if exc.args else exc).split(":", 1)[-1].strip()
+        msg = msg.replace("\r", "\\r").replace("\n", "\\n")  # a quoted control character stays on the line
+        raise GraphLoadError(f"{path}{where}: not valid {fmt.name}: {msg} (fix the file)") from None
+    except (OSError, ValueError) as exc:
+        raise GraphLoadError(f"{path}: cannot read ({exc})") from None
+
+
 def parse_rdflib(graph, path: str | Path, fmt: str | None = None, *, error: type[RskError] = GraphLoadError):
     """Check `path`, then parse it with rdflib into `graph` (JSON-LD with its contexts inlined).
     Syntax errors propagate as rdflib raises them, for the caller to word; the triple budget is

@@ -196,9 +196,9 @@ def test_one_open_store_and_a_thin_caption_command():
     # shacl.load_source hands the engines a pyoxigraph copy of what open_store opened
     assert defined.get("load_source", []) == ["rsk.kb.rules.shacl"] and "load_file" not in defined
     assert "open_store(" in modules()["rsk.kb.rules.shacl"].read_text()
-    # 40, + --runtime (issue 20), + --expect/--no-expect (issue 19): one declared option a line
+    # issue 17's budget: argument parsing (one declared option a line) and the two library calls
     caption = (ROOT / "cli" / "caption.py").read_text()
-    assert len(caption.splitlines()) <= 42
+    assert len(caption.splitlines()) <= 40
     # the growth is declarations only: every parameter a typer option, the body one library call
     (fn,) = [n for n in ast.parse(caption).body if isinstance(n, ast.FunctionDef)]
     assert all(isinstance(d, ast.Call) and ast.unparse(d.func).startswith("typer.") for d in fn.args.defaults)

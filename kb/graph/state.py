@@ -42,6 +42,9 @@ ACTION_CLASSES = {"grasp": str(RS.Grasping), "hold": str(RS.Holding), "release":
 AGENT = str(RS.hasAgent)
 OBJECT_ROLES = tuple(str(r) for r in (RS.hasPatient, RS.hasSource, RS.hasDestination, RS.hasInstrument))
 STATE_PREDICATES = (START_STATE, GRIP, GRIP_AGENT, GRIP_OBJECT, HELD, *LAST.values())
+# every predicate read_runs and a state's replacement read: what a graph must keep for its state to be derived
+READ_PREDICATES = frozenset({str(RS.clipIndex), str(RS.inRun), str(RS.observedIn), RDF_TYPE, AGENT, *OBJECT_ROLES,
+                             *STATE_PREDICATES})
 
 
 @dataclass(frozen=True)

@@ -222,6 +222,122 @@ def _prefixes(shapes: Graph, constraint: Node) -> dict[str, str]:
     return out
 
 
+# ---------------------------------------------------------------------- what the shapes can read
+
+# Read without being named: class membership by every engine (sh:class, sh:targetClass, implicit
+# class targets), and what rsk reads to place results in time (_Context).
+PLACING = frozenset(str(p) for p in (RDF.type, RDFS.subClassOf, RS.clipIndex, RS.startSeconds, RS.endSeconds,
+                                     RS.confidence, RS.observedIn, RS.hasAgent, RS.hasPatient, RS.hasSource,
+                                     RS.hasDestination, RS.hasInstrument))
+QUERIES = (SH.select, SH.ask)
+ANALYSIS_VERSION = 1
+
+
+def shape_predicates(shapes: Graph) -> frozenset[str] | None:
+    """Every predicate that validating with `shapes` can read, or None when that cannot be told.
+
+    A core constraint reads only the predicates its shape names (paths, targets, sh:equals, ...), so
+    every IRI of the shapes graph is taken; a SPARQL query (a constraint, a target, a validator)
+    reads the predicates of its triple patterns and property paths. None for a closed shape (it
+    reads every predicate of its focus nodes), a query with a variable or negated predicate, or one
+    rdflib cannot parse (`$PATH` of a constraint component). A triple of any other predicate
+    cannot change a result, so `validate` leaves those out of the engines' store (a recorded hour
+    carries a word sense per word and an expected next step per clip, which no bundled shape reads).
+    Each query's predicates are kept in rsk's cache, keyed by its text (rdflib takes 0.05-0.1 s a query).
+    """
+    if any(shapes.triples((None, SH.closed, Literal(True)))):
+        return None
+    found = {str(t) for triple in shapes for t in triple if isinstance(t, URIRef)}
+    for constraint, query in ((c, q) for p in QUERIES for c, q in shapes.subject_objects(p)):
+        prefixes = _prefixes(shapes, constraint)
+        header = "".join(f"PREFIX {p}: <{ns}>\n" for p, ns in sorted(prefixes.items()))
+        read = _query_predicates(header + str(query))
+        if read is None:
+            return None
+        found.update(read)
+    return frozenset(found)
+
+
+def _query_predicates(text: str) -> frozenset[str] | None:
+    import hashlib
+
+    from rsk.kb.cachefile import is_iri, read_json, write_atomic
+    from rsk.kb.ontology.index import cache_dir
+
+    digest = hashlib.sha256(text.encode()).hexdigest()
+    hit = _READ.get(digest)
+    if hit is not None:
+        return hit[0]
+    path = cache_dir().parent / "shapes" / f"{digest[:40]}.json"
+    data = read_json(path)
+    if isinstance(data, dict) and data.get("version") == ANALYSIS_VERSION and data.get("sha256") == digest:
+        read = data.get("predicates")
+        if read is None or (isinstance(read, list) and all(is_iri(x) for x in read)):
+            found = None if read is None else frozenset(read)
+            _READ[digest] = (found,)
+            return found
+    found = _parse_predicates(text)  # none, damaged or forged: analyse it again (and replace it)
+    _READ[digest] = (found,)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        write_atomic(path, json.dumps({"version": ANALYSIS_VERSION, "sha256": digest,
+                                       "predicates": None if found is None else sorted(found)}).encode())
+    except OSError:
+        pass  # a read-only cache: analysed again next time
+    return found
+
+
+_READ: dict[str, tuple[frozenset[str] | None]] = {}
+
+
+def _parse_predicates(text: str) -> frozenset[str] | None:
+    """The predicates of a SPARQL query's patterns and paths (None: a variable or negated one, or no parse)."""
+    from rdflib.paths import NegatedPath, Path as PropertyPath
+    from rdflib.plugins.sparql import prepareQuery
+    from rdflib.term import Variable
+
+    try:
+        algebra = prepareQuery(text.replace("$this", "?this")).algebra
+    except Exception:
+        return None
+    found: set[str] = set()
+
+    def path_iris(path) -> bool:
+        if isinstance(path, URIRef):
+            found.add(str(path))
+            return True
+        if isinstance(path, NegatedPath) or not isinstance(path, PropertyPath):
+            return False
+        parts = [getattr(path, a) for a in ("args", "arg", "path") if hasattr(path, a)]
+        return all(path_iris(x) for part in parts for x in (part if isinstance(part, list) else [part]))
+
+    def walk(node) -> bool:
+        if isinstance(node, dict):
+            for key, value in node.items():
+                if key == "triples" and isinstance(value, list):
+                    for triple in value:
+                        if len(triple) == 3 and (isinstance(triple[1], Variable) or not path_iris(triple[1])):
+                            return False
+                elif not walk(value):
+                    return False
+        elif isinstance(node, (list, tuple)):
+            return all(walk(x) for x in node)
+        return True
+
+    return frozenset(found) if walk(algebra) else None
+
+
+def prune(work, keep: frozenset[str]) -> int:
+    """Remove from a pyoxigraph store (every graph) the triples whose predicate is not in `keep`;
+    returns how many predicates went."""
+    gone = [row["p"].value for row in work.query("SELECT DISTINCT ?p WHERE { ?s ?p ?o }",
+                                                 use_default_graph_as_union=True)
+            if row["p"].value not in keep]
+    for p in gone:
+        work.update(f"DELETE WHERE {{ ?s <{p}> ?o }} ; DELETE WHERE {{ GRAPH ?g {{ ?s <{p}> ?o }} }}")
+    return len(gone)
+
+
 _BUNDLED: Graph | None = None
 
 
@@ -259,13 +375,21 @@ def load_source(source: str | Path):
     pyoxigraph Store of its own for the engines (opened through rsk.kb.graph.store.open_store:
     files are parsed by Oxigraph, seconds for a one-hour stream where rdflib takes a minute;
     GraphLoadError names the file and line)."""
-    from rsk.kb.graph.store import open_store
+    import pyoxigraph as ox
 
-    store = open_store(source, read_only=True)
+    from rsk.kb.graph.store import format_of, is_url, open_store
+    from rsk.kb.rdf import ox_format
+    from rsk.kb.safe_parse import read_graph_file
+
+    if not is_url(source) and Path(source).is_file():  # parsed once, straight into the engines' store
+        store = ox.Store()
+        read_graph_file(store, Path(source), ox_format(format_of(source)))
+        return store
+    opened = open_store(source, read_only=True)
     try:
-        return _as_store(store)
+        return _as_store(opened)
     finally:
-        store.close()
+        opened.close()
 
 
 def flatten(data: Graph | Dataset) -> Graph:
@@ -326,9 +450,10 @@ def _as_store(data):
 _BUNDLED_NT: bytes | None = None
 
 
-def prepare(data, ontology: Graph | None, inplace: bool = False):
+def prepare(data, ontology: Graph | None, inplace: bool = False, keep: frozenset[str] | None = None):
     """The store every engine validates: data flattened into one graph, plus the ontology, plus
-    each defined class's told superclasses and each union member's class.
+    each defined class's told superclasses and each union member's class. With `keep` (predicate
+    IRIs, see `shape_predicates`), the data's triples of any other predicate are left out first.
 
     For `C owl:equivalentClass [ owl:intersectionOf (A R ...) ]`, `C rdfs:subClassOf A, R, ...`
     (OWL 2 RL rule scm-int), so `sh:class rs:Container` and the rules' `rdfs:subClassOf*` see that a
@@ -345,6 +470,8 @@ def prepare(data, ontology: Graph | None, inplace: bool = False):
     else:
         work = ox.Store()
         work.bulk_load(source.dump(format=ox.RdfFormat.N_QUADS), ox.RdfFormat.N_QUADS)
+    if keep is not None:
+        prune(work, keep)
     work.update(FLATTEN)
     if ontology is not None:
         if ontology is _BUNDLED:  # serialized once per process
@@ -420,7 +547,11 @@ def validate(
     else:
         shapes_graph = shapes
     engine = _engine(engine)
-    work = prepare(data, ont, inplace=owned)
+    keep = None
+    if inference == "none":  # an inference could read any triple
+        read = shape_predicates(shapes_graph)
+        keep = None if read is None else read | run_state.READ_PREDICATES | PLACING
+    work = prepare(data, ont, inplace=owned, keep=keep)
     if not ontology_source and state != "stored":
         add_state(work, Ontology.of(ont) if ont is not None else None, only_missing=state == "auto")
     if engine == "pyshacl":

@@ -26,7 +26,7 @@ from rsk.kb.graph.store import (
 )
 from rsk.kb.graph.timeindex import ClipSpan, TimeIndex
 from rsk.kb.rdf import RDF_NS, RS_NS, ox_format, to_rdflib
-from rsk.kb.safe_parse import load_oxigraph
+from rsk.kb.safe_parse import read_graph_file
 
 _TYPE = ox.NamedNode(RDF_NS + "type")
 _CLIP, _START, _END = (ox.NamedNode(RS_NS + n) for n in ("Clip", "startSeconds", "endSeconds"))
@@ -99,20 +99,7 @@ class MemoryStore(Store):
 
     def read_file(self, path: Path) -> None:
         """Parse one saved graph into this store; GraphLoadError names the file and line."""
-        fmt = ox_format(format_of(path))
-        if not path.exists():
-            raise GraphLoadError(f"{path}: no such file")
-        try:
-            load_oxigraph(self._ox, path, fmt)  # bounded: entities, nesting, bytes, triples; nothing fetched
-        except SyntaxError as exc:
-            where = ""
-            if exc.lineno:
-                where = f":{exc.lineno}" + (f":{exc.offset}" if exc.offset else "")
-            msg = str(exc.args[0] if exc.args else exc).split(":", 1)[-1].strip()
-            msg = msg.replace("\r", "\\r").replace("\n", "\\n")  # a quoted control character stays on the line
-            raise GraphLoadError(f"{path}{where}: not valid {fmt.name}: {msg} (fix the file)") from None
-        except (OSError, ValueError) as exc:
-            raise GraphLoadError(f"{path}: cannot read ({exc})") from None
+        read_graph_file(self._ox, path, ox_format(format_of(path)))
         self._index = None
         self.changes += 1
 
