@@ -24,11 +24,11 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def caption(video, out: Path) -> list[dict]:
+def caption(video, out: Path, extra: tuple[str, ...] = ()) -> list[dict]:
     if not out.exists():
         out.parent.mkdir(parents=True, exist_ok=True)
         subprocess.run([str(ROOT / ".venv/bin/rsk"), "caption", str(video.source), "--emit", "jsonl", "-o", str(out),
-                        "--no-progress", "--base", f"urn:rsk:run:{video.name}/"], check=True)
+                        "--no-progress", "--base", f"urn:rsk:run:{video.name}/", *extra], check=True)
     return [json.loads(line) for line in out.read_text().splitlines() if line.strip()]
 
 
@@ -76,6 +76,9 @@ def main() -> int:
     ap.add_argument("--splits", nargs="+", default=["stream", "complex"])
     ap.add_argument("--tolerance", type=float, default=0.5)
     ap.add_argument("--verbose", action="store_true")
+    ap.add_argument("--no-perception", action="store_true",
+                    help="caption with `rsk caption --no-perception` (the model's own words on every clip); "
+                         "give its own --captions folder")
     args = ap.parse_args()
 
     from rsk.captioner.datasets import load_rsrgbd
@@ -94,7 +97,7 @@ def main() -> int:
         totals = Counter()
         smooth_b, raw_b = BoundaryScore(0, 0, 0), BoundaryScore(0, 0, 0)
         for v in videos:
-            recs = caption(v, args.captions / f"{v.name}.jsonl")
+            recs = caption(v, args.captions / f"{v.name}.jsonl", ("--no-perception",) if args.no_perception else ())
             segs = [(s / v.fps, (e + 1) / v.fps, text) for s, e, text in v.segments]
             dg = DynamicGraph(None, base=f"urn:rsk:run:{v.name}/", fps=v.fps)
             for r in recs:
