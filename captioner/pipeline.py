@@ -33,6 +33,15 @@ from rsk.clip import ClipObservation
 from rsk.errors import CheckpointError, UsageError, VideoError
 from rsk.outputs import check_writable
 
+# A clip is measured by perception (and may be named by it) when its familiarity is below this: its
+# whitened energy about 0.4 of the median-to-p99 spread past the 99th percentile of the checkpoint's
+# validation clips. Chosen on synthetic renders only, by a rule fixed beforehand: the familiarity that
+# 1 % of a development render's clips fall below (`rsk synth --seed 1`, 8 videos of `stream` and 8 of
+# `complex`, 489 clips: 0.398), rounded down to one significant digit. At the 99th percentile itself
+# (0.5), 26 of those 489 familiar renders and 127 of the 317 `complex` evaluation clips went to
+# perception, which named 64 of them wrongly; real footage scores 0.01 or less (docs/captioning.md).
+UNFAMILIAR = 0.3
+
 
 def check_backbone(model: Captioner, backbone: Backbone) -> None:
     """CheckpointError when the model was trained on features of another backbone or shape."""
@@ -117,7 +126,7 @@ def caption_stream(
             if calibration is not None:  # P(the sentence is right | its word probabilities, the clip's energy)
                 sentence = sentence_probability(caption.probs, calibration, energy)
             scene = None
-            if watcher is not None and familiar is not None and familiar < 0.5:
+            if watcher is not None and familiar is not None and familiar < UNFAMILIAR:
                 scene = watcher.observe([f.image for f in window_frames], new_from)
             yield ClipObservation(
                 index=k,

@@ -78,6 +78,26 @@ def test_the_model_keeps_its_words_where_its_calibration_trusts_them_more(media)
     assert {c["caption"] for c in jsonl(media["video"], "--checkpoint", media["plain"])} == {"wam grasp glass_cup"}
 
 
+def test_a_clip_only_a_little_past_the_validation_clips_keeps_the_model_words(media, tmp_path):
+    """Familiarity between the gate (captioner.pipeline.UNFAMILIAR, 0.3) and the 99th percentile (0.5):
+    rendered footage lives there (a development render's clips reach 0.38), so perception does not
+    measure it, even where the calibration distrusts the model's sentence; real footage scores 0.01."""
+    width = 50.0  # familiarity = 1 / (1 + exp((energy - p99) / width)): wide, so every clip lands near one value
+    probe = with_measurements(media["plain"], tmp_path / "probe.pt", p99=0.0, bias=0.0)
+    probe_ckpt = torch.load(probe, weights_only=True)
+    probe_ckpt["info"]["familiarity"]["p50"] = -2 * width
+    torch.save(probe_ckpt, probe)
+    energies = [width * np.log(1 / c["familiarity"] - 1) for c in jsonl(media["video"], "--checkpoint", probe)]
+    p99 = float(np.mean(energies) - width * np.log(1 / 0.4 - 1))  # familiarity 0.4
+    near = with_measurements(media["plain"], tmp_path / "near.pt", p99=p99, bias=-20.0)
+    near_ckpt = torch.load(near, weights_only=True)
+    near_ckpt["info"]["familiarity"]["p50"] = p99 - 2 * width
+    torch.save(near_ckpt, near)
+    clips = jsonl(media["video"], "--checkpoint", near)
+    assert all(0.3 < c["familiarity"] < 0.5 for c in clips), [c["familiarity"] for c in clips]
+    assert {c["named_by"] for c in clips} == {"model"} and {c["caption"] for c in clips} == {"wam grasp glass_cup"}
+
+
 def test_every_word_is_recorded_with_the_class_it_stands_for(media, tmp_path):
     out = tmp_path / "run.trig"
     result = runner.invoke(app, ["caption", str(media["video"]), "--checkpoint", str(media["familiar"]),
