@@ -73,6 +73,7 @@ class Grounded:
 
     words: tuple[Word, ...]
     distribution: Mapping[str, float] = field(default_factory=dict)  # the action filter's state
+    seen: bool = True  # False: nothing to act on was seen, so only the manipulator's kind was measured
 
     @property
     def tokens(self) -> list[str]:
@@ -254,8 +255,9 @@ class Grounder:
         agent_term = HUMAN if human >= 0.5 else ROBOT
         agent = Word(self.word(agent_term), "agent", agent_term, max(human, 1.0 - human))
         obj = self.acted_on(scene)
-        if obj is None:
-            belief = self.actions.update(self.actions.likelihoods(0.0, 0.0, math.inf, float(scene.motion)))
+        if obj is None:  # nothing seen to act on: no measurement of the action (absence of evidence, not
+            # evidence of an empty move), so the filter's belief only follows the task grammar
+            belief = self.actions.update({a: 1.0 for a in self.actions.states})
         else:
             belief = self.actions.update(self.actions.likelihoods(obj.displacement, obj.surroundings, obj.reach,
                                                                   float(scene.motion)))
@@ -276,7 +278,7 @@ class Grounder:
                       Word(named.token, "source", named.term, named.confidence)]
         elif action != "empty_move" and named is not None:
             words.append(Word(named.token, "patient", named.term, named.confidence))
-        return Grounded(tuple(words), belief)
+        return Grounded(tuple(words), belief, seen=obj is not None)
 
     @staticmethod
     def acted_on(scene: Any):
@@ -312,7 +314,8 @@ class GroundedStream:
     the model does not find it familiar, e.g. real camera footage) gets the grounded sentence, a
     WordSense (class and confidence) per word, and the sentence's probability as its confidence, unless
     the model's calibrated confidence in its own sentence (which falls with the clip's unfamiliarity)
-    is higher; every other clip keeps the model's words, each linked to the class it names.
+    is higher, or perception saw nothing to act on (it measured only who acts); every other clip keeps
+    the model's words, each linked to the class it names.
     """
 
     def __init__(self, stream: Any):
@@ -354,8 +357,9 @@ def ground_observation(clip: Any, grounder: Grounder) -> Any:
 
     said = grounder.ground(clip.scene) if clip.scene is not None else None
     decoder = clip.sentence_confidence
-    if said is None or (decoder is not None and decoder >= said.confidence):
-        # the model's own words: familiar clips, and unfamiliar ones its calibration still trusts more
+    if said is None or not said.seen or (decoder is not None and decoder >= said.confidence):
+        # the model's own words: familiar clips, unfamiliar ones its calibration still trusts more, and
+        # those where perception saw nothing to act on (its sentence would be a guess, not a measurement)
         linker = grounder.linker
         senses = []
         for token, p in zip(clip.tokens, clip.probs):

@@ -45,7 +45,17 @@ def media(tmp_path_factory) -> dict[str, Path]:
         # every clip familiar
         "familiar": with_measurements(plain, root / "familiar.pt", p99=1e9, bias=3.0),
         "video": write_video(root / "v.mp4", n=75),
+        "rendered": rendered(root / "synth"),
     }
+
+
+def rendered(root: Path) -> Path:
+    """One `rsk synth` render of the `unknown` split (objects in colours never trained on): rendered
+    kitchen objects the ImageNet head takes for a bottle, a spatula, ..."""
+    result = runner.invoke(app, ["synth", "-o", str(root), "--videos", "1", "--split", "unknown", "--format", "mp4"])
+    assert result.exit_code == 0, result.output
+    [video] = sorted(root.rglob("*.mp4"))
+    return video
 
 
 def jsonl(*args) -> list[dict]:
@@ -55,15 +65,26 @@ def jsonl(*args) -> list[dict]:
 
 
 def test_an_unfamiliar_clip_is_named_from_perception_through_the_ontology(media):
+    clips = jsonl(media["rendered"], "--checkpoint", media["unfamiliar"])
+    assert all(c["familiarity"] is not None and c["familiarity"] < 0.3 for c in clips)
+    named = [c for c in clips if c["named_by"] == "perception"]
+    assert named, [c["caption"] for c in clips]
+    for c in named:
+        assert 0 < c["confidence"] < 1 and c["caption"].split()[0] in ("robot", "human")
+        agent = c["caption"].split()[0]
+        assert c["entities"][agent]["class"] == RS + ("RobotArm" if agent == "robot" else "HumanHand")
+        assert [w["word"] for w in c["words"]] == c["caption"].split()
+        assert all(w["class"].startswith(RS) for w in c["words"] if w["word"] not in ("from", "to", "with"))
+    objects = {c["caption"].split()[2] for c in named if len(c["caption"].split()) > 2}
+    assert objects, "perception named no object"  # a rendered object, named by the ImageNet head's synsets
+
+
+def test_where_perception_sees_nothing_to_act_on_the_model_keeps_its_words(media):
+    """A frame of coloured shapes holds nothing the ImageNet head knows: perception measured only the
+    manipulator's kind, and a sentence built on that alone would be a guess (`robot empty_move`)."""
     clips = jsonl(media["video"], "--checkpoint", media["unfamiliar"])
-    # a synthetic frame of coloured shapes holds no object the ImageNet head knows, and no hand
-    assert {c["caption"] for c in clips} == {"robot empty_move"}
-    assert all(0 < c["confidence"] < 1 for c in clips)
-    assert clips[0]["entities"]["robot"]["class"] == RS + "RobotArm"
-    assert {c["named_by"] for c in clips} == {"perception"}
-    assert all(c["familiarity"] is not None and c["familiarity"] < 0.5 for c in clips)
-    assert [w["word"] for w in clips[0]["words"]] == ["robot", "empty_move"]
-    assert clips[0]["words"][0]["class"] == RS + "RobotArm"
+    assert all(c["familiarity"] < 0.3 for c in clips)
+    assert {c["named_by"] for c in clips} == {"model"} and {c["caption"] for c in clips} == {"wam grasp glass_cup"}
 
 
 def test_the_model_keeps_its_words_where_its_calibration_trusts_them_more(media):

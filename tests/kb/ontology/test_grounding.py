@@ -105,10 +105,20 @@ def test_grounded_sentences_parse_and_carry_a_class_and_confidence_per_word():
     assert human.words[0].token == "human" and human.words[0].confidence == pytest.approx(0.95)
 
 
-def test_nothing_recognised_means_an_empty_move():
+def test_nothing_recognised_says_an_empty_move_without_evidence_for_it():
+    """With nothing seen to act on, the sentence can only say `empty_move`, but nothing measured it: its
+    confidence is the task grammar's alone and does not grow clip after clip (rendered objects in unseen
+    colours, which the ImageNet head does not know, were named `robot empty_move` at 0.97 while the arm
+    grasped and poured). An object seen standing still far from the manipulator does make it sure."""
     g = Grounder.default()
     empty = Scene((), 0.3, None, 0.0, 0.0, 0.2, 10)
-    assert g.ground(empty).text == "robot empty_move"
+    said = [g.ground(empty) for _ in range(10)]
+    assert {s.text for s in said} == {"robot empty_move"}
+    assert max(s.words[1].confidence for s in said) < 0.7
+    assert said[-1].words[1].confidence <= said[0].words[1].confidence
+    seen = Grounder.default()
+    far = [seen.ground(scene(surroundings=0.0, reach=5.0, motion=0.1)) for _ in range(10)]
+    assert far[-1].text == "robot empty_move" and far[-1].words[1].confidence > 0.9
 
 
 @pytest.mark.slow
