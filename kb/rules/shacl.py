@@ -330,12 +330,18 @@ def _parse_predicates(text: str) -> frozenset[str] | None:
 def prune(work, keep: frozenset[str]) -> int:
     """Remove from a pyoxigraph store (every graph) the triples whose predicate is not in `keep`;
     returns how many predicates went."""
-    gone = [row["p"].value for row in work.query("SELECT DISTINCT ?p WHERE { ?s ?p ?o }",
-                                                 use_default_graph_as_union=True)
+    gone = [row["p"] for row in work.query("SELECT DISTINCT ?p WHERE { ?s ?p ?o }", use_default_graph_as_union=True)
             if row["p"].value not in keep]
     for p in gone:
-        work.update(f"DELETE WHERE {{ ?s <{p}> ?o }} ; DELETE WHERE {{ GRAPH ?g {{ ?s <{p}> ?o }} }}")
+        if _PLAIN_IRI.fullmatch(p.value):  # one update inside the store
+            work.update(f"DELETE WHERE {{ ?s <{p.value}> ?o }} ; DELETE WHERE {{ GRAPH ?g {{ ?s <{p.value}> ?o }} }}")
+        else:  # an IRI SPARQL cannot spell (a leniently loaded store): quad by quad
+            for quad in list(work.quads_for_pattern(None, p, None, None)):
+                work.remove(quad)
     return len(gone)
+
+
+_PLAIN_IRI = re.compile(r'[^\s<>"{}|\\^`]+')
 
 
 _BUNDLED: Graph | None = None

@@ -122,3 +122,14 @@ def test_leaving_triples_out_changes_no_result(tmp_path):
     variable = sparql_shape("Expects", "SELECT $this WHERE { $this ?p ?next . FILTER (?p = rs:expectedNext) }")
     expects = validate(path, shapes=load_shapes() + shapes_of(variable))
     assert len([r for r in expects.results if r.rule == "Expects"]) == 8  # each clip carries its expected next step
+
+
+def test_prune_removes_every_unread_predicate_even_one_sparql_cannot_spell():
+    import pyoxigraph as ox
+
+    store = ox.Store()
+    store.bulk_load(b'<urn:a> <urn:p> <urn:b> .\n<urn:a> <urn:q> "x" <urn:g> .\n<urn:a> <urn:k> "y" .\n',
+                    ox.RdfFormat.N_QUADS)
+    store.bulk_load(b'<urn:a> <urn:p q} ; DROP ALL ; {> <urn:b> .\n', ox.RdfFormat.N_QUADS, lenient=True)
+    assert shacl.prune(store, frozenset({"urn:k"})) == 3
+    assert [(q.predicate.value, q.object.value) for q in store] == [("urn:k", "y")]
