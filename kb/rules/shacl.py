@@ -378,9 +378,10 @@ def load_ontology(path: str | Path) -> Graph:
 
 def load_source(source: str | Path):
     """A saved graph (.ttl .trig .nq .nt .jsonld .owl), a store folder or an endpoint, as a
-    pyoxigraph Store of its own for the engines (opened through rsk.kb.graph.store.open_store:
-    files are parsed by Oxigraph, seconds for a one-hour stream where rdflib takes a minute;
-    GraphLoadError names the file and line)."""
+    pyoxigraph Store of its own for the engines. A file is parsed by Oxigraph straight into that
+    store (bounded as every file rsk reads, GraphLoadError naming the file and line; about a second
+    for a recorded hour); a folder or an endpoint is opened by rsk.kb.graph.store.open_store and
+    copied across."""
     import pyoxigraph as ox
 
     from rsk.kb.graph.store import format_of, is_url, open_store
