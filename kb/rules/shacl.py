@@ -229,6 +229,9 @@ def _prefixes(shapes: Graph, constraint: Node) -> dict[str, str]:
 PLACING = frozenset(str(p) for p in (RDF.type, RDFS.subClassOf, RS.clipIndex, RS.startSeconds, RS.endSeconds,
                                      RS.confidence, RS.observedIn, RS.hasAgent, RS.hasPatient, RS.hasSource,
                                      RS.hasDestination, RS.hasInstrument))
+# and what `prepare` reads of the data itself to give defined classes their told superclasses (a graph
+# may carry its own class axioms, or be an ontology)
+SCM_READS = frozenset(str(p) for p in (OWL.equivalentClass, OWL.intersectionOf, OWL.unionOf, RDF.first, RDF.rest))
 QUERIES = (SH.select, SH.ask)
 ANALYSIS_VERSION = 1
 
@@ -557,7 +560,7 @@ def validate(
     keep = None
     if inference == "none":  # an inference could read any triple
         read = shape_predicates(shapes_graph)
-        keep = None if read is None else read | run_state.READ_PREDICATES | PLACING
+        keep = None if read is None else read | run_state.READ_PREDICATES | PLACING | SCM_READS
     work = prepare(data, ont, inplace=owned, keep=keep)
     if not ontology_source and state != "stored":
         add_state(work, Ontology.of(ont) if ont is not None else None, only_missing=state == "auto")

@@ -133,3 +133,23 @@ def test_prune_removes_every_unread_predicate_even_one_sparql_cannot_spell():
     store.bulk_load(b'<urn:a> <urn:p q} ; DROP ALL ; {> <urn:b> .\n', ox.RdfFormat.N_QUADS, lenient=True)
     assert shacl.prune(store, frozenset({"urn:k"})) == 3
     assert [(q.predicate.value, q.object.value) for q in store] == [("urn:k", "y")]
+
+
+def test_class_axioms_the_data_carries_are_kept_for_the_told_superclasses(tmp_path):
+    """A graph may define its own classes: `prepare` gives `ex:MyCup ≡ rs:Cup ⊓ ...` its superclass
+    rs:Cup from the data's own axioms, so a grasp of a MyCup meets `sh:class rs:PhysicalObject`."""
+    from ._shacl_graphs import clip, trig
+
+    mine = """@prefix rs: <https://w3id.org/rsk/onto#> . @prefix owl: <http://www.w3.org/2002/07/owl#> .
+@prefix run: <urn:rsk:run:t/> .
+<urn:ex#MyCup> a owl:Class ; owl:equivalentClass [ owl:intersectionOf ( rs:Cup
+    [ a owl:Restriction ; owl:onProperty rs:hasMaterial ; owl:someValuesFrom rs:Glass ] ) ] .
+"""
+    path = tmp_path / "mine.trig"
+    path.write_text(trig(clip(0, "grasping", "wam", "glass_cup")).replace("rs:GlassCup", "<urn:ex#MyCup>") + mine)
+    assert "urn:ex#MyCup" in path.read_text()
+    report = validate(path)
+    keep_all = shapes_of(sparql_shape("Nothing", "SELECT $this WHERE { $this ?p $this }"))
+    whole = validate(path, shapes=load_shapes() + shacl.signature_shapes(Ontology.of(bundled_ontology())) + keep_all)
+    assert lines(report) == lines(whole)
+    assert not [r for r in report.results if "PhysicalObject" in r.message or r.rule == "EventShape"]
