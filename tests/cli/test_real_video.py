@@ -19,14 +19,14 @@ RS = "https://w3id.org/rsk/onto#"
 runner = CliRunner()
 
 
-def with_measurements(src: Path, dst: Path, p99: float, bias: float) -> Path:
-    """A copy of a checkpoint that knows its training clips: familiar below energy `p99`, and a
-    calibration whose confidence in its own sentence is sigmoid(bias)."""
+def with_measurements(src: Path, dst: Path, p99: float, bias: float, spread: float = 1.0) -> Path:
+    """A copy of a checkpoint that knows its training clips: familiar below energy `p99` (median
+    `spread` below it), and a calibration whose confidence in its own sentence is sigmoid(bias)."""
     ckpt = torch.load(src, weights_only=True)
     weight = np.zeros((4, 1280), np.float32)
     weight[:, :4] = np.eye(4)  # energy: the mean square of the first four channels
     ckpt["info"]["familiarity"] = validation_statistics([0.0, 0.0, 0.0], weight, np.zeros(4))
-    ckpt["info"]["familiarity"].update(p50=p99 - 1.0, p99=p99)
+    ckpt["info"]["familiarity"].update(p50=p99 - spread, p99=p99)
     ckpt["info"]["calibration"] = {"a": 0.0, "c": 0.0, "b": bias, "clips": 1, "right": 1}
     torch.save(ckpt, dst)
     return dst
@@ -104,16 +104,10 @@ def test_a_clip_only_a_little_past_the_validation_clips_keeps_the_model_words(me
     rendered footage lives there (a development render's clips reach 0.38), so perception does not
     measure it, even where the calibration distrusts the model's sentence; real footage scores 0.01."""
     width = 50.0  # familiarity = 1 / (1 + exp((energy - p99) / width)): wide, so every clip lands near one value
-    probe = with_measurements(media["plain"], tmp_path / "probe.pt", p99=0.0, bias=0.0)
-    probe_ckpt = torch.load(probe, weights_only=True)
-    probe_ckpt["info"]["familiarity"]["p50"] = -2 * width
-    torch.save(probe_ckpt, probe)
+    probe = with_measurements(media["plain"], tmp_path / "probe.pt", p99=0.0, bias=0.0, spread=2 * width)
     energies = [width * np.log(1 / c["familiarity"] - 1) for c in jsonl(media["video"], "--checkpoint", probe)]
     p99 = float(np.mean(energies) - width * np.log(1 / 0.4 - 1))  # familiarity 0.4
-    near = with_measurements(media["plain"], tmp_path / "near.pt", p99=p99, bias=-20.0)
-    near_ckpt = torch.load(near, weights_only=True)
-    near_ckpt["info"]["familiarity"]["p50"] = p99 - 2 * width
-    torch.save(near_ckpt, near)
+    near = with_measurements(media["plain"], tmp_path / "near.pt", p99=p99, bias=-20.0, spread=2 * width)
     clips = jsonl(media["video"], "--checkpoint", near)
     assert all(0.3 < c["familiarity"] < 0.5 for c in clips), [c["familiarity"] for c in clips]
     assert {c["named_by"] for c in clips} == {"model"} and {c["caption"] for c in clips} == {"wam grasp glass_cup"}
