@@ -82,6 +82,16 @@ def skin_at(image: np.ndarray, points: np.ndarray, radius: int = 2) -> float:
     return hits / len(points)
 
 
+def tile_starts(length: int, side: int) -> list[int]:
+    """Offsets of the fewest square tiles of `side` along a frame side of `length` in which neighbours
+    overlap by at least half a tile, evenly spread: every hand up to half a tile across lies whole in one
+    (a 4:3 frame gets two tiles, a 16:9 one three)."""
+    if length <= side:
+        return [0]
+    n = 1 + math.ceil((length - side) / (side / 2))
+    return sorted({round(i * (length - side) / (n - 1)) for i in range(n)})
+
+
 def _anchors() -> np.ndarray:
     """The palm detector's 2016 SSD anchor centres: 24 x 24 cells x 2 at stride 8, 12 x 12 x 6 at 16."""
     out = []
@@ -125,7 +135,7 @@ class HandFinder:
         views = [(0, 0, image)]
         side = min(h, w)
         if tiles and max(h, w) > 1.25 * side:
-            starts = sorted({0, (max(h, w) - side) // 2, max(h, w) - side})
+            starts = tile_starts(max(h, w), side)
             for s in starts:
                 x, y = (s, 0) if w > h else (0, s)
                 views.append((x, y, np.ascontiguousarray(image[y:y + side, x:x + side])))
@@ -192,7 +202,9 @@ class HandFinder:
 
 
 @lru_cache(maxsize=2)
-def load_hand_finder(threads: int = 1) -> HandFinder:
+def load_hand_finder(threads: int = 2) -> HandFinder:
+    """The bundled hand finder; its networks run on `threads` cores (perception runs between the
+    backbone's batches, so both of a 2-core machine are free then)."""
     return HandFinder(threads=threads)
 
 

@@ -81,13 +81,14 @@ def regions(logits: np.ndarray, keep: np.ndarray | None = None, sizes: Sequence[
     for s in sizes:
         if s > h or s > w:
             continue
-        mean = (ii[s:, s:] - ii[:-s, s:] - ii[s:, :-s] + ii[:-s, :-s]) / (s * s)  # (h-s+1, w-s+1, k)
+        # (h-s+1, w-s+1, k): window means from the float64 sums, the softmax in float32 (a third of the time)
+        mean = ((ii[s:, s:] - ii[:-s, s:] - ii[s:, :-s] + ii[:-s, :-s]) / (s * s)).astype(np.float32)
         mean -= mean.max(-1, keepdims=True)
-        p = np.exp(mean)
-        p /= p.sum(-1, keepdims=True)
-        mass = p[..., keep].sum(-1) if keep is not None else np.ones(p.shape[:2])
+        e = np.exp(mean)
+        total = e.sum(-1, dtype=np.float64)
+        mass = e[..., keep].sum(-1, dtype=np.float64) / total if keep is not None else np.ones(e.shape[:2])
         for y, x in zip(*np.nonzero(mass >= min_mass)):
-            cand.append((float(mass[y, x]), s, int(y), int(x), p[y, x]))
+            cand.append((float(mass[y, x]), s, int(y), int(x), e[y, x] / np.float32(total[y, x])))
     cand.sort(key=lambda c: (-int(c[0] * 20 + 1e-9), -c[1], -c[0]))
     taken: list[Region] = []
     for mass, s, y, x, p in cand:

@@ -144,6 +144,7 @@ class SceneWatcher:
         self.clip = -1
         self.evidence = RunEvidence()
         self.effector: np.ndarray | None = None
+        self._dis = None  # the optical flow engine, made at the first clip
 
     @property
     def scorer(self) -> RegionScorer:
@@ -210,6 +211,8 @@ class SceneWatcher:
         flow resolution) and each track's summed shift."""
         import cv2
 
+        if self._dis is None:  # dense inverse search (Kroeger et al. 2016), its "fast" preset
+            self._dis = cv2.DISOpticalFlow_create(cv2.DISOPTICAL_FLOW_PRESET_FAST)
         grays = []
         for im in images:
             h, w = im.shape[:2]
@@ -222,7 +225,7 @@ class SceneWatcher:
         self._around = {t.id: 0.0 for t in self.tracks}
         share = 0.0
         for a, b in zip(grays, grays[1:]):
-            flow = cv2.calcOpticalFlowFarneback(a, b, None, 0.5, 3, 15, 3, 5, 1.2, 0)  # (h, w, 2) pixels
+            flow = self._dis.calc(a, b, None)  # (h, w, 2) pixels
             moving = np.linalg.norm(flow, axis=2) > MOVING_SPEED * gw * self.step_seconds
             share = max(share, float(moving.mean()))
             mask |= moving

@@ -59,6 +59,37 @@ def test_regions_finds_each_object_once_at_the_window_that_fits_it():
     assert regions(logits, keep=np.array([imagenet_index()["n04398044"]]), min_mass=0.3) == []  # no teapot
 
 
+def test_regions_masses_and_probabilities_are_the_softmax_of_each_window_mean():
+    """Against a plain float64 reference: each window's class probabilities are the softmax of its cells'
+    mean logits (the classifier is linear after the spatial mean), whatever precision the search uses."""
+    rng = np.random.default_rng(3)
+    logits = rng.normal(0, 3, (6, 8, 1000)).astype(np.float32)
+    logits[2:4, 3:5, BOTTLE] += 9.0
+    keep = np.array([BOTTLE, MUG])
+    found = regions(logits, keep=keep, min_mass=0.05)
+    assert found
+    for r in found:
+        x0, y0 = round(r.box[0] * 8), round(r.box[1] * 6)
+        mean = logits[y0:y0 + r.cells, x0:x0 + r.cells].astype(np.float64).reshape(-1, 1000).mean(0)
+        want = np.exp(mean - mean.max())
+        want /= want.sum()
+        assert r.mass == pytest.approx(want[keep].sum(), rel=1e-4)
+        assert np.abs(r.probs - want).max() < 1e-5
+
+
+def test_hand_tiles_cover_every_small_hand_with_the_fewest_tiles():
+    from rsk.captioner.perception.hands import tile_starts
+
+    assert tile_starts(640, 480) == [0, 160]  # 4:3: two tiles
+    assert tile_starts(1280, 720) == [0, 280, 560]  # 16:9: three
+    assert tile_starts(480, 480) == [0]
+    for length, side in ((640, 480), (1280, 720), (1920, 480), (3000, 500)):
+        starts = tile_starts(length, side)
+        assert starts[0] == 0 and starts[-1] == length - side
+        for x in range(0, length - side // 2 + 1, 7):  # a hand of half a tile, anywhere
+            assert any(s <= x and x + side // 2 <= s + side for s in starts), (length, side, x)
+
+
 def test_merge_regions_joins_touching_cells_of_one_class():
     logits = grid_with({(2, 2, 3, 3): BOTTLE, (2, 3, 3, 4): BOTTLE, (6, 8, 7, 9): BOTTLE})
     keep = np.array([BOTTLE])
@@ -153,6 +184,35 @@ def test_scene_watcher_follows_an_object_that_the_head_sees_move():
     assert all(s.acted_on.track == first.acted_on.track for s in later)  # the same track, moved
     assert later[0].acted_on.displacement == pytest.approx(0.5, abs=0.01)  # a cell of a 2-cell object
     assert later[0].acted_on.moved_before
+
+
+def test_scene_flow_carries_a_box_with_the_pixels_that_move():
+    """Optical flow on real pixels: a textured square of 80 px slides right 4 px a frame (20-px cells).
+    The head sees it at cells 4-8 after the first clip and at 10-14 after the second, more than one and a
+    half of its sizes away: only the flow, which moved the track's box there, makes that the same object."""
+    rng = np.random.default_rng(0)
+    patch = rng.integers(0, 255, (80, 80, 3), dtype=np.uint8)
+
+    def frame(i: int) -> np.ndarray:
+        im = np.full((160, 320, 3), 90, np.uint8)
+        im[40:120, 40 + 4 * i:120 + 4 * i] = patch
+        return im
+
+    class Head:
+        calls = 0
+
+        def logits(self, image):
+            x = 4 if self.calls == 0 else 10
+            self.calls += 1
+            return grid_with({(2, x, 6, x + 4): BOTTLE}, shape=(8, 16))
+
+    watcher = SceneWatcher(synsets=["n04557648"], scorer=Head(), fps=30)
+    frames = [frame(i) for i in range(40)]
+    first = watcher.observe(frames[:10])
+    moved = watcher.observe(frames[9:39], new_from=1)
+    assert moved.motion > 0.01
+    assert moved.acted_on.track == first.acted_on.track
+    assert moved.acted_on.displacement == pytest.approx(0.97, abs=0.15)  # 116 px, in sizes of (0.25 + 0.5) / 2
 
 
 @pytest.mark.slow
