@@ -13,7 +13,9 @@ model, perception when it runs, graph writes), timed by its wall clock, best of 
   unfamiliar: every clip is measured by perception (the ImageNet head over the frame, the hand
   detector, optical flow) and named through the ontology;
 - the same two with `--no-perception`, and with `--previous` (the checkpoint shipped before real-video
-  perception, which cannot tell familiar from unfamiliar and always keeps its words).
+  perception, which cannot tell familiar from unfamiliar and always keeps its words);
+- `--baseline TREE` (another checkout, `git archive COMMIT | tar -x -C TREE`): the default model's row
+  of every video run by that tree's code as well, in the same run (bench_startup.py's shim).
 Frames/s counts the video's frames over the process's wall time.
 """
 from __future__ import annotations
@@ -31,6 +33,7 @@ os.environ.setdefault("RSK_CACHE_DIR", str(ROOT / ".rsk-cache"))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
 from bench_caption import make_video  # noqa: E402  the textured 640 x 480 test scene
+from bench_startup import LAUNCH, compiled, shim  # noqa: E402  another tree's code, run as `rsk`
 
 
 def scaled(src: Path, dst: Path, size=(640, 480)) -> Path:
@@ -56,11 +59,12 @@ def frame_count(path: Path) -> int:
     return int(cv2.VideoCapture(str(path)).get(cv2.CAP_PROP_FRAME_COUNT))
 
 
-def run(video: Path, out: Path, *extra: str) -> float:
-    rsk = Path(sys.executable).with_name("rsk")
+def run(video: Path, out: Path, *extra: str, tree: str | None = None) -> float:
+    words = ["caption", str(video), "--emit", "nquads", "-o", str(out), "--no-progress", *extra]
+    argv = [str(Path(sys.executable).with_name("rsk")), *words] if tree is None else \
+        [sys.executable, "-c", LAUNCH, tree, *words]
     started = time.perf_counter()
-    subprocess.run([str(rsk), "caption", str(video), "--emit", "nquads", "-o", str(out), "--no-progress", *extra],
-                   check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    subprocess.run(argv, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd=ROOT)
     return time.perf_counter() - started
 
 
@@ -71,8 +75,14 @@ def main() -> None:
                         help="a real camera clip to time as well, scaled to 640x480 (repeatable)")
     parser.add_argument("--frames", type=int, default=450, help="frames of the made unfamiliar video")
     parser.add_argument("--repeat", type=int, default=2)
+    parser.add_argument("--baseline", type=Path, default=None, help="another checkout whose default rows to time beside")
+    parser.add_argument("--baseline-name", default="baseline", help="what to call it in the table")
     args = parser.parse_args()
     work = Path(tempfile.mkdtemp(prefix="rsk-bench-real-"))
+    tree = None
+    if args.baseline is not None:
+        compiled(args.baseline.resolve())
+        tree = str(shim(args.baseline.resolve(), work))
     videos = {"familiar (examples/pour.mp4 at 640x480)": scaled(ROOT / "examples" / "pour.mp4", work / "pour640.mp4"),
               "made textured scene, 640x480": make_video(work / "scene.mp4", args.frames)}
     for clip in args.real:
@@ -87,6 +97,9 @@ def main() -> None:
         for label, extra in configs:
             best = min(run(video, work / "out.nq", *extra) for _ in range(args.repeat))
             rows.append((name, label, n, best, n / best))
+            if tree is not None and label == "default model":  # the same command by the other tree's code
+                best = min(run(video, work / "out.nq", *extra, tree=tree) for _ in range(args.repeat))
+                rows.append((name, f"default model, {args.baseline_name}", n, best, n / best))
     print(f"| video | configuration | frames | wall s (best of {args.repeat}) | frames/s |")
     print("|---|---|---:|---:|---:|")
     for name, label, n, seconds, fps in rows:
