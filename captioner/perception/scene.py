@@ -30,6 +30,7 @@ from rsk.captioner.perception.regions import Region, RegionScorer, regions
 
 FLOW_WIDTH = 320      # optical flow on frames scaled to this width
 FLOW_SECONDS = 0.1    # between frames this far apart (every 3rd frame at 30 fps)
+MIN_FLOW_SIDE = 32    # and never on a side under this
 MOVING_SPEED = 0.02   # a pixel moves when it travels faster than 2 % of the frame width a second
 MATCH_SIZES = 1.5     # a region continues a track when its centre is within this many box sizes
 LOST_AFTER = 6        # clips without a detection before a track is no longer reported
@@ -216,8 +217,8 @@ class SceneWatcher:
         grays = []
         for im in images:
             h, w = im.shape[:2]
-            gw = min(FLOW_WIDTH, w)
-            gh = max(8, int(round(h * gw / w)))
+            gw = max(MIN_FLOW_SIDE, min(FLOW_WIDTH, w))  # a tiny frame is scaled up: DIS needs 12 px or more
+            gh = max(MIN_FLOW_SIDE, int(round(h * gw / w)))
             grays.append(cv2.resize(cv2.cvtColor(im, cv2.COLOR_RGB2GRAY), (gw, gh), interpolation=cv2.INTER_AREA))
         gh, gw = grays[0].shape
         mask = np.zeros((gh, gw), bool)

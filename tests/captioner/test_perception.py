@@ -215,6 +215,22 @@ def test_scene_flow_carries_a_box_with_the_pixels_that_move():
     assert moved.acted_on.displacement == pytest.approx(0.97, abs=0.15)  # 116 px, in sizes of (0.25 + 0.5) / 2
 
 
+@pytest.mark.parametrize("shape", [(8, 8, 3), (6, 40, 3), (320, 10, 3)])
+def test_scene_watcher_measures_tiny_and_thin_frames(shape):
+    """The optical flow runs on frames of any size (DIS refuses images under 12 px: they are scaled up)."""
+    rng = np.random.default_rng(1)
+    frames = [rng.integers(0, 255, shape, dtype=np.uint8) for _ in range(12)]
+
+    class Empty:
+        def logits(self, image):
+            return np.zeros((2, 2, 1000), np.float32)
+
+    watcher = SceneWatcher(synsets=["n04557648"], scorer=Empty(), fps=30)
+    scene = watcher.observe(frames)
+    assert scene.objects == () and 0.0 <= scene.motion <= 1.0
+    assert watcher.observe(frames[6:] + frames[:6], new_from=6).frames >= 2
+
+
 @pytest.mark.slow
 def test_real_clip_bottle_and_hand_are_found():
     """The paper's RS-RGBD example: a bare hand pours from a water bottle into a mug."""
