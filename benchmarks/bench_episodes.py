@@ -142,6 +142,16 @@ def main() -> int:
                     totals["next"] += 1
                     totals["next_ok"] += exp is not None and step_key(exp.key) == target
                     totals["next_base_ok"] += baseline_next(o.key, majority, agents) == target
+            # per smoothed step: its expectation (from the steps up to it) against the truth step after
+            # the one it overlaps most
+            for i, st in enumerate(smooth.steps):
+                overlap = [max(0.0, min(st.end, t.end) - max(st.start, t.start)) for t in truth_steps]
+                gi = max(range(len(truth_steps)), key=overlap.__getitem__) if truth_steps else None
+                if gi is None or overlap[gi] <= 0 or gi + 1 >= len(truth_steps):
+                    continue
+                exp = smooth.expected[i]
+                totals["step_next"] += 1
+                totals["step_next_ok"] += exp is not None and step_key(exp.key) == step_key(truth_steps[gi + 1].key)
             for i in range(len(truth_steps) - 1):
                 exp = expect_next(truth_steps[: i + 1], grammar, agents)
                 totals["oracle"] += 1
@@ -165,9 +175,9 @@ def main() -> int:
         rows.append((split, len(videos), totals, smooth_b, raw_b))
 
     print(f"| split | videos | clips | clip accuracy (raw) | step accuracy (smoothed) | boundary F1 ±{args.tolerance:g} s "
-          "smoothed (P / R) | boundary F1 raw | next step top-1 (clips) | majority baseline | next step from true steps "
-          "| baseline | SHACL violations clips → steps (truth) |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+          "smoothed (P / R) | boundary F1 raw | next step top-1 (clips) | majority baseline | next step per smoothed step "
+          "| next step from true steps | baseline | SHACL violations clips → steps (truth) |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     all_t, all_s, all_r = Counter(), BoundaryScore(0, 0, 0), BoundaryScore(0, 0, 0)
     for split, n, t, sb, rb in rows + [("all", None, None, None, None)]:
         if split == "all":
@@ -179,7 +189,8 @@ def main() -> int:
         c = max(t["clips"], 1)
         print(f"| {split} | {n} | {t['clips']} | {t['clip_ok'] / c:.3f} | {t['step_ok'] / c:.3f} | {sb.f1:.3f} "
               f"({sb.precision:.2f} / {sb.recall:.2f}) | {rb.f1:.3f} | {t['next_ok'] / max(t['next'], 1):.3f} "
-              f"({t['next']}) | {t['next_base_ok'] / max(t['next'], 1):.3f} | {t['oracle_ok'] / max(t['oracle'], 1):.3f} "
+              f"({t['next']}) | {t['next_base_ok'] / max(t['next'], 1):.3f} | {t['step_next_ok'] / max(t['step_next'], 1):.3f} "
+              f"({t['step_next']}) | {t['oracle_ok'] / max(t['oracle'], 1):.3f} "
               f"({t['oracle']}) | {t['oracle_base_ok'] / max(t['oracle'], 1):.3f} | {t['shacl_clips']} → {t['shacl_steps']} "
               f"({t['shacl_truth']}) |")
     f, later = max(all_t["lag_first"], 1), max(all_t["lag_later"], 1)
