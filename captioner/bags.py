@@ -141,6 +141,9 @@ def _stamp_ns(msg, logtime: int) -> int:
     return logtime
 
 
+RATE_FRAMES = 30  # log-time gaps read to tell the camera's frame rate
+
+
 class BagSource:
     """Frames of one image topic of a bag, in recording order."""
 
@@ -151,13 +154,24 @@ class BagSource:
             self.topic = choose_topic(self.path, _image_topics(reader), topic)
             conns = [c for c in reader.connections if c.topic == self.topic.topic]
             span_ns = max(reader.duration, 1)
+            # The camera's rate: the median gap of the first log times (a stall or a drop later in the
+            # recording does not make the camera slower); the header stamps give each frame's exact time.
+            gaps, last = [], None
+            for _, logtime, _ in reader.messages(connections=conns):
+                if last is not None and logtime > last:
+                    gaps.append(logtime - last)
+                last = logtime
+                if len(gaps) >= RATE_FRAMES:
+                    break
         finally:
             reader.close()
         self.name = f"{self.path.name}:{self.topic.topic}"
         self._connections = len(conns)
-        # Log-time rate; the header stamps give the exact times of each frame.
         count = self.topic.count
-        self.fps = (count - 1) / (span_ns / 1e9) if count > 1 else 30.0
+        if gaps:
+            self.fps = 1e9 / float(sorted(gaps)[len(gaps) // 2])
+        else:
+            self.fps = (count - 1) / (span_ns / 1e9) if count > 1 else 30.0
 
     def __iter__(self) -> Iterator[Frame]:
         reader = _open_reader(self.path)

@@ -13,7 +13,7 @@ import math
 from dataclasses import dataclass
 from importlib.resources import as_file, files
 from pathlib import Path
-from typing import Any
+from typing import Any, Sequence
 
 import numpy as np
 
@@ -22,6 +22,7 @@ from rsk.captioner.vocab import EOS_ID, Vocabulary
 from rsk.errors import CheckpointError
 
 SHIPPED = "rsk-seq2seq-concat-att.pt"  # the shipped checkpoint, in captioner/checkpoints/
+TRAIN_FPS = 30.0  # the frame rate of rsk's renders and of RS-RGBD, which every checkpoint so far was trained on
 # the ONNX form of a checkpoint (rsk.captioner.runtime reads it, rsk.captioner.export writes it)
 EXPORT_KIND = "rsk.captioner.seq2seq.onnx"
 EXPORT_FORMAT = 1
@@ -75,6 +76,34 @@ class Captioner:
         """The model reads every k-th frame of a clip (as it was trained)."""
         return max(1, int(self.train_config.frame_stride or 1))
 
+    @property
+    def train_fps(self) -> float:
+        """The frame rate of the videos it was trained on (`extra.fps`; rsk's renders and RS-RGBD: 30)."""
+        return float((self.train_config.extra or {}).get("fps", TRAIN_FPS))
+
+    def at_train_rate(self, fps: float) -> bool:
+        """Whether a source of `fps` frames/s is within 25 % of the training rate (frames are read as trained: the
+        training clips include slowed-down ones, and 24-25 fps cameras stay as they were)."""
+        return abs(float(fps) / self.train_fps - 1.0) <= 0.25
+
+    def window_for(self, fps: float) -> int:
+        """The default clip of a source: the training clip's duration (L frames at the training rate),
+        in the source's frames, so that a 10 fps camera's clip spans one second as the model's did."""
+        if self.at_train_rate(fps):
+            return self.clip_len
+        return max(2, int(round(self.clip_len * float(fps) / self.train_fps)))
+
+    def steps_for(self, frames: int, fps: float) -> list[int]:
+        """The positions within a clip of `frames` source frames that the model reads: every k-th at the
+        training rate; elsewhere the frames nearest to the training spacing (k / training fps seconds
+        apart), repeated where the source is slower, so the model sees motion at the speed it learned."""
+        k = self.frame_stride
+        if self.at_train_rate(fps):
+            return list(range(0, frames, k))
+        spacing = k * float(fps) / self.train_fps  # source frames between two steps
+        count = max(1, int(np.ceil(frames / spacing - 1e-9)))
+        return [min(frames - 1, int(np.floor(j * spacing + 0.5))) for j in range(count)]
+
     def inference(self, **overrides: Any) -> InferenceConfig:
         """The settings to run this model with: its training clip length and backbone, unless
         overridden (None leaves a field at the model's default)."""
@@ -102,10 +131,13 @@ class Captioner:
         raise NotImplementedError
 
     def caption_batch(self, features: Any, frame_ranges: list[tuple[int, int]], beam_size: int = 1,
-                      max_len: int | None = None, sampled: bool = False) -> list[Caption]:
+                      max_len: int | None = None, sampled: bool = False,
+                      steps: Sequence[int] | None = None) -> list[Caption]:
         """features (B, L, C, H, W), one (start, end) frame range per clip -> one Caption per clip.
 
-        With `sampled`, features are already every frame_stride-th frame of the clip, (B, T, C, H, W).
+        With `sampled`, features are already every frame_stride-th frame of the clip, (B, T, C, H, W);
+        with `steps` (Captioner.steps_for), they are the clip's frames at those positions, and each frame's
+        attention map is that of the last step at or before it.
         """
         x = np.array(features, dtype=np.float32)  # a copy: memory maps are read-only; torch tensors convert
         if x.ndim != 5:
@@ -116,11 +148,14 @@ class Captioner:
                 f"{self.backbone.get('name')} {tuple(self.backbone['feature_shape'])}; use the same backbone")
         stride = self.train_config.frame_stride
         length = frame_ranges[0][1] - frame_ranges[0][0] + 1 if frame_ranges else x.shape[1]
-        if not sampled:
+        if not sampled and steps is None:
             x = x[:, ::stride]  # (B, T, C, H, W), T = ceil(L / stride)
         ids, probs, attention = self._decode(np.ascontiguousarray(x), max_len or self.model_config.max_len, beam_size)
         maps = None
-        if attention is not None:
+        if attention is not None and steps is not None:  # frame i shows the last step read at or before it
+            at = np.searchsorted(np.asarray(steps), np.arange(length), side="right") - 1
+            maps = attention.astype(np.float32)[:, np.clip(at, 0, attention.shape[1] - 1)]  # (B, L, H, W)
+        elif attention is not None:
             maps = np.repeat(attention.astype(np.float32), stride, axis=1)[:, :length]  # (B, L, H, W)
         return [
             Caption(tokens=self.vocab.decode(ids[i] + [EOS_ID]), probs=[float(p) for p in probs[i]],

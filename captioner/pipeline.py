@@ -82,10 +82,11 @@ def caption_stream(
     that cannot tell keeps its own words for every clip).
     """
     settings = model.inference(window=window)
-    window = settings.window
+    fps = float(getattr(source, "fps", 30.0) or 30.0)
+    window = window or model.window_for(fps)  # the training clip's duration, in this source's frames
+    resampled = not model.at_train_rate(fps)
     backbone = backbone or load_backbone(settings.backbone, runtime=settings.runtime)
     check_backbone(model, backbone)
-    fps = float(getattr(source, "fps", 30.0) or 30.0)
     name = getattr(source, "name", "stream")
     seen = 0
 
@@ -103,7 +104,7 @@ def caption_stream(
     # A model that reads every k-th frame of a clip (frame_stride k) never sees the other frames when
     # every clip starts on a multiple of k (the clip stride floor(L/2) is one): skip them in the CNN.
     k_stride = model.frame_stride
-    every = k_stride if (window // 2) % k_stride == 0 and window // 2 > 0 else 1
+    every = k_stride if (window // 2) % k_stride == 0 and window // 2 > 0 and not resampled else 1
     features = counted(frame_features(source, backbone, batch=batch or max(1, window // 2),
                                       keep_images=keep_images or watcher is not None, every=every))
     gauge = familiarity_gauge(model)
@@ -119,7 +120,12 @@ def caption_stream(
             # (L, C, H, W); the model subsamples every k-th frame from the first, all of them computed
             stack = np.stack([zeros if f.features is None else f.features for f in window_frames])
             first, last = window_frames[0], window_frames[-1]
-            caption = model.caption(stack, first.index, last.index, beam_size=beam_size)
+            if resampled:  # another frame rate: the frames nearest to the training spacing
+                steps = model.steps_for(len(window_frames), fps)
+                caption = model.caption_batch(stack[steps][None], [(first.index, last.index)], beam_size,
+                                              steps=steps)[0]
+            else:
+                caption = model.caption(stack, first.index, last.index, beam_size=beam_size)
             new_from = 0 if prev_end is None else sum(1 for f in window_frames if f.index <= prev_end)
             energy, familiar = gauge(stack) if gauge is not None else (None, None)
             sentence = None
@@ -268,7 +274,8 @@ def caption_source(
     """Open SOURCE (a video, camera index, frame folder, image glob or bag) for captioning with a
     checkpoint (the shipped one if None; a .pt or its .onnx.zip): the source first, so a bad one
     fails before the model loads, then the model and its backbone. The inference settings are the
-    checkpoint's (its window and backbone) unless given; `runtime` ("onnx", the default, or "torch")
+    checkpoint's (its window, as long in time as its training clips at the source's frame rate, and its
+    backbone) unless given; `runtime` ("onnx", the default, or "torch")
     runs both the captioner and the backbone. `perception`: the WordNet synsets of the objects to look
     for in clips the model does not find familiar (real camera footage; see perception/scene.py), or a
     function giving them, or None for none. The watcher is made, and perception imported, at the first
@@ -282,7 +289,9 @@ def caption_source(
     src = open_source(source, realtime=realtime, topic=topic)
     try:
         model = load_captioner(checkpoint, runtime=runtime or "onnx")
-        settings = model.inference(window=window, tail=tail, runtime=runtime, beam_size=beam_size,
+        fps = float(getattr(src, "fps", 30.0) or 30.0)
+        settings = model.inference(window=window or model.window_for(fps), tail=tail, runtime=runtime,
+                                   beam_size=beam_size,
                                    backbone_weights=str(backbone_weights) if backbone_weights else None)
         backbone = load_backbone(settings.backbone, runtime=settings.runtime, weights=settings.backbone_weights)
         check_backbone(model, backbone)

@@ -103,7 +103,7 @@ def caption_videos(videos: Sequence[Path], model: Captioner, backbone: Backbone,
         last = -1
         clips = captioned_clips(video, model, backbone, tail=tail, beam_size=beam_size, perception=perception)
         if name_clips is not None:
-            clips = name_clips(clips, max(1, model.clip_len // 2))
+            clips = name_clips(clips, None)  # the hop: half the first clip's window (caption_stream's)
         for clip in clips:
             run.clips.append(VideoClip(str(video), clip.index, clip.start_frame, clip.end_frame, clip.start,
                                        clip.end, clip.text, clip.confidence, tuple(clip.probs),

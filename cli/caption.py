@@ -21,7 +21,7 @@ def caption(
     expect: bool = typer.Option(True, "--expect/--no-expect", help="After each clip, the next step expected from the clips so far: rs:expectedNext in the graph, expected_next in --emit jsonl (docs/episodes.md)."),
     realtime: bool = typer.Option(False, "--realtime", help="Keep up with the source's frame rate: a camera drops frames when behind, a file is read at its rate."),
     base: str | None = typer.Option(None, "--base", help="Base IRI of the run's clips and entities (default urn:rsk:run:<utc>-<hex>/)."),
-    window: int | None = typer.Option(None, "--window", help="Frames per clip, L (the checkpoint's, 30, if absent); a clip every floor(L/2) frames."),
+    window: int | None = typer.Option(None, "--window", help="Frames per clip, L (default: the checkpoint's second, 30 frames at 30 fps, 15 at 15 fps); a clip every floor(L/2) frames."),
     tail: bool = typer.Option(False, "--tail", help="Also caption the frames after the last full clip (and videos shorter than one window)."),
     topic: str | None = typer.Option(None, "--topic", help="Image topic of a ROS bag (the only one if absent)."),
     backbone_weights: Path | None = typer.Option(None, "--backbone-weights", help="Weights file for a resnet50 checkpoint (torchvision format)."),

@@ -174,9 +174,9 @@ def real_video_page(report: RealReport, command: str = "", previous: str | None 
         "failure-modes block, which the command keeps when it rewrites the page.",
         "",
         f"Labels: `{report.labels}`, {len(report.videos)} videos. Each video is captioned clip by clip exactly as",
-        f"`rsk caption VIDEO{' --tail' if report.tail else ''}` captions it (the checkpoint's window of L frames, a clip every",
-        "floor(L/2) frames" + (", and a tail clip of the last L frames when frames arrived after the last full clip"
-                               if report.tail else "") + ");",
+        f"`rsk caption VIDEO{' --tail' if report.tail else ''}` captions it (a window of L frames, the checkpoint's clip",
+        "length at its training rate: 30 frames at 30 fps, 15 at 15 fps; a clip every floor(L/2) frames" +
+        (", and a tail clip of the last L frames when frames arrived after the last full clip" if report.tail else "") + ");",
         "each clip's caption text and confidence are what that command stores. A clip is labelled, as the paper",
         "labels clips, by the segment holding its last frame; clips whose last frame lies past the last segment",
         f"or between segments are dropped. Scored: **{total} clips** ({humans} of a human, {total - humans} of a robot;",

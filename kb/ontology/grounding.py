@@ -339,13 +339,15 @@ class GroundedStream:
         self.stream.close()
 
 
-def ground_clips(clips: Iterable[Any], step: int = 15) -> Iterator[Any]:
+def ground_clips(clips: Iterable[Any], step: int | None = 15) -> Iterator[Any]:
     """One run's clip observations named through the ontology (one grounder per run: its action filter
-    follows the run); `step`: frames between clips (half the window), the action filter's clock."""
+    follows the run); `step`: frames between clips (half the window), the action filter's clock; None:
+    half the first clip's frames."""
     grounder = None
     for clip in clips:
         if grounder is None:
-            grounder = Grounder.default(hop=step / (clip.fps or 30.0))
+            hop = step or max(1, (clip.end_frame - clip.start_frame + 1) // 2)
+            grounder = Grounder.default(hop=hop / (clip.fps or 30.0))
         yield ground_observation(clip, grounder)
 
 

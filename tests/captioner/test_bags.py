@@ -94,3 +94,12 @@ def test_truncated_bag_is_reported(tmp_path):
 def test_missing_bag(tmp_path):
     with pytest.raises(VideoError, match="no such bag"):
         BagSource(tmp_path / "nope.bag")
+
+
+def test_a_stall_does_not_make_the_camera_slower(tmp_path):
+    """The frame rate is the camera's (the median gap of the first frames), not frames over the
+    recording's length: a 2 s stall in 60 frames at 30 fps would otherwise read as 15 fps, and the
+    captioner would cut clips for a 15 fps camera (Captioner.window_for)."""
+    source = BagSource(write_ros2(tmp_path / "stall", n=60, stall_after=39, stall=2.0))
+    assert source.fps == pytest.approx(FPS, rel=0.05)
+    assert (source.topic.count - 1) / (59 / FPS + 2.0) < 0.6 * FPS  # what the old estimate said

@@ -92,6 +92,38 @@ def test_window_is_the_checkpoint_clip_length_unless_given(tmp_path: Path, backb
     assert ends == [19, 29]
 
 
+def test_a_clip_spans_the_training_clips_duration_at_any_frame_rate():
+    model = tiny_model(frame_stride=3)  # 30 frames at 30 fps, every 3rd read: 10 steps 0.1 s apart
+    assert [model.window_for(f) for f in (30, 29.97, 25, 24, 15, 10, 6, 60)] == [30, 30, 30, 30, 15, 10, 6, 60]
+    assert model.steps_for(30, 30) == list(range(0, 30, 3))
+    assert model.steps_for(10, 10) == list(range(10))  # every frame of a 10 fps clip
+    assert model.steps_for(15, 15) == [0, 2, 3, 5, 6, 8, 9, 11, 12, 14]  # 1.5 j, rounded half up
+    assert model.steps_for(6, 6) == [0, 1, 1, 2, 2, 3, 4, 4, 5, 5]  # repeated: the source is slower
+    assert model.steps_for(60, 60) == list(range(0, 60, 6))
+    assert len(model.steps_for(4, 10)) == 4  # a short tail clip reads what it holds
+
+
+def test_a_slower_camera_gives_the_captions_of_the_same_moments(tmp_path: Path, backbone):
+    """Every 3rd frame of a 30 fps stream, as a 10 fps camera would see it: each clip covers the same
+    second and the model reads the very frames it reads at 30 fps, so the captions are the same."""
+    model = tiny_model(frame_stride=3)
+    fast, slow = tmp_path / "fast", tmp_path / "slow"
+    fast.mkdir(), slow.mkdir()
+    for i in range(90):
+        image = cv2.cvtColor(frame_image(i), cv2.COLOR_RGB2BGR)
+        cv2.imwrite(str(fast / f"{i:03d}.png"), image)
+        if i % 3 == 0:
+            cv2.imwrite(str(slow / f"{i // 3:03d}.png"), image)
+    at30 = list(caption_stream(open_source(str(fast / "*.png"), fps=30), model, backbone=backbone))
+    at10 = list(caption_stream(open_source(str(slow / "*.png"), fps=10), model, backbone=backbone))
+    assert [(c.start_frame, c.end_frame) for c in at10] == [(0, 9), (5, 14), (10, 19), (15, 24), (20, 29)]
+    assert [(c.start, c.end) for c in at10] == [(pytest.approx(a.start), pytest.approx(a.end - 2 / 30)) for a in at30]
+    for a, b in zip(at30, at10):
+        assert list(a.tokens) == list(b.tokens)
+        np.testing.assert_allclose(a.probs, b.probs, atol=1e-5)
+    assert at10[0].maps.shape == (10, 7, 7)  # one map per frame of the clip
+
+
 def test_checkpoint_of_another_backbone(tmp_path: Path, backbone):
     video = write_video(tmp_path / "v.mp4", n=30)
     with pytest.raises(CheckpointError, match="trained on resnet50 features") as err:

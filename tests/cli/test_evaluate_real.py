@@ -1,6 +1,8 @@
 """`rsk evaluate --real`: real-clip scoring end to end, on clips the tests make and on ../shared/realvideo."""
 from __future__ import annotations
 
+from collections import Counter
+
 import json
 from pathlib import Path
 
@@ -113,7 +115,10 @@ def test_bad_usage_and_bad_labels(labelled, tmp_path):
 
 @pytest.mark.slow
 def test_the_real_clips(tmp_path):
-    """The eleven real clips with the shipped checkpoint: the constant caption's figures are the issue's."""
+    """The eleven real clips with the shipped checkpoint. The clips of the eight videos at 24-37.5 fps are
+    the issue's (155 of its 177); the three slower cameras (6, 10 and 15 fps) get clips of the training
+    clip's second (Captioner.window_for): 74 instead of 22. The constant caption's figures on the issue's
+    177 clips were 0.50 / 0.29 / 0.28 / 0.10."""
     labels = REALVIDEO / "labels.jsonl"
     if not labels.is_file():
         pytest.skip(f"{labels} not present (../shared/realvideo is only beside rsk's own checkout)")
@@ -123,8 +128,12 @@ def test_the_real_clips(tmp_path):
     constant = next(line for line in result.output.splitlines() if line.startswith("| constant"))
     cells = [c.strip() for c in constant.strip("|").split("|")]
     # clips, kind, human / robot, arm, action, exact, hP/hR/hF, coarse, sentence
-    assert cells[1] == "177" and cells[2] == "0.50" and cells[5] == "0.29" and cells[8] == "0.28" and cells[9] == "0.10"
+    assert cells[1] == "229" and cells[2] == "0.50" and cells[5] == "0.31" and cells[8] == "0.20" and cells[9] == "0.07"
     records = rows(preds)
-    assert len(records) == 2 and all(len(v) == 177 for v in records.values())
+    assert len(records) == 2 and all(len(v) == 229 for v in records.values())
+    per_video = Counter(r["video"] for r in next(iter(records.values())))
+    slow = {"clips/fp3_franka_pour_bottle_cup.mp4": 28, "clips/ssi_arm_lid_on_pot.mp4": 39, "clips/human_rgb.gif": 7}
+    assert {v: per_video[v] for v in slow} == slow
+    assert sum(n for v, n in per_video.items() if v not in slow) == 155
     text = page.read_text()
     assert "![" not in text and "realvideo/clips" not in text
