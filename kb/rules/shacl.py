@@ -195,21 +195,29 @@ _BUNDLED_SHAPES: dict[str, Graph] = {}
 
 def _check_sparql(shapes: Graph, path: Path, skip: set[URIRef]) -> None:
     """Parse every sh:select but those of the shapes in `skip` (the bundled ones: a test parses
-    them, and rdflib takes a tenth of a second a query)."""
+    them, and rdflib takes a tenth of a second a query). A query parsed once is known by its text
+    (rsk's cache, shared with shape_predicates' analysis), and not parsed again."""
     from rdflib.plugins.sparql import prepareQuery
 
     known = {c for shape in skip for c in shapes.objects(shape, SH.sparql)}
     for constraint, select in shapes.subject_objects(SH.select):
         if constraint in known:
             continue
-        prefixes = _prefixes(shapes, constraint)
-        header = "".join(f"PREFIX {p}: <{ns}>\n" for p, ns in prefixes.items())
+        text = _query_text(shapes, constraint, select)
+        if _analysis(text)[0]:
+            continue
         try:
-            prepareQuery(header + str(select).replace("$this", "?this"))
+            prepareQuery(text.replace("$this", "?this"))  # only to say why it does not parse
         except Exception as exc:
             shape = next(shapes.subjects(SH.sparql, constraint), constraint)
             raise ShapesError(f"{path}: shape {local(shape)}: sh:select is not valid SPARQL "
                               f"({str(exc).splitlines()[0]})") from None
+
+
+def _query_text(shapes: Graph, constraint: Node, query: Node) -> str:
+    """A constraint's query with its sh:prefixes declared: what rdflib parses, and the cache's key."""
+    header = "".join(f"PREFIX {p}: <{ns}>\n" for p, ns in sorted(_prefixes(shapes, constraint).items()))
+    return header + str(query)
 
 
 def _prefixes(shapes: Graph, constraint: Node) -> dict[str, str]:
@@ -233,7 +241,7 @@ PLACING = frozenset(str(p) for p in (RDF.type, RDFS.subClassOf, RS.clipIndex, RS
 # may carry its own class axioms, or be an ontology)
 SCM_READS = frozenset(str(p) for p in (OWL.equivalentClass, OWL.intersectionOf, OWL.unionOf, RDF.first, RDF.rest))
 QUERIES = (SH.select, SH.ask)
-ANALYSIS_VERSION = 1
+ANALYSIS_VERSION = 2  # 2: the entry says whether the query parses at all
 
 
 def shape_predicates(shapes: Graph) -> frozenset[str] | None:
@@ -252,9 +260,7 @@ def shape_predicates(shapes: Graph) -> frozenset[str] | None:
         return None
     found = {str(t) for triple in shapes for t in triple if isinstance(t, URIRef)}
     for constraint, query in ((c, q) for p in QUERIES for c, q in shapes.subject_objects(p)):
-        prefixes = _prefixes(shapes, constraint)
-        header = "".join(f"PREFIX {p}: <{ns}>\n" for p, ns in sorted(prefixes.items()))
-        read = _query_predicates(header + str(query))
+        read = _analysis(_query_text(shapes, constraint, query))[1]
         if read is None:
             return None
         found.update(read)
@@ -262,6 +268,12 @@ def shape_predicates(shapes: Graph) -> frozenset[str] | None:
 
 
 def _query_predicates(text: str) -> frozenset[str] | None:
+    return _analysis(text)[1]
+
+
+def _analysis(text: str) -> tuple[bool, frozenset[str] | None]:
+    """(the query parses, the predicates it reads or None), from this process's memory, else rsk's
+    cache (`shapes/<sha256>.json`, keyed by the text), else rdflib's parser (and then cached)."""
     import hashlib
 
     from rsk.kb.cachefile import is_iri, read_json, write_atomic
@@ -270,31 +282,32 @@ def _query_predicates(text: str) -> frozenset[str] | None:
     digest = hashlib.sha256(text.encode()).hexdigest()
     hit = _READ.get(digest)
     if hit is not None:
-        return hit[0]
+        return hit
     path = cache_dir().parent / "shapes" / f"{digest[:40]}.json"
     data = read_json(path)
-    if isinstance(data, dict) and data.get("version") == ANALYSIS_VERSION and data.get("sha256") == digest:
+    if isinstance(data, dict) and data.get("version") == ANALYSIS_VERSION and data.get("sha256") == digest \
+            and isinstance(data.get("parses"), bool):
         read = data.get("predicates")
         if read is None or (isinstance(read, list) and all(is_iri(x) for x in read)):
-            found = None if read is None else frozenset(read)
-            _READ[digest] = (found,)
-            return found
+            _READ[digest] = (data["parses"], None if read is None else frozenset(read))
+            return _READ[digest]
     found = _parse_predicates(text)  # none, damaged or forged: analyse it again (and replace it)
-    _READ[digest] = (found,)
+    _READ[digest] = found
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        write_atomic(path, json.dumps({"version": ANALYSIS_VERSION, "sha256": digest,
-                                       "predicates": None if found is None else sorted(found)}).encode())
+        write_atomic(path, json.dumps({"version": ANALYSIS_VERSION, "sha256": digest, "parses": found[0],
+                                       "predicates": None if found[1] is None else sorted(found[1])}).encode())
     except OSError:
         pass  # a read-only cache: analysed again next time
     return found
 
 
-_READ: dict[str, tuple[frozenset[str] | None]] = {}
+_READ: dict[str, tuple[bool, frozenset[str] | None]] = {}
 
 
-def _parse_predicates(text: str) -> frozenset[str] | None:
-    """The predicates of a SPARQL query's patterns and paths (None: a variable or negated one, or no parse)."""
+def _parse_predicates(text: str) -> tuple[bool, frozenset[str] | None]:
+    """(whether rdflib parses the query, the predicates of its patterns and paths: None for a variable
+    or negated one, or no parse)."""
     from rdflib.paths import NegatedPath, Path as PropertyPath
     from rdflib.plugins.sparql import prepareQuery
     from rdflib.term import Variable
@@ -302,7 +315,7 @@ def _parse_predicates(text: str) -> frozenset[str] | None:
     try:
         algebra = prepareQuery(text.replace("$this", "?this")).algebra
     except Exception:
-        return None
+        return False, None
     found: set[str] = set()
 
     def path_iris(path) -> bool:
@@ -327,7 +340,7 @@ def _parse_predicates(text: str) -> frozenset[str] | None:
             return all(walk(x) for x in node)
         return True
 
-    return frozenset(found) if walk(algebra) else None
+    return True, (frozenset(found) if walk(algebra) else None)
 
 
 def prune(work, keep: frozenset[str]) -> int:

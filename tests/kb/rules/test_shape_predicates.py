@@ -153,3 +153,27 @@ def test_class_axioms_the_data_carries_are_kept_for_the_told_superclasses(tmp_pa
     whole = validate(path, shapes=load_shapes() + shacl.signature_shapes(Ontology.of(bundled_ontology())) + keep_all)
     assert lines(report) == lines(whole)
     assert not [r for r in report.results if "PhysicalObject" in r.message or r.rule == "EventShape"]
+
+
+def test_a_user_query_is_parsed_once_and_a_cached_one_not_again(tmp_path, monkeypatch):
+    """Loading checks a user's sh:select parses; the analysis of what it reads reuses that parse, and
+    a later load (another process: the memory is empty, rsk's cache is not) parses nothing."""
+    import rdflib.plugins.sparql as sparql
+
+    from rsk.errors import ShapesError
+
+    calls = []
+    real = sparql.prepareQuery
+    monkeypatch.setattr(sparql, "prepareQuery", lambda text, *a, **k: calls.append(text) or real(text, *a, **k))
+    path = tmp_path / "mine.ttl"
+    path.write_text(HEAD + sparql_shape("Mine", "SELECT $this WHERE { $this rs:mine ?x }"))
+    read = shape_predicates(load_shapes([path]))
+    assert f"{RS}mine" in read and len(calls) == 1
+    shacl._READ.clear()
+    assert shape_predicates(load_shapes([path])) == read and len(calls) == 1
+    bad = tmp_path / "bad.ttl"
+    bad.write_text(HEAD + sparql_shape("Bad", "SELECT $this WHERE { $this rs:mine ?x "))
+    for _ in range(2):  # a query that does not parse is reported every time, from the cache too
+        shacl._READ.clear()
+        with pytest.raises(ShapesError, match="Bad: sh:select is not valid SPARQL"):
+            load_shapes([bad])
