@@ -27,6 +27,9 @@ import time
 from collections import Counter
 from pathlib import Path
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _eval_data import evaluation_videos  # noqa: E402  build/eval, rendered on first use
+
 IN_HAND = ("grasp", "hold", "move", "pour", "release")
 PAST = {"grasp": "grasped", "hold": "held", "move": "moved", "pour": "poured", "release": "released", "point": "pointed at"}
 
@@ -249,7 +252,8 @@ def latency(store, path: Path, questions, reference: bool = True) -> None:
 
 def main() -> int:
     ap = argparse.ArgumentParser()
-    ap.add_argument("data", type=Path)
+    ap.add_argument("data", type=Path, nargs="?", default=None,
+                    help="the stream and complex evaluation videos (default build/eval, rendered if empty)")
     ap.add_argument("--captions", type=Path, default=Path("build/captions"))
     ap.add_argument("--splits", nargs="+", default=["stream", "complex"])
     ap.add_argument("--hours", type=float, default=None)
@@ -258,6 +262,7 @@ def main() -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--no-reference", action="store_true", help="time the step table only, not the SPARQL path too")
     args = ap.parse_args()
+    args.data = evaluation_videos(args.data)
 
     from rsk.captioner.datasets import load_rsrgbd
     from rsk.kb.episodes.grammar import TaskGrammar

@@ -22,6 +22,9 @@ from collections import Counter
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "benchmarks"))
+
+from _eval_data import evaluation_videos  # noqa: E402  build/eval, rendered on first use
 
 
 def caption(video, out: Path, extra: tuple[str, ...] = ()) -> list[dict]:
@@ -71,7 +74,8 @@ def baseline_next(key, majority, agents):
 
 def main() -> int:
     ap = argparse.ArgumentParser()
-    ap.add_argument("data", type=Path)
+    ap.add_argument("data", type=Path, nargs="?", default=None,
+                    help="the stream and complex evaluation videos (default build/eval, rendered if empty)")
     ap.add_argument("--captions", type=Path, default=Path("build/captions"))
     ap.add_argument("--splits", nargs="+", default=["stream", "complex"])
     ap.add_argument("--tolerance", type=float, default=0.5)
@@ -80,6 +84,7 @@ def main() -> int:
                     help="caption with `rsk caption --no-perception` (the model's own words on every clip); "
                          "give its own --captions folder")
     args = ap.parse_args()
+    args.data = evaluation_videos(args.data)
 
     from rsk.captioner.datasets import load_rsrgbd
     from rsk.kb.episodes.decoder import expect_next

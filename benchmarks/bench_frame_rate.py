@@ -28,6 +28,7 @@ ROOT = Path(__file__).resolve().parents[1]
 os.environ.setdefault("RSK_CACHE_DIR", str(ROOT / ".rsk-cache"))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
+from _eval_data import evaluation_videos  # noqa: E402  build/eval, rendered on first use
 from bench_startup import LAUNCH, compiled, shim  # noqa: E402  another tree's code, run as `rsk`
 
 
@@ -61,11 +62,13 @@ def caption(video: Path, out: Path, tree: str | None) -> list[dict]:
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("data", type=Path, help="an `rsk synth` root with the stream and complex evaluation videos")
+    ap.add_argument("data", type=Path, nargs="?", default=None,
+                    help="an `rsk synth` root with the stream and complex evaluation videos (default build/eval, rendered if empty)")
     ap.add_argument("--splits", nargs="+", default=["stream", "complex"])
     ap.add_argument("--baseline", type=Path, default=None, help="another checkout to caption the same copies with")
     ap.add_argument("--baseline-name", default="baseline")
     args = ap.parse_args()
+    args.data = evaluation_videos(args.data)
 
     from rsk.captioner.datasets import load_rsrgbd
 
