@@ -124,6 +124,28 @@ def test_a_slower_camera_gives_the_captions_of_the_same_moments(tmp_path: Path, 
     assert at10[0].maps.shape == (10, 7, 7)  # one map per frame of the clip
 
 
+def test_a_faster_camera_reads_the_same_moments_and_skips_the_frames_it_never_reads(tmp_path: Path, backbone):
+    """A 60 fps stream against every 2nd frame of it as 30 fps: clips of 60 frames read every 6th (the
+    frames the 30 fps clips read), the same captions, and the backbone runs on those frames only."""
+    model = tiny_model(frame_stride=3)
+    fast, slow = tmp_path / "fast", tmp_path / "slow"
+    fast.mkdir(), slow.mkdir()
+    for i in range(180):
+        image = cv2.cvtColor(frame_image(i), cv2.COLOR_RGB2BGR)
+        cv2.imwrite(str(fast / f"{i:03d}.png"), image)
+        if i % 2 == 0:
+            cv2.imwrite(str(slow / f"{i // 2:03d}.png"), image)
+    at30 = list(caption_stream(open_source(str(slow / "*.png"), fps=30), model, backbone=backbone))
+    before = backbone.frames_seen
+    at60 = list(caption_stream(open_source(str(fast / "*.png"), fps=60), model, backbone=backbone))
+    assert backbone.frames_seen - before == 30  # every 6th of 180 frames
+    assert [(c.start_frame, c.end_frame) for c in at60] == [(0, 59), (30, 89), (60, 119), (90, 149), (120, 179)]
+    assert len(at30) == len(at60)
+    for a, b in zip(at30, at60):
+        assert list(a.tokens) == list(b.tokens)
+        np.testing.assert_allclose(a.probs, b.probs, atol=1e-5)
+
+
 def test_checkpoint_of_another_backbone(tmp_path: Path, backbone):
     video = write_video(tmp_path / "v.mp4", n=30)
     with pytest.raises(CheckpointError, match="trained on resnet50 features") as err:
