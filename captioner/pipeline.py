@@ -259,6 +259,7 @@ class DeferredWatcher:
 
 
 MAX_WINDOW = 3600  # frames in one clip; a larger window is a typo (and allocates its features)
+MAX_FPS = 1000    # a faster --fps is a typo
 
 
 def caption_source(
@@ -275,6 +276,7 @@ def caption_source(
     attention_video: Path | None = None,
     progress: IO[str] | None = None,
     perception: Sequence[str] | Callable[[], Sequence[str]] | None = None,
+    fps: float | None = None,
 ) -> CaptionedStream:
     """Open SOURCE (a video, camera index, frame folder, image glob or bag) for captioning with a
     checkpoint (the shipped one if None; a .pt or its .onnx.zip): the source first, so a bad one
@@ -284,14 +286,17 @@ def caption_source(
     runs both the captioner and the backbone. `perception`: the WordNet synsets of the objects to look
     for in clips the model does not find familiar (real camera footage; see perception/scene.py), or a
     function giving them, or None for none. The watcher is made, and perception imported, at the first
-    unfamiliar clip: a run the model finds familiar throughout never loads it."""
+    unfamiliar clip: a run the model finds familiar throughout never loads it. `fps`: the source's rate
+    where it carries none or a wrong one (image folders: 30 assumed); a bag's frames keep their stamps."""
     from rsk.captioner.runtime import load_captioner
     from rsk.captioner.stream import open_source
 
     if window is not None and not 1 <= window <= MAX_WINDOW:  # before a camera is opened
         raise UsageError(f"--window {window}: must be 1-{MAX_WINDOW} frames (a clip of 2 minutes at 30 fps at most)")
+    if fps is not None and not 0 < fps <= MAX_FPS:
+        raise UsageError(f"--fps {fps:g}: must be above 0 and at most {MAX_FPS} frames per second")
     check_writable(attention_video, "--attention-video")  # before anything is captioned
-    src = open_source(source, realtime=realtime, topic=topic)
+    src = open_source(source, fps=fps, realtime=realtime, topic=topic)
     try:
         model = load_captioner(checkpoint, runtime=runtime or "onnx")
         fps = float(getattr(src, "fps", 30.0) or 30.0)

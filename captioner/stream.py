@@ -336,7 +336,10 @@ def open_source(
     if path.suffix.lower() in BAG_SUFFIXES or (path / "metadata.yaml").is_file():
         from rsk.captioner.bags import BagSource  # rosbags is imported only for a bag
 
-        return BagSource(path, topic=topic)
+        bag = BagSource(path, topic=topic)
+        if fps:  # the clips' lengths follow it; each frame keeps its header stamp
+            bag.fps = float(fps)
+        return bag
     if path.is_dir():
         inner = path / path.name  # RS-RGBD: <task>/<video>/<video>/<i>_rgb.png beside <video>/semantics/
         for folder in (path, inner):

@@ -23,6 +23,7 @@ def caption(
     base: str | None = typer.Option(None, "--base", help="Base IRI of the run's clips and entities (default urn:rsk:run:<utc>-<hex>/)."),
     window: int | None = typer.Option(None, "--window", help="Frames per clip, L (default: the checkpoint's second, 30 frames at 30 fps, 15 at 15 fps); a clip every floor(L/2) frames."),
     tail: bool = typer.Option(False, "--tail", help="Also caption the frames after the last full clip (and videos shorter than one window)."),
+    fps: float | None = typer.Option(None, "--fps", help="The source's frames per second, for image folders (30 assumed) or a wrong rate in a file: clip times and lengths follow it."),
     topic: str | None = typer.Option(None, "--topic", help="Image topic of a ROS bag (the only one if absent)."),
     backbone_weights: Path | None = typer.Option(None, "--backbone-weights", help="Weights file for a resnet50 checkpoint (torchvision format)."),
     progress: bool = typer.Option(True, "--progress/--no-progress", help="Show a progress bar with frames/s on stderr (when it is a terminal)."),
@@ -33,7 +34,7 @@ def caption(
     """Caption a video stream into the time-stamped dynamic knowledge graph, clip by clip; Ctrl-C stops cleanly, every clip so far in the output (exit 130)."""
     from rsk.cli.wiring import caption_clips
     from rsk.kb.graph.recorder import record_run
-    clips = lambda: caption_clips(source, checkpoint, perception=perception, window=window, tail=tail, realtime=realtime, topic=topic, backbone_weights=backbone_weights, runtime=runtime.value, attention_video=attention_video, progress=sys.stderr if progress and sys.stderr.isatty() else None)  # noqa: E731 - opened once the outputs are checked
+    clips = lambda: caption_clips(source, checkpoint, perception=perception, window=window, tail=tail, fps=fps, realtime=realtime, topic=topic, backbone_weights=backbone_weights, runtime=runtime.value, attention_video=attention_video, progress=sys.stderr if progress and sys.stderr.isatty() else None)  # noqa: E731 - opened once the outputs are checked
     run = record_run(clips, emit=emit.value if emit else None, out=out, store=store, validate=validate, expect=expect, base=base, sink=sys.stdout, on_result=lambda r: typer.echo(r.line(), err=True), min_confidence=min_confidence)
     typer.echo(("interrupted: " if run.interrupted else "") + run.summary(), err=True)
     raise typer.Exit(130 if run.interrupted else 1 if run.violations else 0)

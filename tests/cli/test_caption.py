@@ -145,6 +145,28 @@ def test_frame_folder_and_gif_sources(media, tmp_path, kind):
     assert (record["start_frame"], record["end_frame"], record["caption"]) == (0, 29, "wam grasp glass_cup")
 
 
+def test_fps_sets_an_image_folders_rate_and_the_clips_follow_it(media, tmp_path):
+    """A frame folder carries no rate (30 assumed); at --fps 10 its clips last the model's second:
+    10 frames, one every 5, on a clock of index / 10."""
+    source = write_rgbd_folder(tmp_path / "wam_pour", n=30)
+    result = caption(source, "--checkpoint", media["ckpt"], "--emit", "jsonl", "--fps", "10")
+    assert result.exit_code == 0, result.output
+    records = [json.loads(line) for line in result.stdout.splitlines() if line.startswith("{")]
+    assert [(r["start_frame"], r["end_frame"]) for r in records] == [(0, 9), (5, 14), (10, 19), (15, 24), (20, 29)]
+    assert [r["start"] for r in records] == pytest.approx([0.0, 0.5, 1.0, 1.5, 2.0])
+
+
+@pytest.mark.parametrize("value", ["0", "-5", "nan", "5000"])
+def test_a_wrong_fps_is_a_one_line_usage_error(media, tmp_path, value):
+    out = tmp_path / "out.nq"
+    result = caption(media["video"], "--checkpoint", media["ckpt"], "--fps", value, "--out", out)
+    assert result.exit_code == 2, result.output
+    lines = [line for line in result.output.splitlines() if line.startswith("rsk: error:")]
+    assert len(lines) == 1 and f"--fps {value}" in lines[0]
+    assert ("finite number" if value == "nan" else "frames per second") in lines[0]
+    assert not out.exists()
+
+
 def test_validate_passes_a_consistent_stream(media):
     result = caption(media["video"], "--checkpoint", media["ckpt"], "--validate", "--emit", "nquads")
     assert result.exit_code == 0, result.output
