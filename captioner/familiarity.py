@@ -48,8 +48,9 @@ def familiarity_gauge(model) -> Callable[[np.ndarray], tuple[float, float]] | No
     bias = np.asarray(stats["bias"], np.float32)
     stride = max(1, int(getattr(model.train_config, "frame_stride", 1) or 1))
 
-    def gauge(features: np.ndarray) -> tuple[float, float]:
-        energy = whitened_energy(np.asarray(features)[::stride], weight, bias)
+    def gauge(features: np.ndarray, sampled: bool = False) -> tuple[float, float]:
+        """`sampled`: the features are already the frames the model reads (another frame rate)."""
+        energy = whitened_energy(np.asarray(features) if sampled else np.asarray(features)[::stride], weight, bias)
         return energy, familiarity(energy, stats)
 
     return gauge

@@ -132,7 +132,8 @@ def caption_stream(
             else:
                 caption = model.caption(stack, first.index, last.index, beam_size=beam_size)
             new_from = 0 if prev_end is None else sum(1 for f in window_frames if f.index <= prev_end)
-            energy, familiar = gauge(stack) if gauge is not None else (None, None)
+            energy, familiar = (None, None) if gauge is None else \
+                gauge(stack[steps], sampled=True) if resampled else gauge(stack)  # the frames the model reads
             sentence = None
             if calibration is not None:  # P(the sentence is right | its word probabilities, the clip's energy)
                 sentence = sentence_probability(caption.probs, calibration, energy)

@@ -13,7 +13,7 @@ from rsk.captioner.pipeline import caption_stream
 from rsk.captioner.stream import open_source
 from rsk.errors import CheckpointError, VideoError
 
-from ._media import frame_image, tiny_model, write_video
+from ._media import ROOT, frame_image, tiny_model, write_video
 
 
 @pytest.fixture(scope="module")
@@ -144,6 +144,31 @@ def test_a_faster_camera_reads_the_same_moments_and_skips_the_frames_it_never_re
     for a, b in zip(at30, at60):
         assert list(a.tokens) == list(b.tokens)
         np.testing.assert_allclose(a.probs, b.probs, atol=1e-5)
+
+
+def test_the_shipped_model_sees_a_60_fps_copy_as_familiar_as_the_original(tmp_path: Path):
+    """The familiarity gauge reads the frames the model reads: at 60 fps (every frame of examples/pour.mp4
+    twice) the same familiarity, calibrated confidence and caption as at 30 fps, clip by clip (it once
+    read every 3rd frame of the window, half of them never computed)."""
+    from rsk.captioner.runtime import load_captioner
+
+    model = load_captioner(None)
+    fast, slow = tmp_path / "fast", tmp_path / "slow"
+    fast.mkdir(), slow.mkdir()
+    for i, frame in enumerate(open_source(ROOT / "examples" / "pour.mp4")):
+        if i == 75:
+            break
+        image = cv2.cvtColor(frame.image, cv2.COLOR_RGB2BGR)
+        cv2.imwrite(str(slow / f"{i:03d}.png"), image)
+        for k in (0, 1):
+            cv2.imwrite(str(fast / f"{2 * i + k:03d}.png"), image)
+    at30 = list(caption_stream(open_source(str(slow / "*.png"), fps=30), model))
+    at60 = list(caption_stream(open_source(str(fast / "*.png"), fps=60), model))
+    assert len(at30) == len(at60) == 4
+    for a, b in zip(at30, at60):
+        assert a.familiarity is not None and b.familiarity == pytest.approx(a.familiarity, abs=1e-6)
+        assert b.sentence_confidence == pytest.approx(a.sentence_confidence, abs=1e-6)
+        assert list(a.tokens) == list(b.tokens)
 
 
 def test_checkpoint_of_another_backbone(tmp_path: Path, backbone):
