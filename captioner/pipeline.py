@@ -104,12 +104,10 @@ def caption_stream(
     # A model that reads every k-th frame of a clip (frame_stride k) never sees the other frames when
     # every clip starts on a multiple of k (the clip stride floor(L/2) is one): skip them in the CNN.
     k_stride = model.frame_stride
-    every = k_stride if (window // 2) % k_stride == 0 and window // 2 > 0 and not resampled else 1
-    if resampled:  # a faster camera whose frames the model reads at a whole spacing: the same skip
-        spacing = k_stride * fps / model.train_fps
-        whole = int(round(spacing))
-        every = whole if whole >= 2 and abs(spacing - whole) < 1e-6 and window // 2 > 0 \
-            and (window // 2) % whole == 0 else 1
+    # At another frame rate the model reads frames `spacing` apart: a whole spacing skips the same way.
+    spacing = k_stride * fps / model.train_fps if resampled else k_stride
+    skip = int(round(spacing)) if abs(spacing - round(spacing)) < 1e-6 else 1
+    every = skip if skip >= 1 and window // 2 > 0 and (window // 2) % skip == 0 else 1
     features = counted(frame_features(source, backbone, batch=batch or max(1, window // 2),
                                       keep_images=keep_images or watcher is not None, every=every))
     gauge = familiarity_gauge(model)

@@ -267,10 +267,6 @@ def shape_predicates(shapes: Graph) -> frozenset[str] | None:
     return frozenset(found)
 
 
-def _query_predicates(text: str) -> frozenset[str] | None:
-    return _analysis(text)[1]
-
-
 def _analysis(text: str) -> tuple[bool, frozenset[str] | None]:
     """(the query parses, the predicates it reads or None), from this process's memory, else rsk's
     cache (`shapes/<sha256>.json`, keyed by the text), else rdflib's parser (and then cached)."""
