@@ -103,19 +103,27 @@ def test_a_clip_spans_the_training_clips_duration_at_any_frame_rate():
     assert len(model.steps_for(4, 10)) == 4  # a short tail clip reads what it holds
 
 
+def two_rates(tmp_path: Path, n: int, keep: int, frames=None) -> tuple[str, str]:
+    """Globs of two PNG sequences: n frames, and every `keep`-th of them (a slower camera's film of the
+    same scene); lossless, so that both give the backbone the same pixels. `frames`: RGB images (the
+    test pattern when None)."""
+    fast, slow = tmp_path / "fast", tmp_path / "slow"
+    fast.mkdir(), slow.mkdir()
+    for i in range(n):
+        image = cv2.cvtColor(frame_image(i) if frames is None else frames[i], cv2.COLOR_RGB2BGR)
+        cv2.imwrite(str(fast / f"{i:03d}.png"), image)
+        if i % keep == 0:
+            cv2.imwrite(str(slow / f"{i // keep:03d}.png"), image)
+    return str(fast / "*.png"), str(slow / "*.png")
+
+
 def test_a_slower_camera_gives_the_captions_of_the_same_moments(tmp_path: Path, backbone):
     """Every 3rd frame of a 30 fps stream, as a 10 fps camera would see it: each clip covers the same
     second and the model reads the very frames it reads at 30 fps, so the captions are the same."""
     model = tiny_model(frame_stride=3)
-    fast, slow = tmp_path / "fast", tmp_path / "slow"
-    fast.mkdir(), slow.mkdir()
-    for i in range(90):
-        image = cv2.cvtColor(frame_image(i), cv2.COLOR_RGB2BGR)
-        cv2.imwrite(str(fast / f"{i:03d}.png"), image)
-        if i % 3 == 0:
-            cv2.imwrite(str(slow / f"{i // 3:03d}.png"), image)
-    at30 = list(caption_stream(open_source(str(fast / "*.png"), fps=30), model, backbone=backbone))
-    at10 = list(caption_stream(open_source(str(slow / "*.png"), fps=10), model, backbone=backbone))
+    fast, slow = two_rates(tmp_path, 90, 3)
+    at30 = list(caption_stream(open_source(fast, fps=30), model, backbone=backbone))
+    at10 = list(caption_stream(open_source(slow, fps=10), model, backbone=backbone))
     assert [(c.start_frame, c.end_frame) for c in at10] == [(0, 9), (5, 14), (10, 19), (15, 24), (20, 29)]
     assert [(c.start, c.end) for c in at10] == [(pytest.approx(a.start), pytest.approx(a.end - 2 / 30)) for a in at30]
     for a, b in zip(at30, at10):
@@ -128,16 +136,10 @@ def test_a_faster_camera_reads_the_same_moments_and_skips_the_frames_it_never_re
     """A 60 fps stream against every 2nd frame of it as 30 fps: clips of 60 frames read every 6th (the
     frames the 30 fps clips read), the same captions, and the backbone runs on those frames only."""
     model = tiny_model(frame_stride=3)
-    fast, slow = tmp_path / "fast", tmp_path / "slow"
-    fast.mkdir(), slow.mkdir()
-    for i in range(180):
-        image = cv2.cvtColor(frame_image(i), cv2.COLOR_RGB2BGR)
-        cv2.imwrite(str(fast / f"{i:03d}.png"), image)
-        if i % 2 == 0:
-            cv2.imwrite(str(slow / f"{i // 2:03d}.png"), image)
-    at30 = list(caption_stream(open_source(str(slow / "*.png"), fps=30), model, backbone=backbone))
+    fast, slow = two_rates(tmp_path, 180, 2)
+    at30 = list(caption_stream(open_source(slow, fps=30), model, backbone=backbone))
     before = backbone.frames_seen
-    at60 = list(caption_stream(open_source(str(fast / "*.png"), fps=60), model, backbone=backbone))
+    at60 = list(caption_stream(open_source(fast, fps=60), model, backbone=backbone))
     assert backbone.frames_seen - before == 30  # every 6th of 180 frames
     assert [(c.start_frame, c.end_frame) for c in at60] == [(0, 59), (30, 89), (60, 119), (90, 149), (120, 179)]
     assert len(at30) == len(at60)
@@ -153,17 +155,10 @@ def test_the_shipped_model_sees_a_60_fps_copy_as_familiar_as_the_original(tmp_pa
     from rsk.captioner.runtime import load_captioner
 
     model = load_captioner(None)
-    fast, slow = tmp_path / "fast", tmp_path / "slow"
-    fast.mkdir(), slow.mkdir()
-    for i, frame in enumerate(open_source(ROOT / "examples" / "pour.mp4")):
-        if i == 75:
-            break
-        image = cv2.cvtColor(frame.image, cv2.COLOR_RGB2BGR)
-        cv2.imwrite(str(slow / f"{i:03d}.png"), image)
-        for k in (0, 1):
-            cv2.imwrite(str(fast / f"{2 * i + k:03d}.png"), image)
-    at30 = list(caption_stream(open_source(str(slow / "*.png"), fps=30), model))
-    at60 = list(caption_stream(open_source(str(fast / "*.png"), fps=60), model))
+    frames = [f.image for _, f in zip(range(75), open_source(ROOT / "examples" / "pour.mp4"))]
+    fast, slow = two_rates(tmp_path, 150, 2, frames=[frames[i // 2] for i in range(150)])
+    at30 = list(caption_stream(open_source(slow, fps=30), model))
+    at60 = list(caption_stream(open_source(fast, fps=60), model))
     assert len(at30) == len(at60) == 4
     for a, b in zip(at30, at60):
         assert a.familiarity is not None and b.familiarity == pytest.approx(a.familiarity, abs=1e-6)
