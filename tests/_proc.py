@@ -10,7 +10,6 @@ these tests down but does not fail them.
 from __future__ import annotations
 
 import os
-import resource
 import subprocess
 import sys
 import tempfile
@@ -41,30 +40,56 @@ class Run:
         return len(self.lines) == 1 and self.lines[0].startswith("rsk: error: ")
 
 
+# The child is started by a small launcher that forks it from its own few-MiB image and reports
+# its CPU time and peak memory. Forking rsk straight from pytest would count pytest's pages: Linux
+# keeps a process's largest resident set across exec, so once earlier tests had loaded the
+# captioner in-process (1.1 GB), every child "peaked" at 1.1 GB before it ran a line of rsk.
+_LAUNCHER = """
+import os, resource, sys
+memory, cpu, report = int(sys.argv[1]), int(sys.argv[2]), int(sys.argv[3])
+pid = os.fork()
+if pid == 0:
+    os.close(report)
+    resource.setrlimit(resource.RLIMIT_AS, (memory, memory))
+    resource.setrlimit(resource.RLIMIT_CPU, (cpu + 1, cpu + 2))
+    os.execv(sys.argv[4], sys.argv[4:])
+_, status, usage = os.wait4(pid, 0)
+os.write(report, b"%d %r %d" % (os.waitstatus_to_exitcode(status), usage.ru_utime + usage.ru_stime,
+                                usage.ru_maxrss))
+"""
+
+
 def run_rsk(*args: str, cwd: Path | None = None, env: dict | None = None, cpu: float = CPU_LIMIT,
             memory: int = MEM_LIMIT, wall: float = 180.0, stdin: bytes | None = None) -> Run:
-    def limits() -> None:
-        resource.setrlimit(resource.RLIMIT_AS, (memory, memory))
-        resource.setrlimit(resource.RLIMIT_CPU, (int(cpu) + 1, int(cpu) + 2))
-
+    read, write = os.pipe()
     with tempfile.TemporaryFile() as out, tempfile.TemporaryFile() as err:
-        p = subprocess.Popen([str(RSK), *map(str, args)], stdout=out, stderr=err, cwd=cwd,
-                             env={**os.environ, **(env or {})}, preexec_fn=limits,
-                             stdin=subprocess.PIPE if stdin is not None else subprocess.DEVNULL)
+        try:
+            p = subprocess.Popen([sys.executable, "-I", "-S", "-c", _LAUNCHER, str(memory), str(int(cpu)),
+                                  str(write), str(RSK), *map(str, args)],
+                                 stdout=out, stderr=err, cwd=cwd, env={**os.environ, **(env or {})},
+                                 pass_fds=(write,), start_new_session=True,
+                                 stdin=subprocess.PIPE if stdin is not None else subprocess.DEVNULL)
+        finally:
+            os.close(write)
         if stdin is not None:
             p.stdin.write(stdin)
             p.stdin.close()
-        guard = threading.Timer(wall, p.kill)
+        guard = threading.Timer(wall, os.killpg, (p.pid, 9))  # the launcher and rsk share a group
         guard.start()
         try:
-            _, status, usage = os.wait4(p.pid, 0)
+            with os.fdopen(read, "rb") as report:
+                fields = report.read().split()
+            p.wait()
         finally:
             guard.cancel()
-        p.returncode = os.waitstatus_to_exitcode(status)
         out.seek(0)
         err.seek(0)
-        return Run(p.returncode, out.read().decode(errors="replace"), err.read().decode(errors="replace"),
-                   usage.ru_utime + usage.ru_stime, usage.ru_maxrss * 1024)
+        if len(fields) != 3:  # the launcher itself was killed (the wall guard)
+            return Run(-9, out.read().decode(errors="replace"), err.read().decode(errors="replace"),
+                       float("nan"), 0)
+        code, used, peak = int(fields[0]), float(fields[1]), int(fields[2])
+        return Run(code, out.read().decode(errors="replace"), err.read().decode(errors="replace"),
+                   used, peak * 1024)
 
 
 def within_limits(run: Run) -> bool:
