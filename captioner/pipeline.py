@@ -29,7 +29,7 @@ from rsk.captioner.calibration import sentence_probability
 from rsk.captioner.familiarity import familiarity_gauge
 from rsk.captioner.runtime import Captioner
 from rsk.captioner.stream import Frame, clips
-from rsk.clip import ClipObservation
+from rsk.clip import MAX_FPS, ClipObservation
 from rsk.errors import CheckpointError, UsageError, VideoError
 from rsk.outputs import check_writable
 
@@ -258,7 +258,6 @@ class DeferredWatcher:
 
 
 MAX_WINDOW = 3600  # frames in one clip; a larger window is a typo (and allocates its features)
-MAX_FPS = 1000    # a faster --fps is a typo
 
 
 def caption_source(

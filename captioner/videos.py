@@ -70,11 +70,17 @@ def checkpoint_paths(checkpoints: Sequence[Path] = (), variants_dir: Path | None
 
 
 def captioned_clips(source: str | Path, model: Captioner, backbone: Backbone, tail: bool = True,
-                    beam_size: int = 1, perception: Sequence[str] | None = None) -> Iterator[ClipObservation]:
+                    beam_size: int = 1, perception: Sequence[str] | None = None,
+                    fps: Callable[[float], float | None] | None = None) -> Iterator[ClipObservation]:
     """The clips `rsk caption SOURCE [--tail]` stores, one by one (window: the checkpoint's), with
     `perception` (the synsets to look for) measuring the clips the model finds unfamiliar, as
-    `caption_source` does."""
+    `caption_source` does. `fps(decoded rate)`, given, may name another rate to read the source at,
+    as `rsk caption --fps` does."""
     src = open_source(str(source))
+    rate = fps(float(getattr(src, "fps", 30.0) or 30.0)) if fps is not None else None
+    if rate is not None:
+        src.close()
+        src = open_source(str(source), fps=rate)
     watcher = None
     if perception is not None:
         from rsk.captioner.perception.hands import load_hand_finder
@@ -87,10 +93,12 @@ def captioned_clips(source: str | Path, model: Captioner, backbone: Backbone, ta
 
 def caption_videos(videos: Sequence[Path], model: Captioner, backbone: Backbone, name: str = "",
                    tail: bool = True, beam_size: int = 1, progress: bool = False,
-                   perception: Sequence[str] | None = None, name_clips: Callable | None = None) -> VideoRun:
+                   perception: Sequence[str] | None = None, name_clips: Callable | None = None,
+                   rates: Sequence[Callable[[float], float | None] | None] | None = None) -> VideoRun:
     """Caption every clip of every video with one loaded model. `name_clips(clips, hop)`, given, turns
     each video's clips into the ones users get (rsk.kb.ontology.grounding.ground_clips: `rsk caption`
-    names clips through the ontology; the captioner cannot import it, so the caller hands it in)."""
+    names clips through the ontology; the captioner cannot import it, so the caller hands it in).
+    `rates[i]`, given, picks the rate to read video i at from its decoded one (captioned_clips' `fps`)."""
     from tqdm import tqdm
 
     path = Path(model.path) if model.path is not None else default_checkpoint()
@@ -99,9 +107,10 @@ def caption_videos(videos: Sequence[Path], model: Captioner, backbone: Backbone,
     bar = tqdm(total=len(videos), desc=f"captioning ({path.name})", unit="video", file=sys.stderr,
                disable=not progress, leave=False)
     started = time.perf_counter()
-    for video in videos:
+    for i, video in enumerate(videos):
         last = -1
-        clips = captioned_clips(video, model, backbone, tail=tail, beam_size=beam_size, perception=perception)
+        clips = captioned_clips(video, model, backbone, tail=tail, beam_size=beam_size, perception=perception,
+                                fps=rates[i] if rates is not None else None)
         if name_clips is not None:
             clips = name_clips(clips, None)  # the hop: half the first clip's window (caption_stream's)
         for clip in clips:
@@ -118,7 +127,8 @@ def caption_videos(videos: Sequence[Path], model: Captioner, backbone: Backbone,
 
 def caption_checkpoints(videos: Sequence[Path], checkpoints: Sequence[Path], tail: bool = True, beam_size: int = 1,
                         runtime: str = "onnx", progress: bool = False, perception: Sequence[str] | None = None,
-                        name_clips: Callable | None = None) -> list[VideoRun]:
+                        name_clips: Callable | None = None,
+                        rates: Sequence[Callable[[float], float | None] | None] | None = None) -> list[VideoRun]:
     """One VideoRun per checkpoint, in order. Every checkpoint loads before any video is decoded, so a
     bad file fails at once; models on the same backbone share it. Runs are named `variant (file)`,
     or `variant (path)` where two files have one name."""
@@ -135,7 +145,7 @@ def caption_checkpoints(videos: Sequence[Path], checkpoints: Sequence[Path], tai
         shown = Path(path).name if names.count(Path(path).name) == 1 else str(path)
         runs.append(caption_videos(videos, model, backbones[backbone_name], f"{model.model_config.variant} ({shown})",
                                    tail=tail, beam_size=beam_size, progress=progress, perception=perception,
-                                   name_clips=name_clips))
+                                   name_clips=name_clips, rates=rates))
     return runs
 
 

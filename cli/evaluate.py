@@ -34,7 +34,7 @@ def evaluate(
     markdown: Optional[Path] = typer.Option(None, "--markdown", help="Write the results page (table, setup, command) to FILE."),
     predictions: Optional[Path] = typer.Option(None, "--predictions", help="Write every clip's reference and prediction as JSON lines."),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress bars."),
-    real: Optional[Path] = typer.Option(None, "--real", help="Score real clips instead: a labels file (JSON lines: clip path relative to it, segments with from_s, to_s, command)."),
+    real: Optional[Path] = typer.Option(None, "--real", help="Score real clips instead: a labels file (JSON lines: clip path relative to it, segments with from_s, to_s, command; optional fps, the rate the segments were timed at)."),
     tail: bool = typer.Option(True, "--tail/--no-tail", help="With --real: also caption each video's last frames, as `rsk caption --tail` does."),
     baseline: str = typer.Option("robot move centric_mug", "--baseline", help="With --real: the constant caption scored beside the models ('' for none)."),
     bins: int = typer.Option(10, "--bins", help="With --real: equal-width confidence bins of the expected calibration error."),
@@ -102,7 +102,7 @@ def _evaluate_real(labels: Path, checkpoints: List[Path], variants: Optional[Pat
     with MeteorJar() if meteor else nullcontext() as jar:  # first: no Java fails before the captioning
         runs = caption_checkpoints([v.path for v in videos], checkpoint_paths(checkpoints, variants), tail=tail,
                                    beam_size=beam, progress=not quiet, perception=object_synsets(),
-                                   name_clips=ground_clips)
+                                   name_clips=ground_clips, rates=[v.rate for v in videos])
         report = score_runs(videos, runs, baseline=baseline.strip() or None, bins=bins, labels=str(labels), tail=tail,
                             text_scores=partial(score_captions, meteor=jar or False))
     write_output(score_table(report), out)

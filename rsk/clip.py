@@ -15,6 +15,8 @@ from dataclasses import dataclass, field
 from datetime import datetime
 from typing import Any, Iterator, Protocol, runtime_checkable
 
+MAX_FPS = 1000  # frames per second: a faster rate (`rsk caption --fps`, a labels file's `fps`) is a typo
+
 
 @dataclass(frozen=True)
 class WordSense:

@@ -42,6 +42,7 @@ from typing import Protocol
 
 from rdflib import OWL, Graph, URIRef
 
+from rsk.clip import MAX_FPS
 from rsk.errors import DatasetError, ParseError, UsageError
 from rsk.kb.evaluation.metrics import (
     NAN,
@@ -92,6 +93,12 @@ class LabelledVideo:
     segments: tuple[Segment, ...]
     manipulator: str = ""
     line: int = 0
+    fps: float | None = None  # the rate the segments were timed at, where the file states one
+
+    def rate(self, decoded: float) -> float | None:
+        """The rate to read the video at: the labels' where it differs from the `decoded` file's beyond
+        rounding (1 %: a GIF's frame delays, an image folder's assumed 30 fps), else None (the file's)."""
+        return self.fps if self.fps is not None and abs(self.fps - decoded) > 0.01 * self.fps else None
 
     def segment_at(self, t: float) -> Segment | None:
         """The segment holding time t (from_s <= t < to_s; the last one also holds its end)."""
@@ -164,10 +171,21 @@ def read_labels(path: Path) -> list[LabelledVideo]:
             except ParseError as exc:
                 raise DatasetError(f"{where}: segment {k}: {exc}") from None
             parsed.append(Segment(start, end, " ".join(command.lower().split())))
-        videos.append(LabelledVideo(clip, video, tuple(parsed), str(record.get("manipulator", "")), number))
+        videos.append(LabelledVideo(clip, video, tuple(parsed), str(record.get("manipulator", "")), number,
+                                    _rate(record.get("fps"), where)))
     if not videos:
         raise DatasetError(f"{path}: no labelled clips in the file")
     return videos
+
+
+def _rate(value: object, where: str) -> float | None:
+    """A label's optional `fps`: frames per second, above 0 and at most MAX_FPS."""
+    if value is None:
+        return None
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 < value <= MAX_FPS:
+        raise DatasetError(f"{where}: 'fps' is {json.dumps(value)[:40]}; give the video's frames per second, "
+                           f"a number above 0 and at most {MAX_FPS}, or leave it out")
+    return float(value)
 
 
 # --- the taxonomy ---------------------------------------------------------------------------------

@@ -177,7 +177,9 @@ def real_video_page(report: RealReport, command: str = "", previous: str | None 
         f"`rsk caption VIDEO{' --tail' if report.tail else ''}` captions it (a window of L frames, the checkpoint's clip",
         "length at its training rate: 30 frames at 30 fps, 15 at 15 fps; a clip every floor(L/2) frames" +
         (", and a tail clip of the last L frames when frames arrived after the last full clip" if report.tail else "") + ");",
-        "each clip's caption text and confidence are what that command stores. A clip is labelled, as the paper",
+        "each clip's caption text and confidence are what that command stores. A video is read at its file's rate,",
+        "or at the labels' `fps` where that differs by more than 1 % (as `rsk caption --fps` would read it).",
+        "A clip is labelled, as the paper",
         "labels clips, by the segment holding its last frame; clips whose last frame lies past the last segment",
         f"or between segments are dropped. Scored: **{total} clips** ({humans} of a human, {total - humans} of a robot;",
         f"{dropped} dropped).",

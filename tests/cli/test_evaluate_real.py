@@ -86,6 +86,37 @@ def test_two_checkpoints_and_the_constant_caption_side_by_side(labelled, tmp_pat
     assert "Hand-written: the gripper hides the cup." in page.read_text()
 
 
+def test_the_labels_rate_times_the_clips_where_the_file_disagrees(labelled, tmp_path):
+    """A labels file's `fps` is the rate its segments were timed at: a video whose file says 30 fps but
+    that was filmed at 10 is read as `rsk caption --fps 10` reads it (10-frame clips, 0.5 s apart); a
+    rate within rounding of the file's (29.97 against 30) changes nothing; a rate that is no rate is
+    refused on its line."""
+    root = labelled["labels"].parent
+    (tmp_path / "robot.mp4").write_bytes((root / "clips" / "robot.mp4").read_bytes())  # 80 frames, "30 fps"
+
+    def end_frames(fps: float | None) -> list[tuple[int, float]]:
+        record = {"clip": "robot.mp4", "segments": [{"from_s": 0.0, "to_s": 9.0, "command": "franka grasp glass_cup"}]}
+        labels, preds = tmp_path / f"labels-{fps}.jsonl", tmp_path / f"p-{fps}.jsonl"
+        labels.write_text(json.dumps({**record, **({} if fps is None else {"fps": fps})}) + "\n")
+        result = run("--real", labels, "--checkpoint", labelled["grasp"], "--no-meteor", "-q", "--baseline", "",
+                     "--predictions", preds)
+        assert result.exit_code == 0, result.output
+        return [(r["end_frame"], r["end_seconds"]) for r in rows(preds)["seq2seq-concat (grasp.pt)"]]
+
+    own = end_frames(None)
+    assert own[:2] == [(29, 0.967), (44, 1.467)], own  # 30 fps: 30-frame clips every 15 frames
+    assert end_frames(29.97) == own
+    slow = end_frames(10.0)
+    assert slow[:3] == [(9, 0.9), (14, 1.4), (19, 1.9)], slow  # 10 fps: the training clip's second, 10 frames
+    for bad in ("0", "-5", "1e9", "\"30\"", "true"):
+        labels = tmp_path / "bad-rate.jsonl"
+        labels.write_text('{"clip": "robot.mp4", "fps": %s, "segments": [{"from_s": 0, "to_s": 1, '
+                          '"command": "human empty_move"}]}\n' % bad)
+        result = run("--real", labels, "--checkpoint", labelled["grasp"], "-q")
+        assert result.exit_code == 3 and "bad-rate.jsonl:1: 'fps' is" in result.output, (bad, result.output)
+        assert result.output.count("\n") == 1
+
+
 def test_bad_usage_and_bad_labels(labelled, tmp_path):
     result = run("--real", labelled["labels"], tmp_path)
     assert result.exit_code == 2 and "leave out DATA" in result.output
