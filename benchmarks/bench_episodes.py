@@ -107,7 +107,8 @@ def main() -> int:
             dg = DynamicGraph(None, base=f"urn:rsk:run:{v.name}/", fps=v.fps)
             for r in recs:
                 dg.add_clip(r["caption"], r["start_frame"], r["end_frame"], v.fps, confidence=r["confidence"],
-                            token_probs=r["token_probs"])
+                            token_probs=r["token_probs"],
+                            anticipation=[(a["action"], a["word"], a["probability"]) for a in r.get("anticipation", ())])
             smooth = build_episodes(dg.store, grammar)[0]
             raw = build_episodes(dg.store, grammar, smooth=False, causal=False)[0]
             span = (segs[0][0], segs[-1][1])

@@ -18,7 +18,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from rsk.captioner.config import InferenceConfig, ModelConfig, TrainConfig
-from rsk.captioner.vocab import EOS_ID, Vocabulary
+from rsk.captioner.vocab import EOS_ID, SPECIALS, Vocabulary
 from rsk.errors import CheckpointError
 
 SHIPPED = "rsk-seq2seq-concat-att.pt"  # the shipped checkpoint, in captioner/checkpoints/
@@ -39,6 +39,9 @@ class Caption:
     attention: np.ndarray | None  # (T, H, W), each map sums to 1; None for models without attention
     start_frame: int
     end_frame: int  # inclusive
+    # What the clip's agent is about to act on: for each asked action word, the word the decoder would
+    # say next after "<agent> <action>" (the caption's own first word), with its probability.
+    anticipation: dict[str, tuple[str, float]] | None = None
 
     @property
     def text(self) -> str:
@@ -125,19 +128,23 @@ class Captioner:
         """Run the network on `threads` CPU threads inside the block (a no-op where fixed at load)."""
         return contextlib.nullcontext()
 
-    def _decode(self, x: np.ndarray, max_len: int, beam_size: int
-                ) -> tuple[list[list[int]], list[list[float]], np.ndarray | None]:  # pragma: no cover - abstract
-        """x (B, T, C, H, W) float32 -> word ids, their probabilities, attention (B, T, H, W) or None."""
+    def _decode(self, x: np.ndarray, max_len: int, beam_size: int, follow: Sequence[int] = ()
+                ) -> tuple[list[list[int]], list[list[float]], np.ndarray | None, np.ndarray | None]:  # pragma: no cover
+        """x (B, T, C, H, W) float32 -> word ids, their probabilities, attention (B, T, H, W) or None, and
+        with `follow` (word ids) the next-word probabilities (B, len(follow), V) after "<first word> <w>",
+        decoded from the clip's own encoding, or None."""
         raise NotImplementedError
 
     def caption_batch(self, features: Any, frame_ranges: list[tuple[int, int]], beam_size: int = 1,
                       max_len: int | None = None, sampled: bool = False,
-                      steps: Sequence[int] | None = None) -> list[Caption]:
+                      steps: Sequence[int] | None = None, anticipate: Sequence[str] = ()) -> list[Caption]:
         """features (B, L, C, H, W), one (start, end) frame range per clip -> one Caption per clip.
 
         With `sampled`, features are already every frame_stride-th frame of the clip, (B, T, C, H, W);
         with `steps` (Captioner.steps_for), they are the clip's frames at those positions, and each frame's
-        attention map is that of the last step at or before it.
+        attention map is that of the last step at or before it. With `anticipate` (action words, e.g.
+        `grasp`, `point`), each Caption's `anticipation` names the word most probable after
+        "<its agent> <action>" (a word of the vocabulary, not a special token) for each of them.
         """
         x = np.array(features, dtype=np.float32)  # a copy: memory maps are read-only; torch tensors convert
         if x.ndim != 5:
@@ -150,7 +157,9 @@ class Captioner:
         length = frame_ranges[0][1] - frame_ranges[0][0] + 1 if frame_ranges else x.shape[1]
         if not sampled and steps is None:
             x = x[:, ::stride]  # (B, T, C, H, W), T = ceil(L / stride)
-        ids, probs, attention = self._decode(np.ascontiguousarray(x), max_len or self.model_config.max_len, beam_size)
+        follow = [self.vocab.index[w] for w in anticipate if w in self.vocab.index]
+        ids, probs, attention, after = self._decode(np.ascontiguousarray(x), max_len or self.model_config.max_len,
+                                                    beam_size, follow)
         maps = None
         if attention is not None and steps is not None:  # frame i shows the last step read at or before it
             at = np.searchsorted(np.asarray(steps), np.arange(length), side="right") - 1
@@ -159,13 +168,24 @@ class Captioner:
             maps = np.repeat(attention.astype(np.float32), stride, axis=1)[:, :length]  # (B, L, H, W)
         return [
             Caption(tokens=self.vocab.decode(ids[i] + [EOS_ID]), probs=[float(p) for p in probs[i]],
-                    attention=None if maps is None else maps[i], start_frame=int(s), end_frame=int(e))
+                    attention=None if maps is None else maps[i], start_frame=int(s), end_frame=int(e),
+                    anticipation=self._anticipation(after[i], follow) if after is not None and ids[i] else None)
             for i, (s, e) in enumerate(frame_ranges)
         ]
 
-    def caption(self, features: Any, start_frame: int, end_frame: int, beam_size: int = 1) -> Caption:
+    def _anticipation(self, after: np.ndarray, follow: Sequence[int]) -> dict[str, tuple[str, float]]:
+        """(len(follow), V) next-word probabilities -> {action word: (most probable word, its probability)}."""
+        out = {}
+        for row, action in zip(after, follow):
+            best = len(SPECIALS) + int(np.argmax(row[len(SPECIALS):]))  # a word, never PAD, BOS, EOS or UNK
+            out[self.vocab.words[action]] = (self.vocab.words[best], float(row[best]))
+        return out
+
+    def caption(self, features: Any, start_frame: int, end_frame: int, beam_size: int = 1,
+                anticipate: Sequence[str] = ()) -> Caption:
         """features (L, C, H, W) of one clip -> its Caption."""
-        return self.caption_batch(np.asarray(features)[None], [(start_frame, end_frame)], beam_size)[0]
+        return self.caption_batch(np.asarray(features)[None], [(start_frame, end_frame)], beam_size,
+                                  anticipate=anticipate)[0]
 
 
 def default_checkpoint() -> Path:

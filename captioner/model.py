@@ -122,9 +122,11 @@ class Seq2Seq(nn.Module):
         logits[:, BOS_ID] = float("-inf")
         return logits
 
-    def greedy(self, feats: torch.Tensor, max_len: int) -> tuple[list[list[int]], list[list[float]], torch.Tensor | None]:
-        """Most probable word at each step, up to max_len words or EOS -> ids, probs, attention."""
-        (h, c), attention = self.encode(feats)
+    def greedy(self, feats: torch.Tensor, max_len: int, encoded=None
+               ) -> tuple[list[list[int]], list[list[float]], torch.Tensor | None]:
+        """Most probable word at each step, up to max_len words or EOS -> ids, probs, attention
+        (`encoded`: what self.encode(feats) returns, when already computed)."""
+        (h, c), attention = encoded if encoded is not None else self.encode(feats)
         b = feats.size(0)
         context, state = h, (h.unsqueeze(0), c.unsqueeze(0))
         word = torch.full((b, 1), BOS_ID, dtype=torch.long, device=feats.device)
@@ -148,9 +150,10 @@ class Seq2Seq(nn.Module):
             word = best.unsqueeze(1)
         return ids, probs, attention
 
-    def beam(self, feats: torch.Tensor, max_len: int, beam_size: int) -> tuple[list[list[int]], list[list[float]], torch.Tensor | None]:
+    def beam(self, feats: torch.Tensor, max_len: int, beam_size: int, encoded=None
+             ) -> tuple[list[list[int]], list[list[float]], torch.Tensor | None]:
         """Beam search per clip; hypotheses ranked by mean word log-probability (EOS included)."""
-        (h_all, c_all), attention = self.encode(feats)
+        (h_all, c_all), attention = encoded if encoded is not None else self.encode(feats)
         results_ids, results_probs = [], []
         for i in range(feats.size(0)):
             context = h_all[i : i + 1]
@@ -187,6 +190,16 @@ class Seq2Seq(nn.Module):
             results_probs.append(best[2])
         return results_ids, results_probs, attention
 
+    def after(self, h: torch.Tensor, c: torch.Tensor, first: torch.Tensor, follow: torch.Tensor) -> torch.Tensor:
+        """Next-word probabilities (B, F, V) after BOS, `first` (B,) and each word of `follow` (F,), from the
+        encoder's final state h, c (B, Hd): what the decoder would say next after "<first> <follow_j>"."""
+        b, f = h.size(0), follow.numel()
+        words = torch.stack([torch.full_like(first, BOS_ID), first], 1)  # (B, 2)
+        _, (hs, cs) = self.decoder(self._step_inputs(words, h), (h.unsqueeze(0), c.unsqueeze(0)))
+        out, _ = self.decoder(self._step_inputs(follow.repeat(b).unsqueeze(1), h.repeat_interleave(f, 0)),
+                              (hs.repeat_interleave(f, 1), cs.repeat_interleave(f, 1)))
+        return torch.softmax(self._logits(out[:, 0]), dim=-1).view(b, f, -1)
+
 
 @dataclass
 class CaptionModel(Captioner):
@@ -219,14 +232,20 @@ class CaptionModel(Captioner):
             torch.set_num_threads(before)
 
     @torch.inference_mode()
-    def _decode(self, x: np.ndarray, max_len: int, beam_size: int):
+    def _decode(self, x: np.ndarray, max_len: int, beam_size: int, follow=()):
         self.net.eval()
         feats = torch.from_numpy(x)  # (B, T, C, H, W)
+        encoded = self.net.encode(feats)
         if beam_size <= 1:
-            ids, probs, attention = self.net.greedy(feats, max_len)
+            ids, probs, attention = self.net.greedy(feats, max_len, encoded)
         else:
-            ids, probs, attention = self.net.beam(feats, max_len, beam_size)
-        return ids, probs, None if attention is None else attention.float().cpu().numpy()
+            ids, probs, attention = self.net.beam(feats, max_len, beam_size, encoded)
+        after = None
+        if len(follow):
+            (h, c), _ = encoded
+            first = torch.tensor([seq[0] if seq else EOS_ID for seq in ids], dtype=torch.long)
+            after = self.net.after(h, c, first, torch.tensor(list(follow), dtype=torch.long)).float().cpu().numpy()
+        return ids, probs, None if attention is None else attention.float().cpu().numpy(), after
 
 
 def checkpoint_dict(net: Seq2Seq, vocab: Vocabulary, train_config: TrainConfig, backbone: dict[str, Any],

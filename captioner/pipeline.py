@@ -41,6 +41,9 @@ from rsk.outputs import check_writable
 # (0.5), 26 of those 489 familiar renders and 127 of the 317 `complex` evaluation clips went to
 # perception, which named 64 of them wrongly; real footage scores 0.01 or less (docs/captioning.md).
 UNFAMILIAR = 0.3
+# The actions whose object the decoder is asked for on every clip ("<agent> grasp ...?"): what the agent
+# is about to take or point at, while it still reaches (rsk.kb.episodes uses it for the expected next step).
+ANTICIPATED = ("grasp", "point")
 
 
 def check_backbone(model: Captioner, backbone: Backbone) -> None:
@@ -126,9 +129,9 @@ def caption_stream(
             if resampled:  # another frame rate: the frames nearest to the training spacing
                 steps = model.steps_for(len(window_frames), fps)
                 caption = model.caption_batch(stack[steps][None], [(first.index, last.index)], beam_size,
-                                              steps=steps)[0]
+                                              steps=steps, anticipate=ANTICIPATED)[0]
             else:
-                caption = model.caption(stack, first.index, last.index, beam_size=beam_size)
+                caption = model.caption(stack, first.index, last.index, beam_size=beam_size, anticipate=ANTICIPATED)
             new_from = 0 if prev_end is None else sum(1 for f in window_frames if f.index <= prev_end)
             energy, familiar = (None, None) if gauge is None else \
                 gauge(stack[steps], sampled=True) if resampled else gauge(stack)  # the frames the model reads
@@ -136,8 +139,12 @@ def caption_stream(
             if calibration is not None:  # P(the sentence is right | its word probabilities, the clip's energy)
                 sentence = sentence_probability(caption.probs, calibration, energy)
             scene = None
-            if watcher is not None and familiar is not None and familiar < UNFAMILIAR:
+            unfamiliar = familiar is not None and familiar < UNFAMILIAR
+            if watcher is not None and unfamiliar:
                 scene = watcher.observe([f.image for f in window_frames], new_from)
+            # what the agent reaches for, in the model's words: only where its words are worth anything
+            anticipation = () if unfamiliar or not caption.anticipation else tuple(
+                (action, word, float(p)) for action, (word, p) in caption.anticipation.items())
             yield ClipObservation(
                 index=k,
                 start_frame=caption.start_frame,
@@ -157,6 +164,7 @@ def caption_stream(
                 familiarity=familiar,
                 sentence_confidence=sentence,
                 scene=scene,
+                anticipation=anticipation,
             )
             prev_end = last.index
             k += 1

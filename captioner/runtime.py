@@ -92,13 +92,25 @@ class OnnxCaptioner(Captioner):
         logp, h, c = self.decode_step.run(None, {k: v for k, v in feeds.items() if k in self._decode_inputs})
         return logp, h, c  # (B, V) log-probabilities with PAD and BOS at -inf, next state
 
-    def _decode(self, x, max_len, beam_size):
+    def _decode(self, x, max_len, beam_size, follow=()):
         h, c, attention = self._encode(x)
         if beam_size <= 1:
             ids, probs = self._greedy(h, c, max_len)
         else:
             ids, probs = self._beam(h, c, max_len, beam_size)
-        return ids, probs, attention
+        return ids, probs, attention, self._after(h, c, ids, follow) if len(follow) else None
+
+    def _after(self, h: np.ndarray, c: np.ndarray, ids: list[list[int]], follow) -> np.ndarray:
+        """Next-word probabilities (B, F, V) after BOS, each clip's first word and each of `follow`,
+        from the encoder's final state (h, c) (as Seq2Seq.after)."""
+        b, f = h.shape[0], len(follow)
+        context = h
+        _, h1, c1 = self._step(np.full((b,), BOS_ID, np.int64), context, h, c)
+        first = np.array([seq[0] if seq else EOS_ID for seq in ids], np.int64)
+        _, h2, c2 = self._step(first, context, h1, c1)
+        logp, _, _ = self._step(np.tile(np.asarray(follow, np.int64), b), np.repeat(context, f, axis=0),
+                                np.repeat(h2, f, axis=0), np.repeat(c2, f, axis=0))
+        return np.exp(logp).reshape(b, f, -1)
 
     def _greedy(self, h: np.ndarray, c: np.ndarray, max_len: int) -> tuple[list[list[int]], list[list[float]]]:
         """Most probable word at each step, up to max_len words or EOS (as Seq2Seq.greedy)."""

@@ -57,6 +57,10 @@ class ClipObservation:
     # Who chose the words: "model" (the captioner's own) or "perception" (measured, named by the
     # ontology: rsk.kb.ontology.grounding); None before grounding.
     named_by: str | None = None
+    # What the agent is about to act on, in the model's words: (action word, object word, probability)
+    # for each action asked (`<agent> grasp ...`, `<agent> point ...`); empty where the clip looks
+    # unfamiliar to the model or the model was not asked.
+    anticipation: tuple[tuple[str, str, float], ...] = ()
     # In-process only, never recorded: perf_counter times for latency, the attention maps
     # ((T, H, W) numpy array) and, when asked for, the window's frames with their images.
     captured: float | None = field(default=None, compare=False)  # when the last frame was decoded

@@ -370,6 +370,10 @@ confidence = dprop("confidence", Clip, confidence_range, "confidence",
     "The model's confidence in the clip's caption, between 0 and 1 (geometric mean of the token probabilities).")
 tokenProbabilities = dprop("tokenProbabilities", Clip, XSD.string, "token probabilities",
     "The probability of each caption token, as a JSON list of floats.")
+anticipation = dprop("anticipation", Clip, XSD.string, "anticipation",
+    "What the clip's agent is about to act on, in the captioner's words: for each action asked, the word "
+    "the decoder would say after '<agent> <action>' and its probability, as a JSON list of "
+    "[action, word, probability]; absent where the clip looks unfamiliar to the model.")
 linkScore = dprop("linkScore", or_(PhysicalThing, Empty, Event), XSD.double, "link score",
     "How well the caption word matched the ontology term an entity or event is typed with "
     "(1.0 for an exact label match).")

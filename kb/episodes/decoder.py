@@ -90,6 +90,9 @@ class Observation:
     confidence: float = 1.0
     ref: str | None = None  # the clip's IRI, or any id
     text: str | None = None
+    # what the clip's agent is about to act on, in the captioner's words: action word -> (object word,
+    # probability), for the actions the captioner was asked about (rs:anticipation)
+    anticipation: dict[str, tuple[str, float]] = field(default_factory=dict)
 
 
 @dataclass
@@ -104,6 +107,7 @@ class Step:
     confidence: float
     poured: bool = False  # the held object had been poured from before this step
     refs: tuple = ()
+    anticipation: dict[str, tuple[str, float]] = field(default_factory=dict)  # its last clip's
 
     @property
     def clips(self) -> int:
@@ -136,9 +140,10 @@ def key_from_command(command) -> StepKey:
 
 def observation(text: str | None, start: float, end: float, probs: Sequence[float] | None = None,
                 confidence: float | None = None, ref: str | None = None, linker=None,
-                key: StepKey | None = None) -> Observation:
+                key: StepKey | None = None, anticipation: Iterable[Sequence] = ()) -> Observation:
     """An Observation from a caption sentence and its per-word probabilities (as the captioner gives).
-    `key`: the sentence's StepKey when already parsed (many clips say the same sentence)."""
+    `key`: the sentence's StepKey when already parsed (many clips say the same sentence);
+    `anticipation`: (action, word, probability) triples (rsk.clip.ClipObservation.anticipation)."""
     from rsk.errors import ParseError
     from rsk.kb.ontology.command import parse
 
@@ -150,7 +155,43 @@ def observation(text: str | None, start: float, end: float, probs: Sequence[floa
             key = key_from_command(parse(text, linker))
         except ParseError:
             return Observation(start, end, None, {}, conf, ref, text)
-    return Observation(start, end, key, slot_probabilities(key, text, probs, conf), conf, ref, text)
+    return Observation(start, end, key, slot_probabilities(key, text, probs, conf), conf, ref, text,
+                       anticipated(key, anticipation, linker))
+
+
+def anticipated(key: StepKey, anticipation: Iterable[Sequence], linker=None) -> dict[str, tuple[str, float]]:
+    """The (action -> (object word, probability)) of a clip's anticipation that make a step of its agent:
+    `<agent> <action> <word>` must parse to that action on that object (else the entry is dropped)."""
+    out: dict[str, tuple[str, float]] = {}
+    if key.agent is None:
+        return out
+    for entry in anticipation:
+        try:
+            action, word, p = str(entry[0]), str(entry[1]), float(entry[2])
+        except (TypeError, ValueError, IndexError):
+            continue
+        if not 0.0 <= p <= 1.0:
+            continue
+        said = _anticipated_key(f"{key.agent} {action} {word}", linker)
+        if said is not None and said.action == action and said.obj:
+            out[action] = (said.obj, p)
+    return out
+
+
+_ANTICIPATED: dict[str, StepKey | None] = {}
+
+
+def _anticipated_key(text: str, linker) -> StepKey | None:
+    """The StepKey of an anticipated sentence, parsed once per sentence (a few dozen in a run)."""
+    from rsk.errors import ParseError
+    from rsk.kb.ontology.command import parse
+
+    if text not in _ANTICIPATED:
+        try:
+            _ANTICIPATED[text] = key_from_command(parse(text, linker))
+        except ParseError:
+            _ANTICIPATED[text] = None
+    return _ANTICIPATED[text]
 
 
 def slot_probabilities(key: StepKey, text: str, probs: Sequence[float] | None, confidence: float) -> dict[str, float]:
@@ -526,9 +567,15 @@ def steps_from_path(observations: Sequence[Observation], path: Sequence[tuple[St
         end = observations[j].end if j == len(path) - 1 else observations[j].end + hop / 2
         agree = [o.confidence if o.key == key else 0.0 for o in observations[i : j + 1]]
         steps.append(Step(key, i, j, start, end, float(sum(agree) / len(agree)), poured,
-                          tuple(o.ref for o in observations[i : j + 1])))
+                          tuple(o.ref for o in observations[i : j + 1]),
+                          _anticipation_for(key, observations[j])))
         i = j + 1
     return steps
+
+
+def _anticipation_for(key: StepKey, last: Observation) -> dict[str, tuple[str, float]]:
+    """A step's anticipation: its last clip's, where that clip's agent is the step's."""
+    return last.anticipation if last.key is not None and last.key.agent == key.agent else {}
 
 
 def decode(observations: Sequence[Observation], grammar: TaskGrammar | None = None) -> list[Step]:
@@ -584,7 +631,11 @@ def next_steps(history: Sequence[Step], grammar: TaskGrammar, agents: Iterable[s
         for nxt_phase, p in grammar.next_phases(phase, same_agent).items():
             action = grammar._action_of(nxt_phase)
             agent = key.agent if same_agent else others[0]
-            candidate = StepKey(agent, action, *_arguments(history, key, action, same_agent, grammar))
+            arguments = _arguments(history, key, action, same_agent, grammar)
+            seen = current.anticipation.get(action) if same_agent else None
+            if arguments[0] is None and seen is not None:  # the object the agent reaches for, as the model saw it
+                arguments, p = (seen[0], None, None), p * seen[1]
+            candidate = StepKey(agent, action, *arguments)
             out[candidate] = out.get(candidate, 0.0) + share * p
     return out
 

@@ -30,6 +30,7 @@ from rsk.kb.episodes.decoder import (
     Observation,
     Step,
     StepKey,
+    _anticipation_for,
     decode,
     expect_next,
     filtered,
@@ -85,10 +86,10 @@ class Episode:
 
 # --- reading clips ------------------------------------------------------------------------------------
 
-CLIPS_QUERY = f"""SELECT ?run ?c ?k ?s ?e ?cap ?conf ?probs WHERE {{
+CLIPS_QUERY = f"""SELECT ?run ?c ?k ?s ?e ?cap ?conf ?probs ?ant WHERE {{
   ?c a <{RS}Clip> ; <{RS}inRun> ?run ; <{RS}clipIndex> ?k ; <{RS}startSeconds> ?s ; <{RS}endSeconds> ?e .
   OPTIONAL {{ ?c <{RS}captionText> ?cap }} OPTIONAL {{ ?c <{RS}confidence> ?conf }}
-  OPTIONAL {{ ?c <{RS}tokenProbabilities> ?probs }}
+  OPTIONAL {{ ?c <{RS}tokenProbabilities> ?probs }} OPTIONAL {{ ?c <{RS}anticipation> ?ant }}
 }}"""
 
 
@@ -99,8 +100,8 @@ def observations(store) -> dict[str, list[Observation]]:
     linker = Linker.default()
     parsed: dict[str | None, Observation] = {}
     runs: dict[str, list[tuple]] = {}
-    for run, c, k, s, e, cap, conf, probs in store.query(CLIPS_QUERY).rows:
-        runs.setdefault(str(run), []).append(_clip_row(c, k, s, e, cap, conf, probs))
+    for run, c, k, s, e, cap, conf, probs, ant in store.query(CLIPS_QUERY).rows:
+        runs.setdefault(str(run), []).append((*_clip_row(c, k, s, e, cap, conf, probs), ant))
     if any(r[4] is None for rows in runs.values() for r in rows):
         told = _event_sentences(store)
         runs = {run: [r if r[4] is not None else (*r[:4], told.get(r[3]), *r[5:]) for r in rows]
@@ -109,14 +110,15 @@ def observations(store) -> dict[str, list[Observation]]:
     for run, rows in runs.items():
         rows.sort(key=lambda r: (r[2], r[0]))
         obs = []
-        for k, s, e, clip, cap, conf, probs in rows:
+        for k, s, e, clip, cap, conf, probs, ant in rows:
             template = parsed.get(cap)  # parsed once per sentence; the probabilities are the clip's own
             if template is None:
                 template = parsed[cap] = observation(cap, 0.0, 0.0, None, conf, linker=linker)
             if template.key is None:
                 obs.append(Observation(s, e, None, {}, 1.0 if conf is None else conf, clip, cap))
                 continue
-            obs.append(observation(cap, s, e, _probabilities(probs), conf, clip, key=template.key))
+            obs.append(observation(cap, s, e, _probabilities(probs), conf, clip, linker=linker, key=template.key,
+                                   anticipation=_anticipation(ant)))
         out[run] = obs
     return out
 
@@ -160,6 +162,18 @@ def _probabilities(text: str | None):
     ok = isinstance(value, list) and all(isinstance(v, (int, float)) and not isinstance(v, bool)
                                          and math.isfinite(v) and 0 <= v <= 1 for v in value)
     return value if ok else None
+
+
+def _anticipation(term) -> list:
+    """A clip's rs:anticipation (a JSON list of [action, word, probability]), or [] when absent or not
+    that: a graph from elsewhere may hold anything, and a bad entry only loses the anticipation."""
+    if term is None:
+        return []
+    try:
+        value = json.loads(str(term))
+    except (ValueError, RecursionError):
+        return []
+    return [v for v in value if isinstance(v, list) and len(v) == 3] if isinstance(value, list) else []
 
 
 def _event_sentences(store) -> dict[str, str]:
@@ -254,12 +268,14 @@ class Tracker:
         self.observations.append(obs)
         window = self.observations[-self.lookback:]
         steps = decode(window, self.grammar)
-        return expect_after(steps, filtered(window, self.grammar), self.grammar)
+        return expect_after(steps, filtered(window, self.grammar), self.grammar, current=obs)
 
 
-def expect_after(steps: Sequence[Step], posterior, grammar: TaskGrammar, floor: float = 1e-3) -> Expected | None:
+def expect_after(steps: Sequence[Step], posterior, grammar: TaskGrammar, floor: float = 1e-3,
+                 current: Observation | None = None) -> Expected | None:
     """The most probable next step when the current one is uncertain: sum over the current step's posterior
-    (key, poured, probability) of P(next | that step, the steps before it)."""
+    (key, poured, probability) of P(next | that step, the steps before it). `current`: the latest clip,
+    whose anticipation (what its agent reaches for) names the object of a step the history cannot."""
     if not posterior:
         return expect_next(steps, grammar)
     scores: dict[StepKey, float] = {}
@@ -270,7 +286,8 @@ def expect_after(steps: Sequence[Step], posterior, grammar: TaskGrammar, floor: 
         if steps and steps[-1].key == key:
             history = [*before, replace(steps[-1], poured=poured)]
         else:
-            history = [*steps, Step(key, 0, 0, 0.0, 0.0, p, poured)]
+            history = [*steps, Step(key, 0, 0, 0.0, 0.0, p, poured,
+                                    anticipation=_anticipation_for(key, current) if current is not None else {})]
         for nxt, q in next_steps(history, grammar).items():
             if nxt != key:
                 scores[nxt] = scores.get(nxt, 0.0) + p * q

@@ -35,7 +35,7 @@ class Expectations:
         clip, write = rec.observation, rec.write
         iri = str(write.iri)
         obs = observation(clip.text, write.start, write.end, list(clip.probs), clip.confidence, ref=iri,
-                          linker=self.linker)
+                          linker=self.linker, anticipation=clip.anticipation)
         expected = self.tracker.add(obs)
         rec.expected = expected_json(expected)
         if expected is None:

@@ -25,7 +25,7 @@ import secrets
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Callable
+from typing import TYPE_CHECKING, Any, Callable, Sequence
 
 from rdflib import RDF, BNode, Dataset, Graph, URIRef
 
@@ -90,6 +90,11 @@ def _source_term(source: str) -> str:
     if _SCHEME.match(source) and not any(ch in _SAFE_TOKEN for ch in source):
         return f"<{source}>"
     return nt_string(source)
+
+
+def anticipation_literal(anticipation: Sequence[tuple[str, str, float]]) -> str:
+    """A clip's rs:anticipation: a JSON list of [action, word, probability] as a string literal."""
+    return nt_string(json.dumps([[str(a), str(w), round(float(p), 6)] for a, w, p in anticipation]))
 
 
 def _probabilities(probs) -> str:
@@ -373,6 +378,7 @@ class DynamicGraph:
         *,
         start: float | None = None,
         end: float | None = None,
+        anticipation: Sequence[tuple[str, str, float]] = (),
     ) -> URIRef:
         """Write one clip (named graph + metadata) in one write of the store; returns the clip IRI.
 
@@ -383,18 +389,18 @@ class DynamicGraph:
         stream goes on); with `strict=True` its ParseError is raised and nothing is written.
         """
         return self._add(caption, start_frame, end_frame, fps, confidence, token_probs, wallclock_start,
-                         wallclock_end, attention_file, strict, start, end).iri
+                         wallclock_end, attention_file, strict, start, end, anticipation=anticipation).iri
 
     def add_observation(self, clip: "ClipObservation", strict: bool = False) -> ClipWrite:
         """Write one clip record of the captioner (`rsk.clip.ClipObservation`): its frame range,
         its frames' own times, wall clock, confidence, word probabilities and attention
-        reference. Returns what was written."""
+        reference, and what its agent is about to act on. Returns what was written."""
         return self._add(clip.text, clip.start_frame, clip.end_frame, clip.fps, clip.confidence, list(clip.probs),
                          clip.wallclock_start, clip.wallclock_end, clip.attention, strict, clip.start, clip.end,
-                         clip.words)
+                         clip.words, clip.anticipation)
 
     def _add(self, caption, start_frame, end_frame, fps, confidence, token_probs, wallclock_start, wallclock_end,
-             attention_file, strict, start, end, senses=None) -> ClipWrite:
+             attention_file, strict, start, end, senses=None, anticipation=()) -> ClipWrite:
         if fps <= 0:
             raise UsageError(f"fps {fps}: must be positive")
         if end_frame < start_frame or start_frame < 0:
@@ -426,6 +432,8 @@ class DynamicGraph:
             meta.append(f"{c} <{RS}confidence> {nt_double(confidence)} .\n")
         if token_probs is not None:
             meta.append(f"{c} <{RS}tokenProbabilities> {_probabilities(token_probs)} .\n")
+        if anticipation:
+            meta.append(f"{c} <{RS}anticipation> {anticipation_literal(anticipation)} .\n")
         if self.model:
             meta.append(f"{c} <{PROV}wasAttributedTo> <{self.model}> .\n")
         if attention_file is not None:

@@ -163,6 +163,7 @@ class RS(DefinedNamespace):
     XArm: URIRef
     actsOn: URIRef
     agentEdge: URIRef
+    anticipation: URIRef
     attentionFile: URIRef
     blenderCup1: URIRef
     canBeHeldIn: URIRef

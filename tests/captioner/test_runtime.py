@@ -100,6 +100,19 @@ def test_shipped_checkpoint_same_captions_on_both_runtimes():
     for x, r in ((clips, ranges), (noise, [(0, 29)] * 8)):
         for beam in (1, 3):
             assert_same(onnx.caption_batch(x, r, beam_size=beam), reference.caption_batch(x, r, beam_size=beam))
+    # what follows "<agent> grasp" and "<agent> point": the same word, within the same tolerance
+    asked = ("grasp", "point", "no_such_word")
+    a, b = onnx.caption_batch(clips, ranges, anticipate=asked), reference.caption_batch(clips, ranges, anticipate=asked)
+    assert_same(a, b)
+    for x, y in zip(a, b):
+        assert set(x.anticipation) == set(y.anticipation) == {"grasp", "point"}  # an unknown word is not asked
+        for action, (word, p) in x.anticipation.items():
+            assert word == y.anticipation[action][0] and abs(p - y.anticipation[action][1]) <= PROB_TOLERANCE
+            assert word in onnx.vocab.index and word not in ("<pad>", "<bos>", "<eos>", "<unk>") and 0 < p <= 1
+    # on examples/pour.mp4 the hand reaches until frame 44 and grasps the glass_cup from frame 45: the clip
+    # that ends there (15-44) anticipates it (0.73; the clip before, a second away, says paper_cup at 0.48)
+    assert a[1].text == "human empty_move" and a[1].anticipation["grasp"][0] == "glass_cup", a[1].anticipation
+    assert onnx.caption_batch(clips, ranges)[0].anticipation is None  # not asked: not computed
 
 
 def exports(cache: Path) -> list[Path]:

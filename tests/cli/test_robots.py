@@ -133,7 +133,8 @@ def test_unsupported_encoding_and_truncated_bag_are_one_line_errors(tmp_path, ck
 
 JSONL_KEYS = {"clip", "index", "run", "start_frame", "end_frame", "start", "end", "wallclock_start",
               "wallclock_end", "caption", "confidence", "token_probs", "event", "action", "roles",
-              "entities", "parse_error", "violations", "expected_next", "named_by", "familiarity", "words"}
+              "entities", "parse_error", "violations", "expected_next", "named_by", "familiarity", "words",
+              "anticipation"}
 
 
 def test_jsonl_follows_the_documented_schema(tmp_path, ckpt):
@@ -149,6 +150,8 @@ def test_jsonl_follows_the_documented_schema(tmp_path, ckpt):
     first = records[0]
     assert set(first) == JSONL_KEYS
     assert first["caption"] == "wam grasp glass_cup"
+    # the tiny model knows `grasp` but not `point`: what the wam would grasp, in its words
+    assert [(a["action"], a["word"]) for a in first["anticipation"]] == [("grasp", "glass_cup")], first["anticipation"]
     assert first["action"] == str(RS.Grasping)
     assert first["roles"] == {"hasAgent": "urn:rsk:run:bag/entity/wam", "hasPatient": "urn:rsk:run:bag/entity/glass_cup"}
     assert first["entities"]["glass_cup"]["class"] == str(RS.GlassCup)

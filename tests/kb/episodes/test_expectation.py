@@ -5,6 +5,7 @@ import io
 import json
 from pathlib import Path
 
+import pytest
 from rdflib import Dataset, Namespace, URIRef
 
 from rsk.clip import ClipObservation
@@ -20,13 +21,41 @@ SAID = (["human empty_move"] * 3 + ["human grasp glass_cup"] * 3 + ["human hold 
         + ["human pour cold_water from glass_cup to centric_bowl"] * 4 + ["human release glass_cup"] * 2)
 
 
-def clips() -> Clips:
+def clips(reaching: tuple = ()) -> Clips:
+    """The clips of SAID; with `reaching`, the reach's clips carry it as their anticipation."""
     out = []
     for k, text in enumerate(SAID):
         words = tuple(text.split())
         out.append(ClipObservation(index=k, start_frame=15 * k, end_frame=15 * k + 29, start=k / 2, end=k / 2 + 29 / 30,
-                                   fps=30.0, tokens=words, probs=(0.92,) * len(words)))
+                                   fps=30.0, tokens=words, probs=(0.92,) * len(words),
+                                   anticipation=reaching if "empty_move" in words else ()))
     return Clips(out)
+
+
+# what the captioner says the reaching hand is about to take or point at (rsk.captioner.pipeline.ANTICIPATED);
+# `with` is no object: that entry is dropped
+REACHING = (("grasp", "glass_cup", 0.6), ("point", "with", 0.9))
+
+
+def test_the_reach_names_the_object_the_captioner_anticipates():
+    """While the hand reaches, no clip has named what it will take; the captioner's own decoder, asked what
+    follows `human grasp`, has. The expected grasp names it, at the joint probability of the grasp and
+    that object; where the anticipation is no object, or the clip has none, the object stays unknown."""
+    plain, seen = io.StringIO(), io.StringIO()
+    record_run(clips(), emit="jsonl", sink=plain, base=B, expect=True)
+    record_run(clips(REACHING), emit="jsonl", sink=seen, base=B, expect=True)
+    before = [json.loads(line) for line in plain.getvalue().splitlines()]
+    after = [json.loads(line) for line in seen.getvalue().splitlines()]
+    assert after[1]["anticipation"] == [{"action": "grasp", "word": "glass_cup", "probability": 0.6},
+                                        {"action": "point", "word": "with", "probability": 0.9}]
+    assert before[1]["anticipation"] == [] and after[4]["anticipation"] == []
+    for k in range(3):  # the reach
+        assert (before[k]["expected_next"]["action"], before[k]["expected_next"]["object"]) == ("grasp", None)
+        assert (after[k]["expected_next"]["action"], after[k]["expected_next"]["object"]) == ("grasp", "glass_cup")
+        assert after[k]["expected_next"]["sentence"] == "human grasp glass_cup"
+        ratio = after[k]["expected_next"]["probability"] / before[k]["expected_next"]["probability"]
+        assert abs(ratio - 0.6) < 2e-3, ratio  # P(grasp) x P(glass_cup | grasp)
+    assert [a["expected_next"] for a in after[3:]] == [b["expected_next"] for b in before[3:]]
 
 
 def test_each_clip_says_what_comes_next_in_its_json_line():
@@ -43,9 +72,10 @@ def test_each_clip_says_what_comes_next_in_its_json_line():
     assert set(expected[4]) == {"sentence", "agent", "action", "object", "substance", "destination", "probability"}
 
 
-def test_the_graph_holds_each_clips_expectation_as_rsk_episodes_derives_it(tmp_path: Path):
+@pytest.mark.parametrize("reaching", [(), REACHING], ids=["said", "anticipated"])
+def test_the_graph_holds_each_clips_expectation_as_rsk_episodes_derives_it(tmp_path: Path, reaching):
     out = tmp_path / "run.trig"
-    record_run(clips(), out=out, base=B, expect=True)
+    record_run(clips(reaching), out=out, base=B, expect=True)
     ds = Dataset()
     ds.parse(out, format="trig")
     clip = URIRef(f"{B}clip/4")
@@ -66,6 +96,9 @@ def test_the_graph_holds_each_clips_expectation_as_rsk_episodes_derives_it(tmp_p
     again = {o.ref: (grammar.classes[e.key.action], f"{B}entity/{e.key.obj}" if e.key.obj else None, e.probability)
              for o, e in zip(derived.observations, derived.clip_expected)}
     assert written == again
+    if reaching:  # the anticipation is in the graph (rs:anticipation), so the derived reach names the cup too
+        assert json.loads(str(ds.value(URIRef(f"{B}clip/0"), RS.anticipation))) == [list(r) for r in REACHING]
+        assert written[f"{B}clip/0"][1] == f"{B}entity/glass_cup"
 
 
 def test_no_expect_writes_none():
