@@ -27,6 +27,7 @@ from __future__ import annotations
 import math
 import statistics
 from dataclasses import dataclass, field, replace
+from functools import lru_cache
 from typing import Iterable, Sequence
 
 import numpy as np
@@ -178,20 +179,16 @@ def anticipated(key: StepKey, anticipation: Iterable[Sequence], linker=None) -> 
     return out
 
 
-_ANTICIPATED: dict[str, StepKey | None] = {}
-
-
+@lru_cache(maxsize=4096)  # bounded: a graph from elsewhere may hold a new word in every clip
 def _anticipated_key(text: str, linker) -> StepKey | None:
     """The StepKey of an anticipated sentence, parsed once per sentence (a few dozen in a run)."""
     from rsk.errors import ParseError
     from rsk.kb.ontology.command import parse
 
-    if text not in _ANTICIPATED:
-        try:
-            _ANTICIPATED[text] = key_from_command(parse(text, linker))
-        except ParseError:
-            _ANTICIPATED[text] = None
-    return _ANTICIPATED[text]
+    try:
+        return key_from_command(parse(text, linker))
+    except ParseError:
+        return None
 
 
 def slot_probabilities(key: StepKey, text: str, probs: Sequence[float] | None, confidence: float) -> dict[str, float]:

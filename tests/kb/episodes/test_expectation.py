@@ -108,3 +108,18 @@ def test_no_expect_writes_none():
     trig = io.StringIO()
     record_run(clips(), emit="trig", sink=trig, base=B, expect=False)
     assert "expectedNext" not in trig.getvalue()
+
+
+@pytest.mark.parametrize("junk", ['"not json"', '"{\\"grasp\\": 1}"', '"[[\\"grasp\\", \\"glass_cup\\", \\"NaN\\"]]"',
+                                  '"[[\\"grasp\\", \\"glass_cup\\", 7]]"', '"[[\\"grasp\\", \\"with\\", 0.5]]"',
+                                  '"' + "[" * 5000 + '"', '"[[\\"grasp\\"]]"', "42"])
+def test_an_anticipation_that_is_not_one_is_left_out(tmp_path: Path, junk):
+    """A saved graph from elsewhere may hold anything in rs:anticipation: what is not [action, word,
+    probability] naming an object is ignored, and the reach's grasp stays of an unknown object."""
+    out = tmp_path / "run.trig"
+    record_run(clips(), out=out, base=B, expect=False)
+    text = out.read_text()
+    out.write_text(text + f"\n<{B}clip/1> <{RS}anticipation> {junk} .\n")
+    episode = with_episodes(out).episodes[0]
+    assert episode.observations[1].anticipation == {}
+    assert episode.clip_expected[1].key.action == "grasp" and episode.clip_expected[1].key.obj is None
