@@ -126,25 +126,26 @@ def caption_stream(
             # (L, C, H, W); the model subsamples every k-th frame from the first, all of them computed
             stack = np.stack([zeros if f.features is None else f.features for f in window_frames])
             first, last = window_frames[0], window_frames[-1]
-            if resampled:  # another frame rate: the frames nearest to the training spacing
-                steps = model.steps_for(len(window_frames), fps)
-                caption = model.caption_batch(stack[steps][None], [(first.index, last.index)], beam_size,
-                                              steps=steps, anticipate=ANTICIPATED)[0]
-            else:
-                caption = model.caption(stack, first.index, last.index, beam_size=beam_size, anticipate=ANTICIPATED)
-            new_from = 0 if prev_end is None else sum(1 for f in window_frames if f.index <= prev_end)
+            # another frame rate: the model reads the frames nearest to its training spacing
+            steps = model.steps_for(len(window_frames), fps) if resampled else None
             energy, familiar = (None, None) if gauge is None else \
                 gauge(stack[steps], sampled=True) if resampled else gauge(stack)  # the frames the model reads
+            unfamiliar = familiar is not None and familiar < UNFAMILIAR
+            # what the agent reaches for, in the model's words: asked only where its words are worth anything
+            asked = () if unfamiliar else ANTICIPATED
+            if resampled:
+                caption = model.caption_batch(stack[steps][None], [(first.index, last.index)], beam_size,
+                                              steps=steps, anticipate=asked)[0]
+            else:
+                caption = model.caption(stack, first.index, last.index, beam_size=beam_size, anticipate=asked)
+            new_from = 0 if prev_end is None else sum(1 for f in window_frames if f.index <= prev_end)
             sentence = None
             if calibration is not None:  # P(the sentence is right | its word probabilities, the clip's energy)
                 sentence = sentence_probability(caption.probs, calibration, energy)
             scene = None
-            unfamiliar = familiar is not None and familiar < UNFAMILIAR
             if watcher is not None and unfamiliar:
                 scene = watcher.observe([f.image for f in window_frames], new_from)
-            # what the agent reaches for, in the model's words: only where its words are worth anything
-            anticipation = () if unfamiliar or not caption.anticipation else tuple(
-                (action, word, float(p)) for action, (word, p) in caption.anticipation.items())
+            anticipation = tuple((action, word, float(p)) for action, (word, p) in (caption.anticipation or {}).items())
             yield ClipObservation(
                 index=k,
                 start_frame=caption.start_frame,

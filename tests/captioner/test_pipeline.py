@@ -166,6 +166,17 @@ def test_the_shipped_model_sees_a_60_fps_copy_as_familiar_as_the_original(tmp_pa
         assert list(a.tokens) == list(b.tokens)
 
 
+def test_a_familiar_clip_says_what_its_agent_reaches_for():
+    """The shipped model on examples/pour.mp4 (familiar throughout) anticipates on every clip, and names the
+    glass_cup while the hand still reaches (tests/cli/test_real_video.py: an unfamiliar clip is not asked)."""
+    from rsk.captioner.pipeline import ANTICIPATED, UNFAMILIAR
+    from rsk.captioner.runtime import load_captioner
+
+    clips = list(caption_stream(open_source(ROOT / "examples" / "pour.mp4"), load_captioner(None)))
+    assert all(c.familiarity >= UNFAMILIAR and [a for a, _, _ in c.anticipation] == list(ANTICIPATED) for c in clips)
+    assert clips[1].text == "human empty_move" and clips[1].anticipation[0][:2] == ("grasp", "glass_cup")
+
+
 def test_checkpoint_of_another_backbone(tmp_path: Path, backbone):
     video = write_video(tmp_path / "v.mp4", n=30)
     with pytest.raises(CheckpointError, match="trained on resnet50 features") as err:

@@ -87,6 +87,16 @@ def test_where_perception_sees_nothing_to_act_on_the_model_keeps_its_words(media
     assert {c["named_by"] for c in clips} == {"model"} and {c["caption"] for c in clips} == {"wam grasp glass_cup"}
 
 
+def test_an_unfamiliar_clip_says_nothing_of_what_its_agent_reaches_for(media):
+    """The anticipation (`<agent> grasp ...?`) is the model's words; where it finds the clip unfamiliar they
+    are worth nothing, so it is not asked: the same video and words, with and without it."""
+    familiar = jsonl(media["video"], "--checkpoint", media["familiar"])
+    assert all([(a["action"], a["word"]) for a in c["anticipation"]] == [("grasp", "glass_cup")] for c in familiar)
+    strange = jsonl(media["video"], "--checkpoint", media["unfamiliar"], "--no-perception")
+    assert all(c["familiarity"] < 0.3 and c["anticipation"] == [] for c in strange)
+    assert [c["caption"] for c in strange] == [c["caption"] for c in familiar]
+
+
 def test_the_model_keeps_its_words_where_its_calibration_trusts_them_more(media):
     assert {c["caption"] for c in jsonl(media["video"], "--checkpoint", media["trusted"])} == {"wam grasp glass_cup"}
     familiar = jsonl(media["video"], "--checkpoint", media["familiar"])
