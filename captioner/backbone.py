@@ -407,6 +407,13 @@ class FeatureFrame:
     captured: float  # perf_counter when the frame was decoded or captured
     features: np.ndarray | None  # (C, H, W) float32; None for a frame no clip reads (see `every`)
     image: np.ndarray | None = None
+    contrast: float | None = None  # the spread of its pixel values (frame_contrast), where features were made
+
+
+def frame_contrast(image: np.ndarray) -> float:
+    """The standard deviation of a frame's pixel values (0-255, every 4th pixel each way): under a few
+    grey levels the frame shows nothing, only sensor noise (a covered lens, a dead or black feed)."""
+    return float(np.asarray(image)[::4, ::4].std())
 
 
 def frame_features(
@@ -428,7 +435,7 @@ def frame_features(
         feats = iter(backbone([f.image for f in wanted]))
         for f, needed in pending:
             yield FeatureFrame(f.index, f.t, f.wallclock, f.captured, next(feats) if needed else None,
-                               f.image if keep_images else None)
+                               f.image if keep_images else None, frame_contrast(f.image) if needed else None)
         pending.clear()
 
     for frame in frames:

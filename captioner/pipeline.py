@@ -44,6 +44,11 @@ UNFAMILIAR = 0.3
 # The actions whose object the decoder is asked for on every clip ("<agent> grasp ...?"): what the agent
 # is about to take or point at, while it still reaches (rsk.kb.episodes uses it for the expected next step).
 ANTICIPATED = ("grasp", "point")
+# A frame whose pixel values spread by less than this (standard deviation, of 255) shows nothing but sensor
+# noise: a covered lens, a dead or black feed. A clip of such frames only is unlike anything the model saw
+# (familiarity 0) and its words are worth nothing (confidence 0), whatever its whitened energy says: a
+# black frame's energy lies inside the training clips' range.
+BLANK_CONTRAST = 2.0
 
 
 def check_backbone(model: Captioner, backbone: Backbone) -> None:
@@ -130,6 +135,10 @@ def caption_stream(
             steps = model.steps_for(len(window_frames), fps) if resampled else None
             energy, familiar = (None, None) if gauge is None else \
                 gauge(stack[steps], sampled=True) if resampled else gauge(stack)  # the frames the model reads
+            blank = all(f.contrast is not None and f.contrast < BLANK_CONTRAST for f in window_frames
+                        if f.features is not None)
+            if blank:
+                familiar = 0.0
             unfamiliar = familiar is not None and familiar < UNFAMILIAR
             # what the agent reaches for, in the model's words: asked only where its words are worth anything
             asked = () if unfamiliar else ANTICIPATED
@@ -139,11 +148,11 @@ def caption_stream(
             else:
                 caption = model.caption(stack, first.index, last.index, beam_size=beam_size, anticipate=asked)
             new_from = 0 if prev_end is None else sum(1 for f in window_frames if f.index <= prev_end)
-            sentence = None
-            if calibration is not None:  # P(the sentence is right | its word probabilities, the clip's energy)
+            sentence = 0.0 if blank else None
+            if calibration is not None and not blank:  # P(the sentence is right | its words, the clip's energy)
                 sentence = sentence_probability(caption.probs, calibration, energy)
             scene = None
-            if watcher is not None and unfamiliar:
+            if watcher is not None and unfamiliar and not blank:  # a blank clip holds nothing to measure
                 scene = watcher.observe([f.image for f in window_frames], new_from)
             anticipation = tuple((action, word, float(p)) for action, (word, p) in (caption.anticipation or {}).items())
             yield ClipObservation(

@@ -177,6 +177,37 @@ def test_a_familiar_clip_says_what_its_agent_reaches_for():
     assert clips[1].text == "human empty_move" and clips[1].anticipation[0][:2] == ("grasp", "glass_cup")
 
 
+@pytest.mark.parametrize("level", [0, 128, 255])
+def test_a_blank_feed_is_unfamiliar_and_its_words_worth_nothing(tmp_path: Path, level):
+    """A covered lens or a dead feed (a frame of one grey level) has a whitened energy inside the training
+    clips' range, and the shipped model once called it `human empty_move` at a calibrated 0.41, reaching for
+    a cereal_box. Now such a clip is unfamiliar, confidence 0, with no anticipation and nothing measured;
+    a dim but real scene (examples/pour.mp4 at a tenth of its brightness) is not blank."""
+    from rsk.captioner.backbone import frame_contrast
+    from rsk.captioner.pipeline import BLANK_CONTRAST
+    from rsk.captioner.runtime import load_captioner
+
+    model = load_captioner(None)
+    blank = tmp_path / "blank.mp4"
+    writer = cv2.VideoWriter(str(blank), cv2.VideoWriter_fourcc(*"mp4v"), 30.0, (160, 120))
+    for _ in range(45):
+        writer.write(np.full((120, 160, 3), level, np.uint8))
+    writer.release()
+    clips = list(caption_stream(open_source(blank), model))
+    assert clips and all(c.familiarity == 0.0 and c.confidence == 0.0 and c.anticipation == () for c in clips)
+    frames = [f.image for _, f in zip(range(60), open_source(ROOT / "examples" / "pour.mp4"))]
+    dim = [(im // 10).astype(np.uint8) for im in frames]
+    assert min(frame_contrast(im) for im in dim) > BLANK_CONTRAST
+    dim_clips = list(caption_stream(iter_frames(dim), model))
+    assert all(c.confidence > 0 for c in dim_clips)
+
+
+def iter_frames(images):
+    from rsk.captioner.frames import Frame
+
+    return [Frame(i, image, i / 30.0) for i, image in enumerate(images)]
+
+
 def test_checkpoint_of_another_backbone(tmp_path: Path, backbone):
     video = write_video(tmp_path / "v.mp4", n=30)
     with pytest.raises(CheckpointError, match="trained on resnet50 features") as err:
