@@ -78,9 +78,8 @@ def captioned_clips(source: str | Path, model: Captioner, backbone: Backbone, ta
     as `rsk caption --fps` does."""
     src = open_source(str(source))
     rate = fps(float(getattr(src, "fps", 30.0) or 30.0)) if fps is not None else None
-    if rate is not None:
-        src.close()
-        src = open_source(str(source), fps=rate)
+    if rate is not None:  # frame times are index / fps when read, so the file need not be opened again
+        src.fps = float(rate)
     watcher = None
     if perception is not None:
         from rsk.captioner.perception.hands import load_hand_finder
