@@ -408,6 +408,7 @@ class FeatureFrame:
     features: np.ndarray | None  # (C, H, W) float32; None for a frame no clip reads (see `every`)
     image: np.ndarray | None = None
     contrast: float | None = None  # the spread of its pixel values (frame_contrast), where features were made
+    structure: float | None = None  # how much neighbouring pixels agree (frame_structure), where features were made
 
 
 def frame_contrast(image: np.ndarray) -> float:
@@ -417,6 +418,34 @@ def frame_contrast(image: np.ndarray) -> float:
     import cv2
 
     return float(cv2.meanStdDev(np.ascontiguousarray(image))[1].max())
+
+
+STRUCTURE_WIDTH = 160  # frame_structure reads about this many pixels across the frame
+
+
+def frame_structure(image: np.ndarray) -> float:
+    """How much a frame's neighbouring pixels agree: the smaller of the correlations between horizontally
+    and between vertically adjacent pixels of its grey image, read every k-th pixel so that about 160 are
+    read across. A picture of anything, camera or render, correlates by 0.75 or more (docs/captioning.md);
+    white noise (a receiver's snow, a broken sensor, a feed of random bytes) by about 0. A frame of one
+    value counts as structured (1.0): frame_contrast is what finds that. 0.2 ms at 640x480."""
+    import cv2
+
+    im = np.asarray(image)
+    k = max(1, im.shape[1] // STRUCTURE_WIDTH)
+    sample = np.ascontiguousarray(im[::k, ::k])
+    if sample.ndim == 3 and sample.shape[2] == 3:
+        sample = cv2.cvtColor(sample, cv2.COLOR_RGB2GRAY)
+    elif sample.ndim == 3:
+        sample = sample[..., 0]
+    x = sample.astype(np.float32)
+    x -= x.mean()
+    energy = float((x * x).sum())
+    if energy <= 0 or min(x.shape) < 2:
+        return 1.0
+    across = float((x[:, :-1] * x[:, 1:]).sum())
+    down = float((x[:-1] * x[1:]).sum())
+    return min(across, down) / energy
 
 
 def frame_features(
@@ -438,7 +467,8 @@ def frame_features(
         feats = iter(backbone([f.image for f in wanted]))
         for f, needed in pending:
             yield FeatureFrame(f.index, f.t, f.wallclock, f.captured, next(feats) if needed else None,
-                               f.image if keep_images else None, frame_contrast(f.image) if needed else None)
+                               f.image if keep_images else None, frame_contrast(f.image) if needed else None,
+                               frame_structure(f.image) if needed else None)
         pending.clear()
 
     for frame in frames:

@@ -49,6 +49,20 @@ ANTICIPATED = ("grasp", "point")
 # (familiarity 0) and its words are worth nothing (confidence 0), whatever its whitened energy says: a
 # black frame's energy lies inside the training clips' range.
 BLANK_CONTRAST = 2.0
+# A frame whose neighbouring pixels correlate by less than this (backbone.frame_structure) is mostly noise. A
+# picture of anything correlates by 0.75 or more (the least of any frame here: rendered 0.75, real 0.83), and
+# under independent noise by that times the scene's share of the variance: below 0.25, noise carries more
+# than two thirds of it. White noise correlates by about 0. A clip of such frames (snow, a broken sensor,
+# random bytes) is treated as a blank one: its whitened energy (1.02-1.06) lies inside the training clips'
+# range, and the shipped model called it `human empty_move` with a calibrated confidence.
+NOISE_STRUCTURE = 0.25
+
+
+def no_picture(frame) -> bool:
+    """Whether a computed frame shows no scene: blank (its pixel values spread by less than BLANK_CONTRAST)
+    or noise (its neighbouring pixels correlate by less than NOISE_STRUCTURE)."""
+    return (frame.contrast is not None and frame.contrast < BLANK_CONTRAST) or \
+        (frame.structure is not None and frame.structure < NOISE_STRUCTURE)
 
 
 def check_backbone(model: Captioner, backbone: Backbone) -> None:
@@ -135,8 +149,7 @@ def caption_stream(
             steps = model.steps_for(len(window_frames), fps) if resampled else None
             energy, familiar = (None, None) if gauge is None else \
                 gauge(stack[steps], sampled=True) if resampled else gauge(stack)  # the frames the model reads
-            blank = all(f.contrast is not None and f.contrast < BLANK_CONTRAST for f in window_frames
-                        if f.features is not None)
+            blank = all(no_picture(f) for f in window_frames if f.features is not None)  # no scene to caption
             if blank:
                 familiar = 0.0
             unfamiliar = familiar is not None and familiar < UNFAMILIAR

@@ -202,6 +202,39 @@ def test_a_blank_feed_is_unfamiliar_and_its_words_worth_nothing(tmp_path: Path, 
     assert all(c.confidence > 0 for c in dim_clips)
 
 
+def test_a_feed_of_noise_is_unfamiliar_and_its_words_worth_nothing(tmp_path: Path):
+    """Snow (a receiver without signal, a broken sensor, random bytes): its whitened energy lies inside the
+    training clips' range, and the shipped model called it `human empty_move` with a calibrated confidence.
+    Its neighbouring pixels do not correlate, so it is no picture: familiarity 0, confidence 0. The same
+    scene under heavy sensor noise (examples/pour.mp4 plus Gaussian noise of 40 grey levels) is a picture."""
+    from rsk.captioner.backbone import frame_structure
+    from rsk.captioner.pipeline import NOISE_STRUCTURE
+    from rsk.captioner.runtime import load_captioner
+
+    model = load_captioner(None)
+    rng = np.random.default_rng(0)
+    snow = [rng.integers(0, 256, (120, 160, 3), dtype=np.uint8) for _ in range(45)]
+    assert max(frame_structure(im) for im in snow) < NOISE_STRUCTURE
+    clips = list(caption_stream(iter_frames(snow), model))
+    assert clips and all(c.familiarity == 0.0 and c.confidence == 0.0 and c.anticipation == () for c in clips)
+    frames = [f.image for _, f in zip(range(60), open_source(ROOT / "examples" / "pour.mp4"))]
+    noisy = [np.clip(im + rng.normal(0, 40, im.shape), 0, 255).astype(np.uint8) for im in frames]
+    assert min(frame_structure(im) for im in noisy) > NOISE_STRUCTURE
+    assert min(frame_structure(im) for im in frames) > 0.8
+    assert all(c.confidence > 0 for c in caption_stream(iter_frames(noisy), model))
+
+
+@pytest.mark.parametrize("shape", [(1, 9), (9, 1), (3, 3, 3), (2, 400, 3), (480, 640, 4)])
+def test_frame_structure_of_odd_frames(shape):
+    """A frame of one row, one column, a few pixels or four channels gets a number in [-1, 1]; one value
+    throughout counts as structured (frame_contrast finds it blank)."""
+    from rsk.captioner.backbone import frame_structure
+
+    rng = np.random.default_rng(1)
+    assert frame_structure(np.zeros(shape, np.uint8)) == 1.0
+    assert -1.0 <= frame_structure(rng.integers(0, 256, shape, dtype=np.uint8)) <= 1.0
+
+
 def iter_frames(images):
     from rsk.captioner.frames import Frame
 
