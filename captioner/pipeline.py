@@ -188,6 +188,7 @@ def caption_stream(
                 sentence_confidence=sentence,
                 scene=scene,
                 anticipation=anticipation,
+                picture=not blank,
             )
             prev_end = last.index
             k += 1

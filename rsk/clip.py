@@ -61,6 +61,9 @@ class ClipObservation:
     # for each action asked (`<agent> grasp ...`, `<agent> point ...`); empty where the clip looks
     # unfamiliar to the model or the model was not asked.
     anticipation: tuple[tuple[str, str, float], ...] = ()
+    # False where the clip's frames showed no scene at all (blank or noise: a covered lens, a dead camera;
+    # rsk.captioner.pipeline.no_picture); its familiarity and confidence are then 0.
+    picture: bool = True
     # In-process only, never recorded: perf_counter times for latency, the attention maps
     # ((T, H, W) numpy array) and, when asked for, the window's frames with their images.
     captured: float | None = field(default=None, compare=False)  # when the last frame was decoded

@@ -163,6 +163,7 @@ class RunReport:
     interrupted: bool = False
     out: str | None = None
     withheld: int = 0  # clips left out for a confidence below min_confidence
+    no_picture: int = 0  # clips whose frames showed no scene (blank or noise)
     min_confidence: float | None = None
 
     @property
@@ -178,6 +179,9 @@ class RunReport:
             text += f", {self.dropped} frames dropped to keep real time"
         if self.withheld:
             text += f", {self.withheld} clips below confidence {self.min_confidence:g} left out"
+        if self.no_picture:
+            text += (f", {self.no_picture} clips with no picture (blank or noise: is the lens covered, "
+                     "the camera dead?)")
         if self.out:
             text += f"; wrote {self.out}"
         return text
@@ -282,6 +286,7 @@ def record_run(
 
     def confident(clips: Iterable[ClipObservation]) -> Iterator[ClipObservation]:
         for clip in clips:
+            report.no_picture += not getattr(clip, "picture", True)
             if min_confidence is not None and clip.confidence < min_confidence:
                 report.withheld += 1
                 continue

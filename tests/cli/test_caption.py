@@ -275,3 +275,31 @@ def test_ctrl_c_keeps_every_finished_clip(media, tmp_path):
     clips = set(ds.subjects(URIRef(RS + "clipIndex"), None))
     assert 2 <= len(clips) < 19
     assert any(ds.triples((None, URIRef(PROV + "endedAtTime"), None)))
+
+
+def test_a_feed_with_no_picture_is_counted_in_the_summary(tmp_path):
+    """`rsk caption` with the shipped model on a black video and on snow: every clip has confidence 0 and
+    the summary says how many showed no picture (and asks whether the lens is covered); with
+    --min-confidence they are left out and still counted. A real scene has no such line."""
+    import numpy as np
+
+    rng = np.random.default_rng(0)
+    for name, frame in (("black", lambda: np.zeros((120, 160, 3), np.uint8)),
+                        ("snow", lambda: rng.integers(0, 256, (120, 160, 3), dtype=np.uint8))):
+        video = tmp_path / f"{name}.mp4"
+        writer = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*"mp4v"), 30.0, (160, 120))
+        for _ in range(45):
+            writer.write(frame())
+        writer.release()
+        out = tmp_path / f"{name}.jsonl"
+        result = caption(video, "--emit", "jsonl", "-o", out, "--no-progress")
+        assert result.exit_code == 0, result.output
+        lines = [json.loads(line) for line in out.read_text().splitlines()]
+        assert len(lines) == 2 and all(r["confidence"] == 0.0 and r["familiarity"] == 0.0 for r in lines)
+        assert "2 clips with no picture (blank or noise: is the lens covered" in result.output
+        kept = caption(video, "--emit", "jsonl", "-o", tmp_path / f"{name}-kept.jsonl", "--no-progress",
+                       "--min-confidence", "0.1")
+        assert kept.exit_code == 0, kept.output
+        assert "2 clips below confidence 0.1 left out, 2 clips with no picture" in kept.output
+    real = caption(ROOT / "examples" / "pour.mp4", "--emit", "jsonl", "-o", tmp_path / "pour.jsonl", "--no-progress")
+    assert real.exit_code == 0 and "no picture" not in real.output
