@@ -227,7 +227,8 @@ class SceneWatcher:
         share = 0.0
         for a, b in zip(grays, grays[1:]):
             flow = self._dis.calc(a, b, None)  # (h, w, 2) pixels
-            moving = np.linalg.norm(flow, axis=2) > MOVING_SPEED * gw * self.step_seconds
+            square = flow * flow  # moving: faster than MOVING_SPEED (squared, without a square root per pixel)
+            moving = square[..., 0] + square[..., 1] > (MOVING_SPEED * gw * self.step_seconds) ** 2
             share = max(share, float(moving.mean()))
             mask |= moving
             for t in self.tracks:
