@@ -111,6 +111,7 @@ def clip_json(rec: ClipRecord, base: str) -> dict:
         "token_probs": [float(p) for p in clip.probs],
         "named_by": clip.named_by,
         "familiarity": clip.familiarity,
+        "picture": bool(getattr(clip, "picture", True)),
         "anticipation": [{"action": a, "word": w, "probability": p} for a, w, p in clip.anticipation],
         "words": [{"word": w.word, "class": w.term, "confidence": w.confidence} for w in clip.words or ()],
         "event": f"{write.iri}/event" if cmd is not None else None,

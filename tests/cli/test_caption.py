@@ -295,7 +295,8 @@ def test_a_feed_with_no_picture_is_counted_in_the_summary(tmp_path):
         result = caption(video, "--emit", "jsonl", "-o", out, "--no-progress")
         assert result.exit_code == 0, result.output
         lines = [json.loads(line) for line in out.read_text().splitlines()]
-        assert len(lines) == 2 and all(r["confidence"] == 0.0 and r["familiarity"] == 0.0 for r in lines)
+        assert len(lines) == 2 and all(r["confidence"] == 0.0 and r["familiarity"] == 0.0 and r["picture"] is False
+                                       for r in lines)
         assert "2 clips with no picture (blank or noise: is the lens covered" in result.output
         kept = caption(video, "--emit", "jsonl", "-o", tmp_path / f"{name}-kept.jsonl", "--no-progress",
                        "--min-confidence", "0.1")
@@ -303,3 +304,4 @@ def test_a_feed_with_no_picture_is_counted_in_the_summary(tmp_path):
         assert "2 clips below confidence 0.1 left out, 2 clips with no picture" in kept.output
     real = caption(ROOT / "examples" / "pour.mp4", "--emit", "jsonl", "-o", tmp_path / "pour.jsonl", "--no-progress")
     assert real.exit_code == 0 and "no picture" not in real.output
+    assert all(json.loads(line)["picture"] is True for line in (tmp_path / "pour.jsonl").read_text().splitlines())

@@ -134,7 +134,7 @@ def test_unsupported_encoding_and_truncated_bag_are_one_line_errors(tmp_path, ck
 JSONL_KEYS = {"clip", "index", "run", "start_frame", "end_frame", "start", "end", "wallclock_start",
               "wallclock_end", "caption", "confidence", "token_probs", "event", "action", "roles",
               "entities", "parse_error", "violations", "expected_next", "named_by", "familiarity", "words",
-              "anticipation"}
+              "anticipation", "picture"}
 
 
 def test_jsonl_follows_the_documented_schema(tmp_path, ckpt):
