@@ -408,7 +408,7 @@ class FeatureFrame:
     features: np.ndarray | None  # (C, H, W) float32; None for a frame no clip reads (see `every`)
     image: np.ndarray | None = None
     contrast: float | None = None  # the spread of its pixel values (frame_contrast), where features were made
-    structure: float | None = None  # how much neighbouring pixels agree (frame_structure), where features were made
+    structure: float | None = None  # how much neighbouring pixels agree (frame_structure): the last computed frame of a batch
 
 
 def frame_contrast(image: np.ndarray) -> float:
@@ -465,10 +465,11 @@ def frame_features(
     def flush() -> Iterator[FeatureFrame]:
         wanted = [f for f, needed in pending if needed]
         feats = iter(backbone([f.image for f in wanted]))
+        last = wanted[-1] if wanted else None  # its structure is measured: every clip's last frame closes a batch
         for f, needed in pending:
             yield FeatureFrame(f.index, f.t, f.wallclock, f.captured, next(feats) if needed else None,
                                f.image if keep_images else None, frame_contrast(f.image) if needed else None,
-                               frame_structure(f.image) if needed else None)
+                               frame_structure(f.image) if f is last else None)
         pending.clear()
 
     for frame in frames:

@@ -58,11 +58,20 @@ BLANK_CONTRAST = 2.0
 NOISE_STRUCTURE = 0.25
 
 
-def no_picture(frame) -> bool:
-    """Whether a computed frame shows no scene: blank (its pixel values spread by less than BLANK_CONTRAST)
-    or noise (its neighbouring pixels correlate by less than NOISE_STRUCTURE)."""
-    return (frame.contrast is not None and frame.contrast < BLANK_CONTRAST) or \
-        (frame.structure is not None and frame.structure < NOISE_STRUCTURE)
+def no_picture(frames) -> bool:
+    """Whether a clip's computed frames show no scene: every one blank (its pixel values spread by less
+    than BLANK_CONTRAST), or every one whose structure was measured (the last frame of each backbone batch,
+    so every clip's last and middle frames) blank or noise (neighbouring pixels correlating by less than
+    NOISE_STRUCTURE): snow or a broken sensor looks the same from frame to frame."""
+    computed = [f for f in frames if f.features is not None]
+
+    def blank(f) -> bool:
+        return f.contrast is not None and f.contrast < BLANK_CONTRAST
+
+    if computed and all(blank(f) for f in computed):
+        return True
+    measured = [f for f in computed if f.structure is not None]
+    return bool(measured) and all(blank(f) or f.structure < NOISE_STRUCTURE for f in measured)
 
 
 def check_backbone(model: Captioner, backbone: Backbone) -> None:
@@ -149,7 +158,7 @@ def caption_stream(
             steps = model.steps_for(len(window_frames), fps) if resampled else None
             energy, familiar = (None, None) if gauge is None else \
                 gauge(stack[steps], sampled=True) if resampled else gauge(stack)  # the frames the model reads
-            blank = all(no_picture(f) for f in window_frames if f.features is not None)  # no scene to caption
+            blank = no_picture(window_frames)  # no scene to caption
             if blank:
                 familiar = 0.0
             unfamiliar = familiar is not None and familiar < UNFAMILIAR

@@ -235,6 +235,28 @@ def test_frame_structure_of_odd_frames(shape):
     assert -1.0 <= frame_structure(rng.integers(0, 256, shape, dtype=np.uint8)) <= 1.0
 
 
+def test_no_picture_reads_the_measured_frames():
+    """A clip shows no picture when every computed frame is blank, or every frame whose structure was
+    measured (the last of each backbone batch) is blank or noise; one measured picture is a picture, and
+    frames no clip reads do not count."""
+    from rsk.captioner.backbone import FeatureFrame
+    from rsk.captioner.pipeline import no_picture
+
+    feat = np.zeros((1, 1, 1), np.float32)
+
+    def frame(contrast, structure=None, computed=True):
+        return FeatureFrame(0, 0.0, None, 0.0, feat if computed else None, None, contrast, structure)
+
+    black, snow, scene = frame(0.5), frame(70.0), frame(40.0)
+    assert no_picture([black, black, frame(0.5, 1.0)])
+    assert no_picture([snow, snow, frame(70.0, 0.01), snow, frame(70.0, 0.02)])
+    assert no_picture([black, frame(0.5, 1.0), snow, frame(70.0, 0.0)])
+    assert not no_picture([snow, frame(70.0, 0.01), scene, frame(40.0, 0.9)])
+    assert not no_picture([scene, scene, frame(40.0, 0.9)])
+    assert not no_picture([scene, scene])  # nothing measured, not blank: a picture
+    assert no_picture([frame(40.0, computed=False), black, black])
+
+
 def iter_frames(images):
     from rsk.captioner.frames import Frame
 
