@@ -35,6 +35,6 @@ def caption(
     from rsk.cli.wiring import caption_clips
     from rsk.kb.graph.recorder import record_run
     clips = lambda: caption_clips(source, checkpoint, perception=perception, window=window, tail=tail, fps=fps, realtime=realtime, topic=topic, backbone_weights=backbone_weights, runtime=runtime.value, attention_video=attention_video, progress=sys.stderr if progress and sys.stderr.isatty() else None)  # noqa: E731 - opened once the outputs are checked
-    run = record_run(clips, emit=emit.value if emit else None, out=out, store=store, validate=validate, expect=expect, base=base, sink=sys.stdout, on_result=lambda r: typer.echo(r.line(), err=True), min_confidence=min_confidence)
+    run = record_run(clips, emit=emit.value if emit else None, out=out, store=store, validate=validate, expect=expect, base=base, sink=sys.stdout, on_result=lambda r: typer.echo(r.line(), err=True), min_confidence=min_confidence, on_notice=lambda line: typer.echo(line, err=True))
     typer.echo(("interrupted: " if run.interrupted else "") + run.summary(), err=True)
     raise typer.Exit(130 if run.interrupted else 1 if run.violations else 0)

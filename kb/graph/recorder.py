@@ -188,6 +188,14 @@ class RunReport:
         return text
 
 
+def picture_notice(clip: ClipObservation, picture: bool) -> str:
+    """The line said when a run's picture is lost (`picture` False) or comes back, at this clip."""
+    where = f"clip {clip.index} ({clip.end:.1f} s)"
+    if picture:
+        return f"rsk: note: {where}: the picture is back"
+    return f"rsk: warning: {where}: no picture (blank or noise): is the lens covered, the camera dead?"
+
+
 def output_format(emit: str | None, out: Path | None, store: str | None) -> str | None:
     """The format a run writes (None: only the store), from --emit, else --out's suffix, else ttl;
     UsageError for combinations that cannot work."""
@@ -231,6 +239,7 @@ def record_run(
     on_result: Callable[[Any], Any] | None = None,
     expect: bool = False,
     min_confidence: float | None = None,
+    on_notice: Callable[[str], Any] | None = None,
 ) -> RunReport:
     """Record a caption run into a file, stdout (`sink`) or a store; returns what was done.
 
@@ -244,6 +253,8 @@ def record_run(
     for writing before the stream is open, so a bad input never clobbers an earlier output;
     Ctrl-C stops cleanly, with every clip recorded so far in the output (`interrupted`).
     min_confidence: clips whose confidence is below it are not recorded, only counted (`withheld`).
+    on_notice: handed a line when the picture is lost (a clip of blank or noisy frames after one with a
+    scene, or the first clip) and when it comes back, so that a covered lens is seen while it lasts.
     """
     if min_confidence is not None and not 0.0 <= min_confidence <= 1.0:
         raise UsageError(f"--min-confidence {min_confidence:g}: a probability, 0 to 1")
@@ -286,8 +297,13 @@ def record_run(
     started = time.perf_counter()
 
     def confident(clips: Iterable[ClipObservation]) -> Iterator[ClipObservation]:
+        had_picture = True
         for clip in clips:
-            report.no_picture += not getattr(clip, "picture", True)
+            picture = bool(getattr(clip, "picture", True))
+            report.no_picture += not picture
+            if on_notice is not None and picture != had_picture:
+                on_notice(picture_notice(clip, picture))
+            had_picture = picture
             if min_confidence is not None and clip.confidence < min_confidence:
                 report.withheld += 1
                 continue

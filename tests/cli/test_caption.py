@@ -305,3 +305,26 @@ def test_a_feed_with_no_picture_is_counted_in_the_summary(tmp_path):
     real = caption(ROOT / "examples" / "pour.mp4", "--emit", "jsonl", "-o", tmp_path / "pour.jsonl", "--no-progress")
     assert real.exit_code == 0 and "no picture" not in real.output
     assert all(json.loads(line)["picture"] is True for line in (tmp_path / "pour.jsonl").read_text().splitlines())
+
+
+def test_rsk_caption_says_when_the_picture_is_lost_and_when_it_comes_back(tmp_path):
+    """examples/pour.mp4 with frames 45-104 black (a lens covered for two seconds): one warning at the
+    first clip all black (clip 3, frames 45-74), one note when a clip shows the scene again (clip 6), and
+    nothing for the clips before."""
+    import numpy as np
+
+    from rsk.captioner.stream import open_source
+
+    frames = [f.image for _, f in zip(range(150), open_source(ROOT / "examples" / "pour.mp4"))]
+    video = tmp_path / "covered.mp4"
+    writer = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*"mp4v"), 30.0, (frames[0].shape[1], frames[0].shape[0]))
+    for i, im in enumerate(frames):
+        writer.write(np.zeros_like(im) if 45 <= i < 105 else cv2.cvtColor(im, cv2.COLOR_RGB2BGR))
+    writer.release()
+    result = caption(video, "--emit", "jsonl", "-o", tmp_path / "covered.jsonl", "--no-progress")
+    assert result.exit_code == 0, result.output
+    lines = [line for line in result.output.splitlines() if "picture" in line and not line.startswith("captioned")]
+    assert lines == ["rsk: warning: clip 3 (2.5 s): no picture (blank or noise): is the lens covered, the camera dead?",
+                     "rsk: note: clip 6 (4.0 s): the picture is back"]
+    pictures = [json.loads(line)["picture"] for line in (tmp_path / "covered.jsonl").read_text().splitlines()]
+    assert pictures == [True, True, True, False, False, False, True, True, True]
