@@ -1,7 +1,7 @@
 """Episodes on the synthetic evaluation splits: step boundaries, step vs clip accuracy, next step, SHACL.
 
-    .venv/bin/rsk synth build/eval --videos 10 --split stream --format mp4
-    .venv/bin/rsk synth build/eval --videos 10 --split complex --format mp4
+    .venv/bin/rsk synth build/eval --videos 10 --split stream --emit mp4
+    .venv/bin/rsk synth build/eval --videos 10 --split complex --emit mp4
     .venv/bin/python benchmarks/bench_episodes.py build/eval --captions build/captions
 
 Each video is captioned with the shipped model by `rsk caption VIDEO --emit jsonl` (cached in
@@ -9,7 +9,7 @@ Each video is captioned with the shipped model by `rsk caption VIDEO --emit json
 the video's ground truth (RS-RGBD `semantics/command.txt`). A clip's truth is the segment holding its
 last frame, as in `rsk evaluate`; clips ending in unannotated frames are not scored. Prints markdown, and
 the captioner's lag at segment starts (how rsk.kb.episodes.decoder.LAG was measured, on a development
-render: `rsk synth build/dev --videos 8 --split stream --seed 1 --format mp4`, the same for complex, then
+render: `rsk synth build/dev --videos 8 --split stream --seed 1 --emit mp4`, the same for complex, then
 this script on build/dev --captions build/captions-dev).
 """
 from __future__ import annotations
@@ -43,6 +43,12 @@ def gt_steps(segments, grammar):
         key = observation(text, a, b).key
         steps.append(Step(key, i, i, a, b, 1.0))
     return with_poured(steps)
+
+
+def scene_agents(video) -> list[str]:
+    """The manipulators in a rendered video's scene (its meta.json), whether or not they act."""
+    meta = Path(video.source).parent / "meta.json"
+    return list(json.loads(meta.read_text(encoding="utf-8"))["manipulators"])
 
 
 def step_key(key) -> tuple:
@@ -83,6 +89,9 @@ def main() -> int:
     ap.add_argument("--no-perception", action="store_true",
                     help="caption with `rsk caption --no-perception` (the model's own words on every clip); "
                          "give its own --captions folder")
+    ap.add_argument("--agents-from-scene", action="store_true",
+                    help="declare each video's workcell, the manipulators its meta.json lists, as "
+                         "`rsk episodes --agents` does (the scene's configuration, not its annotations)")
     args = ap.parse_args()
     args.data = evaluation_videos(args.data)
 
@@ -109,7 +118,8 @@ def main() -> int:
                 dg.add_clip(r["caption"], r["start_frame"], r["end_frame"], v.fps, confidence=r["confidence"],
                             token_probs=r["token_probs"],
                             anticipation=[(a["action"], a["word"], a["probability"]) for a in r.get("anticipation", ())])
-            smooth = build_episodes(dg.store, grammar)[0]
+            workcell = scene_agents(v) if args.agents_from_scene else None
+            smooth = build_episodes(dg.store, grammar, workcell=workcell)[0]
             raw = build_episodes(dg.store, grammar, smooth=False, causal=False)[0]
             span = (segs[0][0], segs[-1][1])
             truth = truth_boundaries(segs)
@@ -159,7 +169,7 @@ def main() -> int:
                 totals["step_next"] += 1
                 totals["step_next_ok"] += exp is not None and step_key(exp.key) == step_key(truth_steps[gi + 1].key)
             for i in range(len(truth_steps) - 1):
-                exp = expect_next(truth_steps[: i + 1], grammar, agents)
+                exp = expect_next(truth_steps[: i + 1], grammar, agents, workcell)
                 totals["oracle"] += 1
                 totals["oracle_ok"] += exp is not None and step_key(exp.key) == step_key(truth_steps[i + 1].key)
                 totals["oracle_base_ok"] += baseline_next(truth_steps[i].key, majority, agents) == step_key(truth_steps[i + 1].key)

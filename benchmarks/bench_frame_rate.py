@@ -1,7 +1,7 @@
 """Slower cameras: the synthetic evaluation videos played at half and a third of their rate, captioned.
 
-    .venv/bin/rsk synth build/eval --videos 10 --split stream --format mp4     # as bench_episodes.py
-    .venv/bin/rsk synth build/eval --videos 10 --split complex --format mp4
+    .venv/bin/rsk synth build/eval --videos 10 --split stream --emit mp4     # as bench_episodes.py
+    .venv/bin/rsk synth build/eval --videos 10 --split complex --emit mp4
     .venv/bin/python benchmarks/bench_frame_rate.py build/eval [--baseline OLD_TREE --baseline-name NAME]
 
 Each 30 fps evaluation video is also written at 15 and 10 fps by keeping every 2nd or 3rd frame (what a

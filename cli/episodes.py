@@ -26,6 +26,10 @@ def episodes(
     write: bool = typer.Option(False, "--write", help="Also write the steps into SOURCE (a store folder or endpoint), "
                                "replacing an earlier smoothing; the clips stay."),
     raw: bool = typer.Option(False, "--raw", help="No smoothing: a step is a run of clips with the same caption."),
+    agents: Optional[str] = typer.Option(None, "--agents", help="The agents that work where the camera is, comma-separated "
+                                         "(e.g. human,wam): the expected next steps follow what training showed "
+                                         "with those agents present (a human who shares the cell with a robot "
+                                         "hands over after pointing)."),
 ) -> None:
     """Smooth the clips of SOURCE into steps under the ontology's task grammar, group them into tasks.
 
@@ -34,11 +38,13 @@ def episodes(
     grasp to release, and transition statistics learned from training annotations. Each step has an
     OWL-Time interval and prov:wasDerivedFrom its clips; each clip and step an rs:expectedNext.
     """
+    from rsk.kb.episodes.decoder import parse_workcell
     from rsk.kb.episodes.episode import episodes_json, narrative, with_episodes
     from rsk.kb.graph.sources import serialize
 
+    workcell = parse_workcell(agents)
     check_writable(out)
-    result = with_episodes(source, smooth=not raw, write=write)
+    result = with_episodes(source, smooth=not raw, write=write, workcell=workcell)
     try:
         if emit is EpisodesEmit.text:
             write_output(narrative(result.episodes), out)

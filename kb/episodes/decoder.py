@@ -49,6 +49,7 @@ LONG_TAIL = 0.1  # share of steps whose length has no typical value (a pause, a 
 MAX_DWELL = 16  # clips of a step the filter counts; longer stays end at a constant rate
 MIN_CHUNK = 24  # clips decoded together before a stream is cut at a confident free-hand clip
 MAX_CHUNK = 160  # clips decoded together at most
+CONTEXT_PRIOR = 2.0  # a workcell's learned transitions count n / (n + 2) against the table of all videos
 
 
 @dataclass(frozen=True)
@@ -601,25 +602,34 @@ class Expected:
     probability: float
 
 
-def expect_next(history: Sequence[Step], grammar: TaskGrammar, agents: Iterable[str] = ()) -> Expected | None:
+def expect_next(history: Sequence[Step], grammar: TaskGrammar, agents: Iterable[str] = (),
+                workcell: Iterable[str] | None = None) -> Expected | None:
     """The most probable next step after the last of `history` (time-ordered steps so far)."""
-    options = next_steps(history, grammar, agents)
+    options = next_steps(history, grammar, agents, workcell)
     if not options:
         return None
     key, p = max(options.items(), key=lambda kv: kv[1])
     return Expected(key, round(p, 4))
 
 
-def next_steps(history: Sequence[Step], grammar: TaskGrammar, agents: Iterable[str] = ()) -> dict[StepKey, float]:
+def next_steps(history: Sequence[Step], grammar: TaskGrammar, agents: Iterable[str] = (),
+               workcell: Iterable[str] | None = None) -> dict[StepKey, float]:
     """P(next step | the steps so far): the learned successors of the last step's phase that the grammar
-    allows, the same agent or the other one, with the objects they will act on where the history tells."""
+    allows, the same agent or the other one, with the objects they will act on where the history tells.
+
+    `workcell`: the agents known to work where the run was filmed (a robot knows it is there). Where the
+    learned table has that workcell's videos with this step after the step before it, what they did next
+    is mixed in, weighed n / (n + CONTEXT_PRIOR) for n such transitions: after a pointing, a human who
+    shares the cell with a robot hands over, where a human alone grasps."""
     if not history:
         return {}
     current = history[-1]
     key = current.key
     phase = grammar.phase(key.action, current.poured)
-    known_agents = list(dict.fromkeys([*(s.key.agent for s in history if s.key.agent), *agents]))
+    cell = list(workcell or ())
+    known_agents = list(dict.fromkeys([*(s.key.agent for s in history if s.key.agent), *agents, *cell]))
     out: dict[StepKey, float] = {}
+    learned: dict[StepKey, list[tuple[str, float]]] = {}  # per candidate: (its next phase, its object's probability)
     for same_agent in (True, False):
         others = [a for a in reversed(known_agents) if a != key.agent]
         if not same_agent and not others:
@@ -630,11 +640,22 @@ def next_steps(history: Sequence[Step], grammar: TaskGrammar, agents: Iterable[s
             agent = key.agent if same_agent else others[0]
             arguments = _arguments(history, key, action, same_agent, grammar)
             seen = current.anticipation.get(action) if same_agent else None
+            named = 1.0
             if arguments[0] is None and seen is not None:  # the object the agent reaches for, as the model saw it
-                arguments, p = (seen[0], None, None), p * seen[1]
+                arguments, named = (seen[0], None, None), seen[1]
             candidate = StepKey(agent, action, *arguments)
-            out[candidate] = out.get(candidate, 0.0) + share * p
-    return out
+            out[candidate] = out.get(candidate, 0.0) + share * p * named
+            learned.setdefault(candidate, []).append((("" if same_agent else "other:") + nxt_phase, named))
+    row = grammar.in_workcell(workcell_name(cell), "^" if len(history) == 1 else _relative(history[-2], current, grammar),
+                              phase) if cell else None
+    if not row or not out:
+        return out
+    n = sum(row.values())
+    weight = n / (n + CONTEXT_PRIOR)
+    total = sum(out.values())
+    # P(phase | workcell, step before, step) times the probability of the candidate's object, as above
+    return {c: (1 - weight) * p / total + weight * sum(row.get(ph, 0.0) / n * named for ph, named in learned[c])
+            for c, p in out.items()}
 
 
 def _agent_share(grammar: TaskGrammar, phase: str) -> dict[bool, float]:
@@ -680,16 +701,21 @@ def with_poured(steps: list[Step]) -> list[Step]:
     return out
 
 
-def learn_transitions(videos, grammar: TaskGrammar | None = None, source: str = "") -> dict:
+def learn_transitions(videos, grammar: TaskGrammar | None = None, source: str = "",
+                      agents: Sequence[Iterable[str]] | None = None) -> dict:
     """The transition table from annotated videos: each a time-ordered list of (start s, end s, sentence).
 
     Counts how often each phase follows each phase (`other:` when the agent changes), and the mean length
     of each phase in seconds with its standard deviation; what the table holds is what TaskGrammar.load reads.
+    `contexts` counts the same per workcell (the set of agents present: `agents[i]` for video i, else the
+    agents its sentences name) and per step before (`^` at the start of a video): the table
+    `next_steps(..., workcell=...)` reads when a run declares who works there.
     """
     base = grammar or TaskGrammar.load(transitions={})
     counts: dict[str, dict[str, float]] = {}
+    contexts: dict[str, dict[str, dict[str, float]]] = {}
     lengths: dict[str, list[float]] = {}
-    for segments in videos:
+    for v, segments in enumerate(videos):
         steps = []
         for i, (a, b, text) in enumerate(segments):
             key = observation(text, a, b).key
@@ -700,13 +726,18 @@ def learn_transitions(videos, grammar: TaskGrammar | None = None, source: str = 
                 continue
             steps.append(Step(key, i, i, a, b, 1.0))
         steps = with_poured(steps)
-        for s, nxt in zip(steps, steps[1:]):
+        present = agents[v] if agents is not None and agents[v] else (s.key.agent for s in steps)
+        cell = contexts.setdefault(workcell_name(present), {})
+        for i, (s, nxt) in enumerate(zip(steps, steps[1:])):
             if nxt.start - s.end > 1.0:  # a gap in the annotation: not a transition
                 continue
             here = base.phase(s.key.action, s.poured)
             there = base.phase(nxt.key.action, nxt.poured)
             prefix = "" if s.key.agent == nxt.key.agent else "other:"
             row = counts.setdefault(here, {})
+            row[prefix + there] = row.get(prefix + there, 0) + 1
+            before = "^" if i == 0 or s.start - steps[i - 1].end > 1.0 else _relative(steps[i - 1], s, base)
+            row = cell.setdefault(f"{before} {here}", {})
             row[prefix + there] = row.get(prefix + there, 0) + 1
         for s in steps:
             lengths.setdefault(base.phase(s.key.action, s.poured), []).append(s.end - s.start)
@@ -716,4 +747,37 @@ def learn_transitions(videos, grammar: TaskGrammar | None = None, source: str = 
         "counts": {k: dict(sorted(v.items())) for k, v in sorted(counts.items())},
         "durations": {k: round(sum(v) / len(v), 3) for k, v in sorted(lengths.items())},
         "spreads": {k: round(statistics.pstdev(v), 3) for k, v in sorted(lengths.items())},
+        "contexts": {cell: {k: dict(sorted(v.items())) for k, v in sorted(rows.items())}
+                     for cell, rows in sorted(contexts.items()) if rows},
     }
+
+
+def workcell_name(agents: Iterable[str | None]) -> str:
+    """The key of a set of agents in the learned table: their words, sorted, joined by `+`."""
+    return "+".join(sorted({a for a in agents if a}))
+
+
+def _relative(before: Step, step: Step, grammar: TaskGrammar) -> str:
+    """The phase of the step before `step`, `other:` when another agent took it."""
+    return ("" if before.key.agent == step.key.agent else "other:") + grammar.phase(before.key.action, before.poured)
+
+
+def parse_workcell(text: str | None) -> tuple[str, ...] | None:
+    """`--agents human,wam` -> ('human', 'wam'): the agents that work where the camera is, each the command
+    word of a class the ontology puts under rs:Manipulator; UsageError for another word, naming the words."""
+    if text is None:
+        return None
+    from rsk.errors import UsageError
+    from rsk.kb.ontology.index import Ontology
+    from rsk.kb.rdf import RS_NS
+
+    words = [w.strip() for w in text.split(",") if w.strip()]
+    if not words:
+        raise UsageError("--agents: name the agents that work there, comma-separated, e.g. --agents human,wam")
+    onto = Ontology.load()
+    known = sorted({w for t in onto.descendants(RS_NS + "Manipulator") for w in [onto.command_word(t)] if w})
+    for word in words:
+        if word not in known:
+            raise UsageError(f"--agents: {word!r} is not an agent word of the ontology; use some of "
+                             f"{', '.join(known)}, comma-separated")
+    return tuple(dict.fromkeys(words))

@@ -228,27 +228,30 @@ def run_fps(store, run: str) -> float | None:
 
 
 def build_episode(run: str, obs: Sequence[Observation], grammar: TaskGrammar, smooth: bool = True,
-                  fps: float | None = None, causal: bool = True) -> Episode:
-    """Steps, tasks and expectations of one run's observations."""
+                  fps: float | None = None, causal: bool = True, workcell: Sequence[str] | None = None) -> Episode:
+    """Steps, tasks and expectations of one run's observations; `workcell`: the agents known to work there
+    (decoder.next_steps)."""
     base = run[: -len("run")] if run.endswith("run") else run
     obs = list(obs)
     steps = decode(obs, grammar) if smooth else raw_steps(obs)
     episode = Episode(run, base, obs, steps, fps=fps)
     episode.tasks = group_tasks(steps, grammar)
     agents = list(dict.fromkeys(s.key.agent for s in steps if s.key.agent))
-    episode.expected = [expect_next(steps[max(0, i + 1 - HISTORY): i + 1], grammar, agents) for i in range(len(steps))]
-    episode.clip_expected = clip_expectations(obs, grammar) if causal else []
+    episode.expected = [expect_next(steps[max(0, i + 1 - HISTORY): i + 1], grammar, agents, workcell)
+                        for i in range(len(steps))]
+    episode.clip_expected = clip_expectations(obs, grammar, workcell) if causal else []
     return episode
 
 
 def build_episodes(store, grammar: TaskGrammar | None = None, smooth: bool = True,
-                   causal: bool = True) -> list[Episode]:
+                   causal: bool = True, workcell: Sequence[str] | None = None) -> list[Episode]:
     """An Episode per run of the store (or saved file, or endpoint), in run order."""
     grammar = grammar or TaskGrammar.load()
     runs = observations(store)
     if not runs:
         raise UsageError("the source holds no clips (rs:Clip with rs:inRun); caption a video first")
-    return [build_episode(run, obs, grammar, smooth, run_fps(store, run), causal) for run, obs in sorted(runs.items())]
+    return [build_episode(run, obs, grammar, smooth, run_fps(store, run), causal, workcell)
+            for run, obs in sorted(runs.items())]
 
 
 class Tracker:
@@ -259,25 +262,27 @@ class Tracker:
     next step of each possible current step, weighed by how probable that current step is.
     """
 
-    def __init__(self, grammar: TaskGrammar | None = None, lookback: int = LOOKBACK):
+    def __init__(self, grammar: TaskGrammar | None = None, lookback: int = LOOKBACK,
+                 workcell: Sequence[str] | None = None):
         self.grammar = grammar or TaskGrammar.load()
         self.lookback = lookback
+        self.workcell = tuple(workcell or ())  # the agents known to work there (decoder.next_steps)
         self.observations: list[Observation] = []
 
     def add(self, obs: Observation) -> Expected | None:
         self.observations.append(obs)
         window = self.observations[-self.lookback:]
         steps = decode(window, self.grammar)
-        return expect_after(steps, filtered(window, self.grammar), self.grammar, current=obs)
+        return expect_after(steps, filtered(window, self.grammar), self.grammar, current=obs, workcell=self.workcell)
 
 
 def expect_after(steps: Sequence[Step], posterior, grammar: TaskGrammar, floor: float = 1e-3,
-                 current: Observation | None = None) -> Expected | None:
+                 current: Observation | None = None, workcell: Sequence[str] | None = None) -> Expected | None:
     """The most probable next step when the current one is uncertain: sum over the current step's posterior
     (key, poured, probability) of P(next | that step, the steps before it). `current`: the latest clip,
     whose anticipation (what its agent reaches for) names the object of a step the history cannot."""
     if not posterior:
-        return expect_next(steps, grammar)
+        return expect_next(steps, grammar, workcell=workcell)
     scores: dict[StepKey, float] = {}
     before = list(steps[:-1]) if steps else []
     for key, poured, p in posterior:
@@ -288,18 +293,19 @@ def expect_after(steps: Sequence[Step], posterior, grammar: TaskGrammar, floor: 
         else:
             history = [*steps, Step(key, 0, 0, 0.0, 0.0, p, poured,
                                     anticipation=_anticipation_for(key, current) if current is not None else {})]
-        for nxt, q in next_steps(history, grammar).items():
+        for nxt, q in next_steps(history, grammar, workcell=workcell).items():
             if nxt != key:
                 scores[nxt] = scores.get(nxt, 0.0) + p * q
     if not scores:
-        return expect_next(steps, grammar)
+        return expect_next(steps, grammar, workcell=workcell)
     key, q = max(scores.items(), key=lambda kv: kv[1])
     return Expected(key, round(q, 4))
 
 
-def clip_expectations(obs: Sequence[Observation], grammar: TaskGrammar) -> list[Expected | None]:
+def clip_expectations(obs: Sequence[Observation], grammar: TaskGrammar,
+                      workcell: Sequence[str] | None = None) -> list[Expected | None]:
     """For each clip, the expected next step from the clips up to it only."""
-    tracker = Tracker(grammar)
+    tracker = Tracker(grammar, workcell=workcell)
     return [tracker.add(o) for o in obs]
 
 
@@ -648,7 +654,7 @@ class EpisodesRun:
 
 
 def with_episodes(source, grammar: TaskGrammar | None = None, smooth: bool = True, write: bool = False,
-                  causal: bool = True) -> EpisodesRun:
+                  causal: bool = True, workcell: Sequence[str] | None = None) -> EpisodesRun:
     """Episodes of SOURCE (a saved file, a store folder or an endpoint), with the step layer beside its clips.
 
     `write=True` writes the steps into SOURCE itself (a store folder or an endpoint, opened read-write),
@@ -668,7 +674,7 @@ def with_episodes(source, grammar: TaskGrammar | None = None, smooth: bool = Tru
         store = open_store(spec, durability="transaction")
         if has_steps(store):
             drop_episodes(store)
-        episodes = build_episodes(store, grammar, smooth, causal)
+        episodes = build_episodes(store, grammar, smooth, causal, workcell)
         write_episodes(store, episodes, grammar)
         return EpisodesRun(episodes, store, True)
     src = open_store(source, read_only=True)
@@ -678,7 +684,7 @@ def with_episodes(source, grammar: TaskGrammar | None = None, smooth: bool = Tru
         src.close()
     if has_steps(mem):
         drop_episodes(mem)
-    episodes = build_episodes(mem, grammar, smooth, causal)
+    episodes = build_episodes(mem, grammar, smooth, causal, workcell)
     write_episodes(mem, episodes, grammar)
     return EpisodesRun(episodes, mem, False)
 

@@ -12,7 +12,7 @@ the moment the clip is captioned.
 """
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, Sequence
 
 from rsk.kb.episodes.decoder import observation
 from rsk.kb.episodes.episode import Tracker, expectation_lines, expected_json
@@ -22,12 +22,12 @@ from rsk.kb.episodes.grammar import TaskGrammar
 class Expectations:
     """A recorder consumer: each clip's expected next step, into the graph and onto its record."""
 
-    def __init__(self, graph: Any, grammar: TaskGrammar | None = None):
+    def __init__(self, graph: Any, grammar: TaskGrammar | None = None, workcell: Sequence[str] | None = None):
         from rsk.kb.ontology.linking import Linker
 
         self.graph = graph
         self.grammar = grammar or TaskGrammar.load()
-        self.tracker = Tracker(self.grammar)
+        self.tracker = Tracker(self.grammar, workcell=workcell)
         self.linker = Linker.default()
         self.written = 0
 

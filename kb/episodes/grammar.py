@@ -54,6 +54,8 @@ class TaskGrammar:
     counts: dict[str, dict[str, float]] = field(default_factory=dict)  # phase -> next phase -> count
     durations: dict[str, float] = field(default_factory=dict)  # phase -> mean length in seconds
     spreads: dict[str, float] = field(default_factory=dict)  # phase -> standard deviation of the length, s
+    # workcell (agents present, `+`-joined) -> "<phase before> <phase>" -> next phase -> count
+    contexts: dict[str, dict[str, dict[str, float]]] = field(default_factory=dict)
     source: str = ""
     cache: dict = field(default_factory=dict, repr=False, compare=False)  # the decoder's matrices of this grammar
 
@@ -103,6 +105,12 @@ class TaskGrammar:
         # training videos follow one script; what the grammar allows and they never showed keeps a share
         uniform = 1.0 / len(out)
         return {k: (1 - UNSEEN) * (v / total if total else uniform) + UNSEEN * uniform for k, v in out.items()}
+
+    def in_workcell(self, workcell: str, before: str, phase: str) -> dict[str, float] | None:
+        """How often each next phase (`other:` for the other agent) followed `phase` after `before` (a phase,
+        `other:` when another agent took it, or `^` at the start) in training videos with this workcell's
+        agents (`+`-joined words); None where training never showed it."""
+        return self.contexts.get(workcell, {}).get(f"{before} {phase}") or None
 
     def stay(self, phase: str, hop: float) -> float:
         """Probability that the next clip (hop seconds later) is still in this step."""
@@ -164,7 +172,7 @@ def _grammar(ontology: Graph, transitions_json: str) -> TaskGrammar:
     tasks = _task_types(ontology, word_of)
     return TaskGrammar(classes, successors, before, after, via, tasks,
                        counts=transitions.get("counts", {}), durations=transitions.get("durations", {}),
-                       spreads=transitions.get("spreads", {}),
+                       spreads=transitions.get("spreads", {}), contexts=transitions.get("contexts", {}),
                        source=transitions.get("source", ""))
 
 

@@ -240,6 +240,7 @@ def record_run(
     expect: bool = False,
     min_confidence: float | None = None,
     on_notice: Callable[[str], Any] | None = None,
+    workcell: Sequence[str] | None = None,
 ) -> RunReport:
     """Record a caption run into a file, stdout (`sink`) or a store; returns what was done.
 
@@ -255,6 +256,7 @@ def record_run(
     min_confidence: clips whose confidence is below it are not recorded, only counted (`withheld`).
     on_notice: handed a line when the picture is lost (a clip of blank or noisy frames after one with a
     scene, or the first clip) and when it comes back, so that a covered lens is seen while it lasts.
+    workcell: the agents known to work where the camera is, for the expected next step (`rsk caption --agents`).
     """
     if min_confidence is not None and not 0.0 <= min_confidence <= 1.0:
         raise UsageError(f"--min-confidence {min_confidence:g}: a probability, 0 to 1")
@@ -289,7 +291,7 @@ def record_run(
     if expect:
         from rsk.kb.episodes.expectation import Expectations
 
-        consumers.append(Expectations(graph))
+        consumers.append(Expectations(graph, workcell=workcell))
     if emit == "jsonl":
         consumers.append(JsonLines(text_sink, graph.base))
     if emit == "nquads":

@@ -50,3 +50,44 @@ def test_ask_formats_sparql_and_errors():
     assert r.exit_code == 2 and "did you mean glass_cup" in r.output
     r = runner.invoke(app, ["ask", DEMO, "how many times did the human grasp?"])
     assert r.exit_code == 1 and "0 times" in r.output
+
+
+def test_episodes_and_caption_take_the_workcell(tmp_path):
+    """`rsk episodes --agents human,wam` on a saved run where a human points and withdraws: the last step's
+    expected next is the WAM's reach (a human beside a robot hands over), where without it the human grasps
+    what it pointed at; `rsk caption --agents` with a word that names no manipulator is refused (exit 2)."""
+    from rsk.kb.graph.dynamic_graph import DynamicGraph
+
+    dg = DynamicGraph(None, base="urn:rsk:run:cell/", fps=30.0)
+    k = 0
+    for text in ("human empty_move",) * 3 + ("human point glass_cup",) * 3 + ("human empty_move",) * 3:
+        dg.add_clip(text, 15 * k, 15 * k + 29, 30.0, confidence=0.95, token_probs=[0.95] * len(text.split()))
+        k += 1
+    saved = tmp_path / "run.nq"
+    saved.write_bytes(dg.store.dump())
+
+    def last_expected(*extra):
+        r = runner.invoke(app, ["episodes", str(saved), "--emit", "json", *extra])
+        assert r.exit_code == 0, r.output
+        step = json.loads(r.output)["episodes"][0]["steps"][-1]
+        return step["action"], step["expected_next"]
+
+    assert last_expected()[1]["agent"] == "human" and last_expected()[1]["action"] == "grasp"
+    action, nxt = last_expected("--agents", "human,wam")
+    assert action == "empty_move" and (nxt["agent"], nxt["action"]) == ("wam", "empty_move")
+    r = runner.invoke(app, ["episodes", str(saved), "--agents", "human,cup"])
+    assert r.exit_code == 2 and r.output.count("rsk: error:") == 1 and "'cup' is not an agent word" in r.output
+    r = runner.invoke(app, ["caption", str(ROOT / "examples" / "pour.mp4"), "--agents", "robbot", "-o",
+                            str(tmp_path / "x.ttl")])
+    assert r.exit_code == 2 and "'robbot' is not an agent word" in r.output and not (tmp_path / "x.ttl").exists()
+    # while captioning: beside a WAM, the human's first reach is expected to end in a pointing
+    expected = {}
+    for cell in (None, "human,wam"):
+        out = tmp_path / f"pour-{cell}.jsonl"
+        r = runner.invoke(app, ["caption", str(ROOT / "examples" / "pour.mp4"), "--emit", "jsonl", "-o", str(out),
+                                "--no-progress", *(["--agents", cell] if cell else [])])
+        assert r.exit_code == 0, r.output
+        expected[cell] = [(json.loads(line)["expected_next"] or {}).get("action")
+                          for line in out.read_text().splitlines()]
+    assert expected[None][1] == "grasp" and expected["human,wam"][1] == "point"
+    assert expected[None][2:] == expected["human,wam"][2:]

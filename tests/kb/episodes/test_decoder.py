@@ -146,3 +146,53 @@ def test_the_array_forms_equal_the_definitions(grammar):
     expected = [[transition(grammar, a, b, 0.5) for b in states] for a in states]
     assert np.allclose(matrix, expected, rtol=0, atol=1e-9)
     assert np.allclose(emissions(obs, states), [[emission(o, s.key) for s in states] for o in obs], rtol=0, atol=1e-9)
+
+
+def test_learned_contexts_count_per_workcell_and_step_before(grammar):
+    """learn_transitions counts, per set of agents present, what followed each step after the step before:
+    a human alone grasps after pointing, a human beside a WAM hands over; the table of all videos is the
+    same as without contexts."""
+    from rsk.kb.episodes.decoder import learn_transitions
+
+    alone = [(0, 1, "human empty_move"), (1, 2, "human point glass_cup"), (2, 3, "human empty_move"),
+             (3, 4, "human grasp glass_cup")]
+    shared = [(0, 1, "human empty_move"), (1, 2, "human point glass_cup"), (2, 3, "human empty_move"),
+              (3, 4, "wam empty_move"), (4, 5, "wam grasp glass_cup")]
+    table = learn_transitions([alone, shared], grammar, agents=[None, ["wam", "human"]])
+    cells = table["contexts"]
+    assert set(cells) == {"human", "human+wam"}
+    assert cells["human"]["Pointing EmptyMoving"] == {"Grasping": 1}
+    assert cells["human+wam"]["Pointing EmptyMoving"] == {"other:EmptyMoving": 1}
+    assert cells["human+wam"]["^ EmptyMoving"] == {"Pointing": 1}
+    assert cells["human+wam"]["other:EmptyMoving EmptyMoving"] == {"Grasping": 1}
+    assert table["counts"]["EmptyMoving"] == {"Pointing": 2, "Grasping": 2, "other:EmptyMoving": 1}
+    assert {k: v for k, v in learn_transitions([alone, shared], grammar).items() if k != "contexts"} == \
+        {k: v for k, v in table.items() if k != "contexts"}
+
+
+def test_a_declared_workcell_changes_what_comes_next(grammar):
+    """The bundled table (learned from the training videos): after a pointing and the withdraw, a human
+    alone grasps what it pointed at, a human who shares the cell with a WAM hands over to it; at the first
+    reach, beside a WAM, the human points. Without a workcell the expectation is what it was."""
+    from rsk.kb.episodes.decoder import parse_workcell
+
+    after_point = decode(clips(("human empty_move", 3, 0.95), ("human point glass_cup", 3, 0.95),
+                               ("human empty_move", 3, 0.95)), grammar)
+    plain = expect_next(after_point, grammar)
+    assert expect_next(after_point, grammar, workcell=("human",)).key == plain.key
+    assert (plain.key.agent, plain.key.action, plain.key.obj) == ("human", "grasp", "glass_cup")
+    handed = expect_next(after_point, grammar, workcell=parse_workcell("human,wam"))
+    assert (handed.key.agent, handed.key.action) == ("wam", "empty_move") and 0.5 < handed.probability <= 1
+    first = decode(clips(("human empty_move", 3, 0.95)), grammar)
+    assert expect_next(first, grammar).key.action == "grasp"
+    assert expect_next(first, grammar, workcell=("human", "wam")).key.action == "point"
+
+
+@pytest.mark.parametrize("text", ["", " , ", "human,robbot", "glass_cup"])
+def test_a_workcell_names_manipulator_words_only(text):
+    from rsk.errors import UsageError
+    from rsk.kb.episodes.decoder import parse_workcell
+
+    with pytest.raises(UsageError, match="--agents"):
+        parse_workcell(text)
+    assert parse_workcell("wam, human,wam") == ("wam", "human")
