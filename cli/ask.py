@@ -26,6 +26,9 @@ def ask(
     show_sparql: bool = typer.Option(
         False, "--show-sparql",
         help="Print the SPARQL the question compiles to (on stderr) and answer by it, not from the step table."),
+    agents: Optional[str] = typer.Option(
+        None, "--agents", help="The agents that work where the camera is (e.g. human,wam), for what comes next "
+                               "when the steps are derived here (as `rsk episodes --agents`)."),
 ) -> None:
     """Answer a question about what happened, when, to what, and what comes next.
 
@@ -41,11 +44,17 @@ def ask(
     from rsk.kb.episodes.question import compile_question
     from rsk.kb.graph.store import open_store
 
+    from rsk.kb.episodes.decoder import parse_workcell
+
     compile_question(question)  # an unreadable question fails before the source is read
+    workcell = parse_workcell(agents)
     check_writable(out)
     store = open_store(source, read_only=True)
     if not has_steps(store):
-        store = with_episodes(store, causal=False).store
+        store = with_episodes(store, causal=False, workcell=workcell).store
+    elif workcell is not None:
+        typer.echo(f"rsk: note: {source} holds its steps already, with their expectations; --agents applies where "
+                   "rsk derives them (`rsk episodes SOURCE --write --agents ...` derives them again)", err=True)
     try:
         # --show-sparql answers by the SPARQL it prints (the reference path); otherwise a store folder is
         # answered from its step table, the same rows

@@ -80,6 +80,15 @@ def test_episodes_and_caption_take_the_workcell(tmp_path):
     r = runner.invoke(app, ["caption", str(ROOT / "examples" / "pour.mp4"), "--agents", "robbot", "-o",
                             str(tmp_path / "x.ttl")])
     assert r.exit_code == 2 and "'robbot' is not an agent word" in r.output and not (tmp_path / "x.ttl").exists()
+    for cell, said in ((None, "human grasp glass_cup"), ("human,wam", "wam empty_move")):
+        r = runner.invoke(app, ["ask", str(saved), "what happens next?", "--emit", "csv",
+                                *(["--agents", cell] if cell else [])])
+        assert r.exit_code == 0 and r.output.splitlines()[1].startswith(said + ","), r.output
+    store = tmp_path / "store"
+    assert runner.invoke(app, ["merge", str(saved), "-o", str(store)]).exit_code == 0
+    assert runner.invoke(app, ["episodes", str(store), "--write"]).exit_code == 0
+    r = runner.invoke(app, ["ask", str(store), "what happens next?", "--agents", "human,wam"])
+    assert r.exit_code == 0 and "holds its steps already" in r.output
     # while captioning: beside a WAM, the human's first reach is expected to end in a pointing
     expected = {}
     for cell in (None, "human,wam"):
