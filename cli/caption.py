@@ -33,11 +33,8 @@ def caption(
     agents: str | None = typer.Option(None, "--agents", help="The agents that work where the camera is, comma-separated (e.g. human,wam): the expected next step follows what training showed with those agents present."),
 ) -> None:
     """Caption a video stream into the time-stamped dynamic knowledge graph, clip by clip; Ctrl-C stops cleanly, every clip so far in the output (exit 130)."""
-    from rsk.cli.wiring import caption_clips
-    from rsk.kb.episodes.decoder import parse_workcell
-    from rsk.kb.graph.recorder import record_run
-    workcell = parse_workcell(agents)
+    from rsk.cli.wiring import caption_clips, record_run
     clips = lambda: caption_clips(source, checkpoint, perception=perception, window=window, tail=tail, fps=fps, realtime=realtime, topic=topic, backbone_weights=backbone_weights, runtime=runtime.value, attention_video=attention_video, progress=sys.stderr if progress and sys.stderr.isatty() else None)  # noqa: E731 - opened once the outputs are checked
-    run = record_run(clips, emit=emit.value if emit else None, out=out, store=store, validate=validate, expect=expect, base=base, sink=sys.stdout, on_result=lambda r: typer.echo(r.line(), err=True), min_confidence=min_confidence, on_notice=lambda line: typer.echo(line, err=True), workcell=workcell)
+    run = record_run(clips, emit=emit.value if emit else None, out=out, store=store, validate=validate, expect=expect, base=base, sink=sys.stdout, on_result=lambda r: typer.echo(r.line(), err=True), min_confidence=min_confidence, on_notice=lambda line: typer.echo(line, err=True), agents=agents)
     typer.echo(("interrupted: " if run.interrupted else "") + run.summary(), err=True)
     raise typer.Exit(130 if run.interrupted else 1 if run.violations else 0)

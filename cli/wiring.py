@@ -2,10 +2,13 @@
 real world (rsk.kb.ontology.grounding), so every command that captions gives what `rsk caption` gives.
 
     clips = caption_clips("video.mp4")        # an rsk.clip.ClipStream
+    run = record_run(lambda: clips, out=Path("run.ttl"))   # rsk.kb.graph.recorder, re-exported here
 """
 from __future__ import annotations
 
 from typing import Any
+
+from rsk.kb.graph.recorder import record_run  # noqa: F401  what a command records a caption run with
 
 
 def caption_clips(source: str, checkpoint=None, *, perception: bool = True, **options: Any):

@@ -240,7 +240,7 @@ def record_run(
     expect: bool = False,
     min_confidence: float | None = None,
     on_notice: Callable[[str], Any] | None = None,
-    workcell: Sequence[str] | None = None,
+    agents: str | Sequence[str] | None = None,
 ) -> RunReport:
     """Record a caption run into a file, stdout (`sink`) or a store; returns what was done.
 
@@ -256,8 +256,12 @@ def record_run(
     min_confidence: clips whose confidence is below it are not recorded, only counted (`withheld`).
     on_notice: handed a line when the picture is lost (a clip of blank or noisy frames after one with a
     scene, or the first clip) and when it comes back, so that a covered lens is seen while it lasts.
-    workcell: the agents known to work where the camera is, for the expected next step (`rsk caption --agents`).
+    agents: the agents known to work where the camera is, for the expected next step: words, or the
+    comma-separated text of `rsk caption --agents` (checked against the ontology before anything is written).
     """
+    from rsk.kb.episodes.decoder import parse_workcell
+
+    workcell = parse_workcell(agents) if isinstance(agents, str) else agents
     if min_confidence is not None and not 0.0 <= min_confidence <= 1.0:
         raise UsageError(f"--min-confidence {min_confidence:g}: a probability, 0 to 1")
     emit = output_format(emit, out, store)
