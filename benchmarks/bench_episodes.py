@@ -45,12 +45,6 @@ def gt_steps(segments, grammar):
     return with_poured(steps)
 
 
-def scene_agents(video) -> list[str]:
-    """The manipulators in a rendered video's scene (its meta.json), whether or not they act."""
-    meta = Path(video.source).parent / "meta.json"
-    return list(json.loads(meta.read_text(encoding="utf-8"))["manipulators"])
-
-
 def step_key(key) -> tuple:
     """What the next-step score compares: who, which action, on which container."""
     return (key.agent, key.action, key.obj) if key is not None else None
@@ -118,7 +112,7 @@ def main() -> int:
                 dg.add_clip(r["caption"], r["start_frame"], r["end_frame"], v.fps, confidence=r["confidence"],
                             token_probs=r["token_probs"],
                             anticipation=[(a["action"], a["word"], a["probability"]) for a in r.get("anticipation", ())])
-            workcell = scene_agents(v) if args.agents_from_scene else None
+            workcell = v.manipulators if args.agents_from_scene else None
             smooth = build_episodes(dg.store, grammar, workcell=workcell)[0]
             raw = build_episodes(dg.store, grammar, smooth=False, causal=False)[0]
             span = (segs[0][0], segs[-1][1])

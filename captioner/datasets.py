@@ -57,6 +57,7 @@ class VideoRecord:
     actions: list[Segment] = field(default_factory=list)
     kb: list[Segment] = field(default_factory=list)
     boxes_path: Path | None = None
+    manipulators: tuple[str, ...] = ()  # the agents in the scene (meta.json of `rsk synth`), acting or not
 
     @property
     def source(self) -> Path:
@@ -204,7 +205,8 @@ def load_video(folder: Path, task: str | None = None) -> VideoRecord:
     return VideoRecord(
         name=name, task=task, split=str(meta.get("split") or task_split(task, name)), path=folder, n_frames=n,
         fps=float(meta.get("fps", RS_RGBD_FPS)), segments=[(s.start, s.end, s.text) for s in commands],
-        frames=frames, video=video, actions=actions, kb=kb, boxes_path=boxes if boxes.is_file() else None)
+        frames=frames, video=video, actions=actions, kb=kb, boxes_path=boxes if boxes.is_file() else None,
+        manipulators=tuple(str(m) for m in meta.get("manipulators") or ()))
 
 
 def load_rsrgbd(root: str | Path, split_filter: str | Callable[[str], bool] | None = None) -> list[VideoRecord]:

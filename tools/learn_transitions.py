@@ -29,20 +29,11 @@ def main(argv: list[str]) -> int:
         print(f"{argv[0]}: no training videos", file=sys.stderr)
         return 3
     sequences = [[(s / v.fps, (e + 1) / v.fps, text) for s, e, text in v.segments] for v in videos]
-    table = learn_transitions(sequences, agents=[present(v) for v in videos], source=f"semantics/command.txt of {len(videos)} training videos "
+    table = learn_transitions(sequences, agents=[v.manipulators or None for v in videos], source=f"semantics/command.txt of {len(videos)} training videos "
                               f"(`rsk synth --split train`, seeds {sorted({v.name.split('_')[-2] for v in videos})})")
     OUT.write_text(json.dumps(table, indent=1) + "\n")
     print(f"wrote {OUT.relative_to(ROOT)} from {len(videos)} videos")
     return 0
-
-
-def present(video) -> list[str] | None:
-    """The agents in the video's scene, from the generator's meta.json beside it (`manipulators`); None
-    (the agents its sentences name) for a dataset without one."""
-    meta = Path(video.source).parent / "meta.json"
-    if not meta.is_file():
-        return None
-    return list(json.loads(meta.read_text(encoding="utf-8")).get("manipulators") or []) or None
 
 
 if __name__ == "__main__":

@@ -645,7 +645,8 @@ def next_steps(history: Sequence[Step], grammar: TaskGrammar, agents: Iterable[s
                 arguments, named = (seen[0], None, None), seen[1]
             candidate = StepKey(agent, action, *arguments)
             out[candidate] = out.get(candidate, 0.0) + share * p * named
-            learned.setdefault(candidate, []).append((("" if same_agent else "other:") + nxt_phase, named))
+            if cell:  # the workcell's table is read below
+                learned.setdefault(candidate, []).append((("" if same_agent else "other:") + nxt_phase, named))
     row = grammar.in_workcell(workcell_name(cell), "^" if len(history) == 1 else _relative(history[-2], current, grammar),
                               phase) if cell else None
     if not row or not out:

@@ -259,9 +259,11 @@ def record_run(
     agents: the agents known to work where the camera is, for the expected next step: words, or the
     comma-separated text of `rsk caption --agents` (checked against the ontology before anything is written).
     """
-    from rsk.kb.episodes.decoder import parse_workcell
+    workcell = agents
+    if isinstance(agents, str):
+        from rsk.kb.episodes.decoder import parse_workcell
 
-    workcell = parse_workcell(agents) if isinstance(agents, str) else agents
+        workcell = parse_workcell(agents)
     if min_confidence is not None and not 0.0 <= min_confidence <= 1.0:
         raise UsageError(f"--min-confidence {min_confidence:g}: a probability, 0 to 1")
     emit = output_format(emit, out, store)
