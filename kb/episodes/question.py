@@ -271,8 +271,15 @@ def compile_question(text: str) -> Question:
         agent = r.group(1) if r else None
         flt = ""
         if agent:
-            flt = f"OPTIONAL {{ ?n rs:expectedAgent ?a }} FILTER(!BOUND(?a) || EXISTS {{ GRAPH ?g {{ ?a a ?ac }} {_values('ac', vocab.below(vocab.term(agent)))} }}) "
             # the agent must be a known term even when no expectation names it
+            classes = vocab.below(vocab.term(agent))
+            # an expected agent is `<run>entity/<its command word>`: the word says its class even where the
+            # agent never acted in the run, so that no graph types it (a WAM expected to start)
+            words = sorted({w for c in classes if (w := vocab.onto.command_word(URIRef(c)))})
+            by_word = (f"STRAFTER(STR(?a), \"/entity/\") IN ({', '.join(json.dumps(w) for w in words)}) || "
+                       if words else "")
+            flt = (f"OPTIONAL {{ ?n rs:expectedAgent ?a }} FILTER(!BOUND(?a) || {by_word}"
+                   f"EXISTS {{ GRAPH ?g {{ ?a a ?ac }} {_values('ac', classes)} }}) ")
         sparql = (PREFIXES + "SELECT ?command ?probability ?after ?step WHERE { ?step rs:expectedNext ?n ; "
                   "rs:endSeconds ?after . ?n rs:expectedCommand ?command ; rs:confidence ?probability . "
                   f"{flt}}}")

@@ -107,3 +107,22 @@ def test_many_bound_steps_are_asked_in_batches_with_the_same_answer(store, monke
     batched = ask(store, "what did the wam grasp?")
     assert len(whole.steps_bound) > 1 and batched.rows == whole.rows
     assert [r[1] for r in batched.rows] == sorted(r[1] for r in batched.rows)
+
+
+def test_an_expected_agent_that_never_acted_is_asked_for_by_its_word(tmp_path):
+    """Beside a WAM, after the human pointed and withdrew, the WAM is expected to start. It has not acted
+    in the run, so no graph types it: the question finds it by the word its entity is named by (and
+    the human, who is not expected, gets no answer)."""
+    from rsk.kb.graph.dynamic_graph import DynamicGraph
+
+    path = tmp_path / "store"
+    with DynamicGraph(path, base="urn:rsk:run:cell/") as dg:
+        script = ["human empty_move"] * 3 + ["human point glass_cup"] * 3 + ["human empty_move"] * 3
+        for k, caption in enumerate(script):
+            dg.add_clip(caption, 15 * k, 15 * k + 29, 30.0, confidence=0.95)
+    cell = with_episodes(path, causal=False, workcell=("human", "wam")).store
+    wam = ask(cell, "what will the wam do next?")
+    assert [r[0] for r in wam.rows] == ["wam empty_move"]
+    assert "wam empty_move" in ask(cell, "what will the robot do next?").values  # a class: the WAM is a robot
+    assert not ask(cell, "what will the human do next?").rows
+    assert ask(cell, "what happens next?").values == wam.values
