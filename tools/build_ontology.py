@@ -367,7 +367,19 @@ fps = dprop("fps", or_(Clip, Run), XSD.double, "frames per second",
 captionText = dprop("captionText", Clip, XSD.string, "caption text",
     "The command sentence the captioner produced for the clip.")
 confidence = dprop("confidence", Clip, confidence_range, "confidence",
-    "The model's confidence in the clip's caption, between 0 and 1 (geometric mean of the token probabilities).")
+    "The probability that the clip's caption is right, between 0 and 1: the model's sentence probability "
+    "calibrated on held-out synthetic clips, or, for a clip named by perception, the product of its "
+    "decisions' probabilities; 0 for a clip with no picture.")
+familiarity = dprop("familiarity", Clip, confidence_range, "familiarity",
+    "How like the captioning model's training frames the clip looks, between 0 and 1 (its whitened feature "
+    "energy against the checkpoint's validation clips); 0 for a clip with no picture. Below 0.3 the clip is "
+    "measured by perception. Absent where the checkpoint cannot tell.", functional=True)
+noPicture = dprop("noPicture", Clip, XSD.boolean, "no picture",
+    "True on a clip whose frames showed no scene: all blank, or noise (a covered lens, a dead feed, snow). "
+    "Its caption is worth nothing (confidence 0). Absent on a clip that showed a scene.", functional=True)
+namedBy = dprop("namedBy", Clip, XSD.string, "named by",
+    "Who chose the clip's words: 'model' (the captioner's decoder) or 'perception' (measurements of an "
+    "unfamiliar clip named through the ontology).", functional=True)
 tokenProbabilities = dprop("tokenProbabilities", Clip, XSD.string, "token probabilities",
     "The probability of each caption token, as a JSON list of floats.")
 anticipation = dprop("anticipation", Clip, XSD.string, "anticipation",

@@ -397,10 +397,12 @@ class DynamicGraph:
         reference, and what its agent is about to act on. Returns what was written."""
         return self._add(clip.text, clip.start_frame, clip.end_frame, clip.fps, clip.confidence, list(clip.probs),
                          clip.wallclock_start, clip.wallclock_end, clip.attention, strict, clip.start, clip.end,
-                         clip.words, clip.anticipation)
+                         clip.words, clip.anticipation, familiarity=clip.familiarity,
+                         picture=bool(getattr(clip, "picture", True)), named_by=clip.named_by)
 
     def _add(self, caption, start_frame, end_frame, fps, confidence, token_probs, wallclock_start, wallclock_end,
-             attention_file, strict, start, end, senses=None, anticipation=()) -> ClipWrite:
+             attention_file, strict, start, end, senses=None, anticipation=(), *, familiarity=None, picture=True,
+             named_by=None) -> ClipWrite:
         if fps <= 0:
             raise UsageError(f"fps {fps}: must be positive")
         if end_frame < start_frame or start_frame < 0:
@@ -432,6 +434,14 @@ class DynamicGraph:
             meta.append(f"{c} <{RS}confidence> {nt_double(confidence)} .\n")
         if token_probs is not None:
             meta.append(f"{c} <{RS}tokenProbabilities> {_probabilities(token_probs)} .\n")
+        # how far the caption can be trusted, beside its confidence: how training-like the clip looked,
+        # whether it showed a scene at all, and whether the model's words or perception's were kept
+        if familiarity is not None:
+            meta.append(f"{c} <{RS}familiarity> {nt_double(min(1.0, max(0.0, float(familiarity))))} .\n")
+        if not picture:
+            meta.append(f"{c} <{RS}noPicture> \"true\"^^<{XSD}boolean> .\n")
+        if named_by:
+            meta.append(f"{c} <{RS}namedBy> {nt_string(named_by)} .\n")
         if anticipation:
             meta.append(f"{c} <{RS}anticipation> {anticipation_literal(anticipation)} .\n")
         if self.model:

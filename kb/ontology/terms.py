@@ -194,6 +194,7 @@ class RS(DefinedNamespace):
     expectedCommand: URIRef
     expectedNext: URIRef
     expectedObject: URIRef
+    familiarity: URIRef
     fps: URIRef
     glassCup1: URIRef
     glassCup2: URIRef
@@ -238,6 +239,8 @@ class RS(DefinedNamespace):
     linkScore: URIRef
     milkCan1: URIRef
     moves: URIRef
+    namedBy: URIRef
+    noPicture: URIRef
     observedIn: URIRef
     oilBottle1: URIRef
     oilBottle2: URIRef

@@ -328,3 +328,46 @@ def test_rsk_caption_says_when_the_picture_is_lost_and_when_it_comes_back(tmp_pa
                      "rsk: note: clip 6 (4.0 s): the picture is back"]
     pictures = [json.loads(line)["picture"] for line in (tmp_path / "covered.jsonl").read_text().splitlines()]
     assert pictures == [True, True, True, False, False, False, True, True, True]
+
+
+def test_the_graph_says_how_far_each_clip_can_be_trusted(tmp_path):
+    """The graph of `rsk caption` carries what the JSON lines say of trust, for SPARQL and SHACL: each
+    clip's rs:familiarity and rs:namedBy, and rs:noPicture true on the clips of a covered lens (frames
+    45-104 of examples/pour.mp4 black: clips 3-5), which a query finds by it; the run conforms to the
+    clip shapes, and a familiarity outside [0, 1] or a third namer does not."""
+    import numpy as np
+
+    from rsk.captioner.stream import open_source
+    from rsk.kb.rules.shacl import validate
+
+    frames = [f.image for _, f in zip(range(150), open_source(ROOT / "examples" / "pour.mp4"))]
+    video = tmp_path / "covered.mp4"
+    writer = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*"mp4v"), 30.0, (frames[0].shape[1], frames[0].shape[0]))
+    for i, im in enumerate(frames):
+        writer.write(np.zeros_like(im) if 45 <= i < 105 else cv2.cvtColor(im, cv2.COLOR_RGB2BGR))
+    writer.release()
+    out = tmp_path / "covered.nq"
+    result = caption(video, "--emit", "nquads", "-o", out, "--no-progress")
+    assert result.exit_code == 0, result.output
+    ds = Dataset().parse(out, format="nquads")
+    blind = ds.query(f"""SELECT ?k ?f ?c WHERE {{ ?clip <{RS}noPicture> true ; <{RS}clipIndex> ?k ;
+                         <{RS}familiarity> ?f ; <{RS}confidence> ?c }} ORDER BY ?k""")
+    assert [(int(k), float(f), float(c)) for k, f, c in blind] == [(3, 0.0, 0.0), (4, 0.0, 0.0), (5, 0.0, 0.0)]
+    clips = list(ds.subjects(URIRef(RS + "clipIndex"), None))
+    familiar = {s: float(o) for s, o in ds.subject_objects(URIRef(RS + "familiarity"))}
+    named = {s: str(o) for s, o in ds.subject_objects(URIRef(RS + "namedBy"))}
+    assert len(clips) == 9 and set(familiar) == set(clips) == set(named)
+    assert all(0.0 <= f <= 1.0 for f in familiar.values()) and max(familiar.values()) > 0.5
+    assert set(named.values()) <= {"model", "perception"}
+    def trust_problems(path) -> list[str]:
+        return [r.message for r in validate(path).results
+                if any(w in r.message for w in ("familiarity", "namedBy", "noPicture"))]
+
+    assert trust_problems(out) == []
+    clip = next(iter(named))
+    lines = out.read_text().splitlines()
+    for prop, bad in (("familiarity", '"1.5"^^<http://www.w3.org/2001/XMLSchema#double>'), ("namedBy", '"oracle"')):
+        kept = [line for line in lines if not line.startswith(f"<{clip}> <{RS}{prop}> ")]
+        broken = tmp_path / f"bad-{prop}.nq"
+        broken.write_text("\n".join(kept + [f"<{clip}> <{RS}{prop}> {bad} ."]) + "\n")
+        assert len(trust_problems(broken)) == 1, prop
