@@ -367,9 +367,10 @@ fps = dprop("fps", or_(Clip, Run), XSD.double, "frames per second",
 captionText = dprop("captionText", Clip, XSD.string, "caption text",
     "The command sentence the captioner produced for the clip.")
 confidence = dprop("confidence", Clip, confidence_range, "confidence",
-    "The probability that the clip's caption is right, between 0 and 1: the model's sentence probability "
+    "A probability between 0 and 1. Of a clip: that its caption is right (the model's sentence probability "
     "calibrated on held-out synthetic clips, or, for a clip named by perception, the product of its "
-    "decisions' probabilities; 0 for a clip with no picture.")
+    "decisions' probabilities; 0 for a clip with no picture). Of a step: its clips' agreement with it; of an "
+    "expectation: that it comes next; of a word sense: that the word stands for its class.")
 familiarity = dprop("familiarity", Clip, confidence_range, "familiarity",
     "How like the captioning model's training frames the clip looks, between 0 and 1 (its whitened feature "
     "energy against the checkpoint's validation clips); 0 for a clip with no picture. Below 0.3 the clip is "
