@@ -165,6 +165,7 @@ class RunReport:
     out: str | None = None
     withheld: int = 0  # clips left out for a confidence below min_confidence
     no_picture: int = 0  # clips whose frames showed no scene (blank or noise)
+    perceived: int = 0  # clips the model found unfamiliar, named by perception through the ontology
     min_confidence: float | None = None
 
     @property
@@ -183,6 +184,9 @@ class RunReport:
         if self.no_picture:
             text += (f", {self.no_picture} clips with no picture (blank or noise: is the lens covered, "
                      "the camera dead?)")
+        if self.perceived:  # the model's words were not kept: say so, and where to read what that means
+            text += (f", {self.perceived} clips unlike the model's training frames named by perception "
+                     "(docs/real-video.md)")
         if self.out:
             text += f"; wrote {self.out}"
         return text
@@ -309,6 +313,7 @@ def record_run(
         for clip in clips:
             picture = bool(getattr(clip, "picture", True))
             report.no_picture += not picture
+            report.perceived += getattr(clip, "named_by", None) == "perception"
             if on_notice is not None and picture != had_picture:
                 on_notice(picture_notice(clip, picture))
             had_picture = picture

@@ -79,6 +79,21 @@ def test_an_unfamiliar_clip_is_named_from_perception_through_the_ontology(media)
     assert objects, "perception named no object"  # a rendered object, named by the ImageNet head's synsets
 
 
+def test_the_summary_counts_the_clips_perception_named(media, tmp_path):
+    """`rsk caption` says how many clips it found unlike its training frames and named by perception, so a
+    user pointing it at new footage knows whose words they read; a familiar run says nothing of it."""
+    out = tmp_path / "strange.jsonl"
+    result = runner.invoke(app, ["caption", str(media["rendered"]), "--checkpoint", str(media["unfamiliar"]),
+                                 "--emit", "jsonl", "-o", str(out), "--no-progress"])
+    assert result.exit_code == 0, result.output
+    named = sum(json.loads(line)["named_by"] == "perception" for line in out.read_text().splitlines())
+    assert named > 0
+    assert f", {named} clips unlike the model's training frames named by perception (docs/real-video.md)" in result.output
+    familiar = runner.invoke(app, ["caption", str(media["rendered"]), "--checkpoint", str(media["familiar"]),
+                                   "--emit", "jsonl", "-o", str(tmp_path / "familiar.jsonl"), "--no-progress"])
+    assert familiar.exit_code == 0 and "named by perception" not in familiar.output
+
+
 def test_where_perception_sees_nothing_to_act_on_the_model_keeps_its_words(media):
     """A frame of coloured shapes holds nothing the ImageNet head knows: perception measured only the
     manipulator's kind, and a sentence built on that alone would be a guess (`robot empty_move`)."""
