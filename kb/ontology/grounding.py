@@ -5,7 +5,8 @@
     words.text, words.confidence, [(w.token, w.term, w.confidence) for w in words.words]
 
 Perception (rsk.captioner.perception) measures; this module names. Three decisions, each a
-probability, so the sentence's confidence is their product:
+probability; the sentence's confidence is their product times how sure perception is that the object it
+names is the one acted on (the share of the run's manipulation seen there, `Grounded.acted_share`):
 
 - **The object** — the ImageNet head's probabilities of the acted-on region are synsets; the ontology's
   `skos:exactMatch` / `skos:closeMatch` turn each synset into the classes it is evidence for (its mass
@@ -74,6 +75,9 @@ class Grounded:
     words: tuple[Word, ...]
     distribution: Mapping[str, float] = field(default_factory=dict)  # the action filter's state
     seen: bool = True  # False: nothing to act on was seen, so only the manipulator's kind was measured
+    # the share of the run's manipulation evidence (SceneObject.focus) on the object the sentence names:
+    # how sure perception is that this is the object acted on (1 when it names none)
+    acted_share: float = 1.0
 
     @property
     def tokens(self) -> list[str]:
@@ -84,13 +88,20 @@ class Grounded:
         return " ".join(self.tokens)
 
     @property
-    def confidence(self) -> float:
-        """Probability that the whole sentence is right: the product of its decisions."""
+    def decisions(self) -> float:
+        """The product of its words' decisions: each word right, given the object it names is the one
+        acted on."""
         out = 1.0
         for w in self.words:
             if w.role != "relation":
                 out *= w.confidence
         return out
+
+    @property
+    def confidence(self) -> float:
+        """Probability that the whole sentence is right: its decisions, and that its object is the one
+        acted on."""
+        return self.decisions * self.acted_share
 
 
 @dataclass(frozen=True)
@@ -278,7 +289,21 @@ class Grounder:
                       Word(named.token, "source", named.term, named.confidence)]
         elif action != "empty_move" and named is not None:
             words.append(Word(named.token, "patient", named.term, named.confidence))
-        return Grounded(tuple(words), belief, seen=obj is not None)
+        share = 1.0
+        if any(w.role in ("patient", "source") for w in words):
+            share = self.acted_share(scene, obj)
+        return Grounded(tuple(words), belief, seen=obj is not None, acted_share=share)
+
+    @staticmethod
+    def acted_share(scene: Any, obj: Any) -> float:
+        """The share of the manipulation perception has seen in the run (each object's focus: motion around
+        it, its own moves, the end effector's nearness) that lies on `obj`: where a run handles one object it
+        is near 1, where several were handled or sit at the gripper it is split. No parameter: a share."""
+        focus = [max(0.0, float(getattr(o, "focus", 0.0))) for o in getattr(scene, "objects", ())]
+        total = sum(focus)
+        if total <= 0:
+            return 1.0 / max(1, len(focus))
+        return min(1.0, max(0.0, float(getattr(obj, "focus", 0.0))) / total)
 
     @staticmethod
     def acted_on(scene: Any):
@@ -314,8 +339,8 @@ class GroundedStream:
     the model does not find it familiar, e.g. real camera footage) gets the grounded sentence, a
     WordSense (class and confidence) per word, and the sentence's probability as its confidence, unless
     the model's calibrated confidence in its own sentence (which falls with the clip's unfamiliarity)
-    is higher, or perception saw nothing to act on (it measured only who acts); every other clip keeps
-    the model's words, each linked to the class it names.
+    is at least perception's in its decisions, or perception saw nothing to act on (it measured only who
+    acts); every other clip keeps the model's words, each linked to the class it names.
     """
 
     def __init__(self, stream: Any):
@@ -359,7 +384,12 @@ def ground_observation(clip: Any, grounder: Grounder) -> Any:
 
     said = grounder.ground(clip.scene) if clip.scene is not None else None
     decoder = clip.sentence_confidence
-    if said is None or not said.seen or (decoder is not None and decoder >= said.confidence):
+    # Whose words: the model's where its calibrated confidence is at least perception's in its decisions
+    # (what the clip did to the object perception names). The sentence's confidence then also counts how
+    # sure perception is that this object is the one acted on (Grounded.acted_share); the choice does not,
+    # since on real footage the model's calibration, extrapolated far past the looks it was fitted on,
+    # would otherwise win clips it names with fiction (docs/real-video.md).
+    if said is None or not said.seen or (decoder is not None and decoder >= said.decisions):
         # the model's own words: familiar clips, unfamiliar ones its calibration still trusts more, and
         # those where perception saw nothing to act on (its sentence would be a guess, not a measurement)
         linker = grounder.linker

@@ -160,6 +160,11 @@ def test_the_real_clips(tmp_path):
     cells = [c.strip() for c in constant.strip("|").split("|")]
     # clips, kind, human / robot, arm, action, exact, hP/hR/hF, coarse, sentence
     assert cells[1] == "229" and cells[2] == "0.50" and cells[5] == "0.31" and cells[8] == "0.20" and cells[9] == "0.07"
+    # the shipped model, with perception: still too sure in absolute terms, but perception's sentences count
+    # how sure it is that the object named is the one acted on (ECE 0.37 before, AUROC 0.89)
+    model = next(line for line in result.output.splitlines() if line.startswith("| seq2seq-concat-att"))
+    cells = [c.strip() for c in model.strip("|").split("|")]
+    assert cells[1] == "229" and float(cells[12]) <= 0.25 and float(cells[13]) >= 0.85, model
     records = rows(preds)
     assert len(records) == 2 and all(len(v) == 229 for v in records.values())
     per_video = Counter(r["video"] for r in next(iter(records.values())))

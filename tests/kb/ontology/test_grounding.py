@@ -105,6 +105,53 @@ def test_grounded_sentences_parse_and_carry_a_class_and_confidence_per_word():
     assert human.words[0].token == "human" and human.words[0].confidence == pytest.approx(0.95)
 
 
+def test_a_sentence_is_as_sure_of_its_object_as_the_run_is_that_it_is_the_one_acted_on():
+    """The object word says what the region is; the sentence also claims it is the object acted on, and
+    perception is only as sure of that as the share of the run's manipulation (focus) it has seen there.
+    Alone, the object holds it all; beside one that drew three times its focus, a quarter. A sentence
+    naming no object does not depend on it. The choice between perception's words and the model's is
+    made on the decisions alone (ground_observation)."""
+    def two(other_focus: float) -> Scene:
+        acted = SceneObject(0, (0.4, 0.4, 0.5, 0.5), {WATER_BOTTLE: 0.9}, 0.9, 1.0, 0.5, 0.2, True, False, 1.0)
+        other = SceneObject(1, (0.8, 0.8, 0.9, 0.9), {COFFEE_MUG: 0.9}, 0.9, 0.0, 0.0, 3.0, True, False, other_focus)
+        return Scene((acted, other), 0.1, None, 0.0, 0.0, 0.1, 10)
+
+    alone = Grounder.default().ground(scene(displacement=1.0, surroundings=0.5, reach=0.2))
+    shared = Grounder.default().ground(two(3.0))
+    assert alone.text == shared.text == "robot move bottle"
+    assert alone.acted_share == pytest.approx(1.0) and shared.acted_share == pytest.approx(0.25)
+    assert shared.decisions == pytest.approx(math.prod(w.confidence for w in shared.words))
+    assert shared.confidence == pytest.approx(0.25 * shared.decisions) and shared.decisions == pytest.approx(alone.decisions)
+    empty = Grounder.default().ground(Scene((), 0.3, None, 0.0, 0.0, 0.2, 10))
+    assert empty.acted_share == 1.0 and empty.confidence == empty.decisions
+
+
+def test_perception_keeps_its_words_on_its_decisions_and_reports_its_share():
+    """A clip whose model is calibrated between perception's sentence confidence and its decisions: the
+    words are perception's (chosen on the decisions), the clip's confidence counts the share."""
+    import dataclasses
+
+    from rsk.clip import ClipObservation
+    from rsk.kb.ontology.grounding import ground_observation
+
+    def two() -> Scene:
+        acted = SceneObject(0, (0.4, 0.4, 0.5, 0.5), {WATER_BOTTLE: 0.9}, 0.9, 1.0, 0.5, 0.2, True, False, 1.0)
+        other = SceneObject(1, (0.8, 0.8, 0.9, 0.9), {COFFEE_MUG: 0.9}, 0.9, 0.0, 0.0, 3.0, True, False, 3.0)
+        return Scene((acted, other), 0.1, None, 0.0, 0.0, 0.1, 10)
+
+    said = Grounder.default().ground(two())
+    between = (said.confidence + said.decisions) / 2
+    clip = ClipObservation(index=0, start_frame=0, end_frame=29, start=0.0, end=0.97, fps=30.0,
+                           tokens=("wam", "grasp", "glass_cup"), probs=(0.9, 0.9, 0.9),
+                           familiarity=0.01, sentence_confidence=between, scene=two())
+    out = ground_observation(clip, Grounder.default())
+    assert out.named_by == "perception" and " ".join(out.tokens) == said.text
+    assert out.sentence_confidence == pytest.approx(said.confidence)
+    kept = ground_observation(dataclasses.replace(clip, sentence_confidence=said.decisions + 0.01),
+                              Grounder.default())
+    assert kept.named_by == "model" and kept.tokens == ("wam", "grasp", "glass_cup")
+
+
 def test_nothing_recognised_says_an_empty_move_without_evidence_for_it():
     """With nothing seen to act on, the sentence can only say `empty_move`, but nothing measured it: its
     confidence is the task grammar's alone and does not grow clip after clip (rendered objects in unseen
