@@ -307,10 +307,8 @@ def test_a_feed_with_no_picture_is_counted_in_the_summary(tmp_path):
     assert all(json.loads(line)["picture"] is True for line in (tmp_path / "pour.jsonl").read_text().splitlines())
 
 
-def test_rsk_caption_says_when_the_picture_is_lost_and_when_it_comes_back(tmp_path):
-    """examples/pour.mp4 with frames 45-104 black (a lens covered for two seconds): one warning at the
-    first clip all black (clip 3, frames 45-74), one note when a clip shows the scene again (clip 6), and
-    nothing for the clips before."""
+def covered_lens(tmp_path: Path) -> Path:
+    """examples/pour.mp4's first 150 frames with frames 45-104 black: a lens covered for two seconds."""
     import numpy as np
 
     from rsk.captioner.stream import open_source
@@ -321,6 +319,14 @@ def test_rsk_caption_says_when_the_picture_is_lost_and_when_it_comes_back(tmp_pa
     for i, im in enumerate(frames):
         writer.write(np.zeros_like(im) if 45 <= i < 105 else cv2.cvtColor(im, cv2.COLOR_RGB2BGR))
     writer.release()
+    return video
+
+
+def test_rsk_caption_says_when_the_picture_is_lost_and_when_it_comes_back(tmp_path):
+    """examples/pour.mp4 with frames 45-104 black (a lens covered for two seconds): one warning at the
+    first clip all black (clip 3, frames 45-74), one note when a clip shows the scene again (clip 6), and
+    nothing for the clips before."""
+    video = covered_lens(tmp_path)
     result = caption(video, "--emit", "jsonl", "-o", tmp_path / "covered.jsonl", "--no-progress")
     assert result.exit_code == 0, result.output
     lines = [line for line in result.output.splitlines() if "picture" in line and not line.startswith("captioned")]
@@ -333,19 +339,11 @@ def test_rsk_caption_says_when_the_picture_is_lost_and_when_it_comes_back(tmp_pa
 def test_the_graph_says_how_far_each_clip_can_be_trusted(tmp_path):
     """The graph of `rsk caption` carries what the JSON lines say of trust, for SPARQL and SHACL: each
     clip's rs:familiarity and rs:namedBy, and rs:noPicture true on the clips of a covered lens (frames
-    45-104 of examples/pour.mp4 black: clips 3-5), which a query finds by it; the run conforms to the
-    clip shapes, and a familiarity outside [0, 1] or a third namer does not."""
-    import numpy as np
-
-    from rsk.captioner.stream import open_source
+    45-104 of examples/pour.mp4 black: clips 3-5), which a query finds by it; the run passes the
+    clip shapes' checks of them, and a familiarity outside [0, 1] or a third namer does not."""
     from rsk.kb.rules.shacl import validate
 
-    frames = [f.image for _, f in zip(range(150), open_source(ROOT / "examples" / "pour.mp4"))]
-    video = tmp_path / "covered.mp4"
-    writer = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*"mp4v"), 30.0, (frames[0].shape[1], frames[0].shape[0]))
-    for i, im in enumerate(frames):
-        writer.write(np.zeros_like(im) if 45 <= i < 105 else cv2.cvtColor(im, cv2.COLOR_RGB2BGR))
-    writer.release()
+    video = covered_lens(tmp_path)
     out = tmp_path / "covered.nq"
     result = caption(video, "--emit", "nquads", "-o", out, "--no-progress")
     assert result.exit_code == 0, result.output
