@@ -39,12 +39,11 @@ def ask(
     When SOURCE holds no steps they are derived in memory first (as `rsk episodes` does).
     Exit 0 with answers, 1 when nothing answers the question.
     """
+    from rsk.kb.episodes.decoder import parse_workcell
     from rsk.kb.episodes.episode import has_steps, with_episodes
     from rsk.kb.episodes.question import ask as ask_question
     from rsk.kb.episodes.question import compile_question
     from rsk.kb.graph.store import open_store
-
-    from rsk.kb.episodes.decoder import parse_workcell
 
     compile_question(question)  # an unreadable question fails before the source is read
     workcell = parse_workcell(agents)
