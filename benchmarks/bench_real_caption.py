@@ -16,12 +16,16 @@ model, perception when it runs, graph writes), timed by its wall clock, best of 
   perception, which cannot tell familiar from unfamiliar and always keeps its words);
 - `--baseline TREE` (another checkout, `git archive COMMIT | tar -x -C TREE`): the default model's row
   of every video run by that tree's code as well, in the same run (bench_startup.py's shim).
-Frames/s counts the video's frames over the process's wall time.
+Frames/s counts the video's frames over the process's best wall time. The CPU column is the process's
+user + system time (median), which a busy machine does not inflate as it does the wall time; with
+`--baseline`, the two trees' runs alternate, so a change of load falls on both.
 """
 from __future__ import annotations
 
 import argparse
 import os
+import resource
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -59,13 +63,22 @@ def frame_count(path: Path) -> int:
     return int(cv2.VideoCapture(str(path)).get(cv2.CAP_PROP_FRAME_COUNT))
 
 
-def run(video: Path, out: Path, *extra: str, tree: str | None = None) -> float:
+def run(video: Path, out: Path, *extra: str, tree: str | None = None) -> tuple[float, float]:
+    """(wall s, CPU s) of one whole `rsk caption` process."""
     words = ["caption", str(video), "--emit", "nquads", "-o", str(out), "--no-progress", *extra]
     argv = [str(Path(sys.executable).with_name("rsk")), *words] if tree is None else \
         [sys.executable, "-c", LAUNCH, tree, *words]
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     started = time.perf_counter()
     subprocess.run(argv, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd=ROOT)
-    return time.perf_counter() - started
+    wall = time.perf_counter() - started
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return wall, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+
+
+def summary(name: str, label: str, n: int, times: list[tuple[float, float]]) -> tuple:
+    best = min(w for w, _ in times)
+    return (name, label, n, best, statistics.median(w for w, _ in times), statistics.median(c for _, c in times), n / best)
 
 
 def main() -> None:
@@ -95,15 +108,19 @@ def main() -> None:
     for name, video in videos.items():
         n = frame_count(video)
         for label, extra in configs:
-            best = min(run(video, work / "out.nq", *extra) for _ in range(args.repeat))
-            rows.append((name, label, n, best, n / best))
-            if tree is not None and label == "default model":  # the same command by the other tree's code
-                best = min(run(video, work / "out.nq", *extra, tree=tree) for _ in range(args.repeat))
-                rows.append((name, f"default model, {args.baseline_name}", n, best, n / best))
-    print(f"| video | configuration | frames | wall s (best of {args.repeat}) | frames/s |")
-    print("|---|---|---:|---:|---:|")
-    for name, label, n, seconds, fps in rows:
-        print(f"| {name} | {label} | {n} | {seconds:.1f} | {fps:.0f} |")
+            ours, theirs = [], []
+            for _ in range(args.repeat):  # the other tree's code runs the same command, alternately
+                ours.append(run(video, work / "out.nq", *extra))
+                if tree is not None and label == "default model":
+                    theirs.append(run(video, work / "out.nq", *extra, tree=tree))
+            rows.append(summary(name, label, n, ours))
+            if theirs:
+                rows.append(summary(name, f"default model, {args.baseline_name}", n, theirs))
+    print(f"| video | configuration | frames | wall s (best of {args.repeat}) | wall s (median) | CPU s (median) "
+          "| frames/s (best) |")
+    print("|---|---|---:|---:|---:|---:|---:|")
+    for name, label, n, best, median, cpu, fps in rows:
+        print(f"| {name} | {label} | {n} | {best:.1f} | {median:.1f} | {cpu:.1f} | {fps:.0f} |")
 
 
 if __name__ == "__main__":

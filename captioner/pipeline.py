@@ -132,6 +132,7 @@ def caption_stream(
     # The backbone owns the cores (onnxruntime's threads); the small recurrent model runs on one thread.
     threads = model.use_threads(1) if backbone.runtime == "onnx" else contextlib.nullcontext()
     threads.__enter__()
+    blas = numpy_blas_on_one_thread()
     # A model that reads every k-th frame of a clip (frame_stride k) never sees the other frames when
     # every clip starts on a multiple of k (the clip stride floor(L/2) is one): skip them in the CNN.
     k_stride = model.frame_stride
@@ -202,6 +203,7 @@ def caption_stream(
             prev_end = last.index
             k += 1
     finally:
+        blas.__exit__(None, None, None)
         threads.__exit__(None, None, None)
         close = getattr(source, "close", None)
         if close is not None:
@@ -213,6 +215,21 @@ def caption_stream(
             f"{name}: {seen} frames, shorter than one window of {window}; "
             "caption it as one short clip with --tail, or lower --window"
         )
+
+
+def numpy_blas_on_one_thread() -> contextlib.AbstractContextManager:
+    """NumPy's BLAS (OpenBLAS in its wheels) on one thread until the context exits.
+
+    rsk's own matrix products per clip are small (the familiarity whitening, the calibration, the step
+    filter), but each wakes OpenBLAS's pool, whose threads then spin on the cores for a while after the
+    call, exactly when onnxruntime and LiteRT want both of them for the backbone and perception. On a
+    real 640x480 clip measured by perception, one thread here cut the whole `rsk caption` from 8.3 to
+    6.3 s of CPU, every triple the same (docs/benchmarks.md, "Real video"). The limit is global while it
+    holds (threadpoolctl), and the pool's own setting comes back when captioning ends.
+    """
+    from threadpoolctl import threadpool_limits
+
+    return threadpool_limits(limits=1, user_api="blas")
 
 
 class CaptionedStream:

@@ -44,6 +44,26 @@ def test_clips_captions_and_times(tmp_path: Path, backbone, model):
     assert c.frames == ()  # nothing but the caption is kept unless asked
 
 
+def test_numpy_blas_runs_on_one_thread_while_captioning_and_gets_its_pool_back(tmp_path: Path, backbone, model):
+    """OpenBLAS's pool spins on the cores after each small matrix product and took them from onnxruntime
+    (docs/benchmarks.md, "Real video"): while clips are captioned it has one thread, afterwards its own."""
+    from threadpoolctl import threadpool_info, threadpool_limits
+
+    def blas_threads() -> list[int]:
+        return [lib["num_threads"] for lib in threadpool_info() if lib["user_api"] == "blas"]
+
+    if not blas_threads():
+        pytest.skip("this NumPy reports no BLAS library to threadpoolctl")
+    video = write_video(tmp_path / "v.mp4", n=45)
+    with threadpool_limits(limits=2, user_api="blas"):  # a pool of two, as on the 2-core machine
+        seen = []
+        for clip in caption_stream(open_source(video), model, backbone=backbone,
+                                   on_frame=lambda _f: seen.append(blas_threads())):
+            seen.append(blas_threads())
+        assert seen and all(threads == [1] * len(threads) for threads in seen)
+        assert blas_threads() == [2] * len(blas_threads())
+
+
 def test_reused_features_give_the_same_caption_as_a_fresh_clip(tmp_path: Path, backbone, model):
     video = write_video(tmp_path / "v.mp4", n=45)
     streamed = list(caption_stream(open_source(video), model, backbone=backbone))[1]  # frames 15..44
