@@ -129,10 +129,6 @@ def caption_stream(
                 on_frame(item)
             yield item
 
-    # The backbone owns the cores (onnxruntime's threads); the small recurrent model runs on one thread.
-    threads = model.use_threads(1) if backbone.runtime == "onnx" else contextlib.nullcontext()
-    threads.__enter__()
-    blas = numpy_blas_on_one_thread()
     # A model that reads every k-th frame of a clip (frame_stride k) never sees the other frames when
     # every clip starts on a multiple of k (the clip stride floor(L/2) is one): skip them in the CNN.
     k_stride = model.frame_stride
@@ -147,6 +143,11 @@ def caption_stream(
     zeros = np.zeros(backbone.feature_shape, np.float32)  # stands for frames the model does not read
     prev_end = None
     k = 0
+    # The backbone owns the cores (onnxruntime's threads); the small recurrent model runs on one thread,
+    # and so does NumPy's BLAS (numpy_blas_on_one_thread).
+    threads = model.use_threads(1) if backbone.runtime == "onnx" else contextlib.nullcontext()
+    threads.__enter__()
+    blas = numpy_blas_on_one_thread()
     try:
         for clip in clips(features, L=window, tail=tail):
             window_frames = clip.frames
