@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import threading
 import time
 from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
@@ -148,6 +149,7 @@ def caption_stream(
     threads = model.use_threads(1) if backbone.runtime == "onnx" else contextlib.nullcontext()
     threads.__enter__()
     blas = numpy_blas_on_one_thread()
+    blas.__enter__()
     try:
         for clip in clips(features, L=window, tail=tail):
             window_frames = clip.frames
@@ -218,19 +220,38 @@ def caption_stream(
         )
 
 
-def numpy_blas_on_one_thread() -> contextlib.AbstractContextManager:
-    """NumPy's BLAS (OpenBLAS in its wheels) on one thread until the context exits.
+_blas_lock = threading.Lock()
+_blas_streams = 0     # streams being captioned now, in any thread
+_blas_limits: Any = None  # the limit they share, set by the first and lifted by the last
+
+
+@contextlib.contextmanager
+def numpy_blas_on_one_thread() -> Iterator[None]:
+    """NumPy's BLAS (OpenBLAS in its wheels) on one thread while the context holds.
 
     rsk's own matrix products per clip are small (the familiarity whitening, the calibration, the step
     filter), but each wakes OpenBLAS's pool, whose threads then spin on the cores for a while after the
     call, exactly when onnxruntime and LiteRT want both of them for the backbone and perception. On a
     real 640x480 clip measured by perception, one thread here cut the whole `rsk caption` from 8.3 to
-    6.3 s of CPU, every triple the same (docs/benchmarks.md, "Real video"). The limit is global while it
-    holds (threadpoolctl), and the pool's own setting comes back when captioning ends.
+    6.3 s of CPU, every triple the same (docs/benchmarks.md, "Real video"). The limit is global to the
+    process (threadpoolctl): streams captioned at once share it, the first sets it and the last gives the
+    pool its own setting back, whatever order they end in.
     """
-    from threadpoolctl import threadpool_limits
+    global _blas_streams, _blas_limits
+    with _blas_lock:
+        if _blas_streams == 0:
+            from threadpoolctl import threadpool_limits
 
-    return threadpool_limits(limits=1, user_api="blas")
+            _blas_limits = threadpool_limits(limits=1, user_api="blas")
+        _blas_streams += 1
+    try:
+        yield
+    finally:
+        with _blas_lock:
+            _blas_streams -= 1
+            if _blas_streams == 0:
+                _blas_limits.restore_original_limits()
+                _blas_limits = None
 
 
 class CaptionedStream:

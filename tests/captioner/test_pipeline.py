@@ -62,6 +62,16 @@ def test_numpy_blas_runs_on_one_thread_while_captioning_and_gets_its_pool_back(t
             seen.append(blas_threads())
         assert seen and all(threads == [1] * len(threads) for threads in seen)
         assert blas_threads() == [2] * len(blas_threads())
+        # two streams at once (two cameras): the one that ends first leaves the other its limit, and
+        # the pool gets its own setting back when the last one ends, whatever the order
+        first = caption_stream(open_source(video), model, backbone=backbone)
+        second = caption_stream(open_source(video), model, backbone=backbone)
+        next(first), next(second)
+        assert blas_threads() == [1] * len(blas_threads())
+        list(first)
+        assert blas_threads() == [1] * len(blas_threads())
+        list(second)
+        assert blas_threads() == [2] * len(blas_threads())
 
 
 def test_reused_features_give_the_same_caption_as_a_fresh_clip(tmp_path: Path, backbone, model):
