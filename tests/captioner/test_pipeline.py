@@ -57,8 +57,8 @@ def test_numpy_blas_runs_on_one_thread_while_captioning_and_gets_its_pool_back(t
     video = write_video(tmp_path / "v.mp4", n=45)
     with threadpool_limits(limits=2, user_api="blas"):  # a pool of two, as on the 2-core machine
         seen = []
-        for clip in caption_stream(open_source(video), model, backbone=backbone,
-                                   on_frame=lambda _f: seen.append(blas_threads())):
+        for _clip in caption_stream(open_source(video), model, backbone=backbone,
+                                    on_frame=lambda _f: seen.append(blas_threads())):
             seen.append(blas_threads())
         assert seen and all(threads == [1] * len(threads) for threads in seen)
         assert blas_threads() == [2] * len(blas_threads())
