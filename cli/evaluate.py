@@ -38,6 +38,7 @@ def evaluate(
     tail: bool = typer.Option(True, "--tail/--no-tail", help="With --real: also caption each video's last frames, as `rsk caption --tail` does."),
     baseline: str = typer.Option("robot move centric_mug", "--baseline", help="With --real: the constant caption scored beside the models ('' for none)."),
     bins: int = typer.Option(10, "--bins", help="With --real: equal-width confidence bins of the expected calibration error."),
+    steps: bool = typer.Option(False, "--steps", help="With --real: beside each model, a row judging every clip by the step that holds it, as `rsk episodes` smooths the video's clips with the task grammar."),
     contact_sheet: Optional[Path] = typer.Option(None, "--contact-sheet", help="With --real: write a PNG of a few frames per video with label and captions (keep it out of the repository when the clips' licences forbid copies)."),
     emit: EvaluateEmit = typer.Option(EvaluateEmit.md, "--emit", help="md (the markdown table) or json (every split's scores; not with --real)."),
     out: Optional[Path] = typer.Option(None, "-o", "--out", help="Write the table (or JSON) to FILE instead of stdout."),
@@ -50,8 +51,9 @@ def evaluate(
     last frame: manipulator kind (balanced accuracy) and named arm, action,
     acted-on object (exact, hierarchical P/R/F1, coarse group through the
     ontology), whole sentence, BLEU-4 / METEOR, and the ECE and AUROC of the
-    confidence. One row per --checkpoint, one for the constant --baseline.
-    --markdown writes the page (docs/real-video.md), keeping its block of
+    confidence. One row per --checkpoint, one for the constant --baseline;
+    with --steps, one more per checkpoint judging each clip by its smoothed
+    step (`rsk episodes`). --markdown writes the page (docs/real-video.md), keeping its block of
     hand-written failure modes.
     """
     check_writable(markdown, "--markdown")
@@ -62,7 +64,9 @@ def evaluate(
         if emit.value == "json":
             raise UsageError("--emit json writes dataset scores; with --real use --markdown or --predictions")
         return _evaluate_real(real, list(checkpoint or []), all_variants, beam, meteor, markdown, predictions,
-                              contact_sheet, baseline, tail, bins, quiet, out)
+                              contact_sheet, baseline, tail, bins, quiet, out, steps)
+    if steps:
+        raise UsageError("--steps judges real clips by their smoothed steps: give --real LABELS.jsonl")
     if data is None:
         raise UsageError("give a dataset folder DATA, or --real LABELS.jsonl")
     from rsk.captioner.evaluate import evaluate_dataset, markdown_table, results_page, predictions_jsonl
@@ -87,7 +91,7 @@ def evaluate(
 
 def _evaluate_real(labels: Path, checkpoints: List[Path], variants: Optional[Path], beam: int, meteor: bool,
                    markdown: Optional[Path], predictions: Optional[Path], sheet: Optional[Path], baseline: str,
-                   tail: bool, bins: int, quiet: bool, out: Optional[Path] = None) -> None:
+                   tail: bool, bins: int, quiet: bool, out: Optional[Path] = None, steps: bool = False) -> None:
     from functools import partial
 
     from rsk.captioner.evaluate import MeteorJar, score_captions
@@ -103,6 +107,10 @@ def _evaluate_real(labels: Path, checkpoints: List[Path], variants: Optional[Pat
         runs = caption_checkpoints([v.path for v in videos], checkpoint_paths(checkpoints, variants), tail=tail,
                                    beam_size=beam, progress=not quiet, perception=object_synsets(),
                                    name_clips=ground_clips, rates=[v.rate for v in videos])
+        if steps:
+            from rsk.kb.evaluation.steps import smoothed_run
+
+            runs = [r for run in runs for r in (run, smoothed_run(run))]
         report = score_runs(videos, runs, baseline=baseline.strip() or None, bins=bins, labels=str(labels), tail=tail,
                             text_scores=partial(score_captions, meteor=jar or False))
     write_output(score_table(report), out)

@@ -154,7 +154,7 @@ def test_the_real_clips(tmp_path):
     if not labels.is_file():
         pytest.skip(f"{labels} not present (../shared/realvideo is only beside rsk's own checkout)")
     page, preds = tmp_path / "real-video.md", tmp_path / "p.jsonl"
-    result = run("--real", labels, "--no-meteor", "-q", "--markdown", page, "--predictions", preds)
+    result = run("--real", labels, "--no-meteor", "-q", "--markdown", page, "--predictions", preds, "--steps")
     assert result.exit_code == 0, result.output
     constant = next(line for line in result.output.splitlines() if line.startswith("| constant"))
     cells = [c.strip() for c in constant.strip("|").split("|")]
@@ -165,11 +165,38 @@ def test_the_real_clips(tmp_path):
     model = next(line for line in result.output.splitlines() if line.startswith("| seq2seq-concat-att"))
     cells = [c.strip() for c in model.strip("|").split("|")]
     assert cells[1] == "229" and float(cells[12]) <= 0.25 and float(cells[13]) >= 0.85, model
+    # its clips judged by their smoothed steps: a move before any grasp is the grasp, a flicker the step
+    # around it, and a step's confidence counts the clips that disagree with it (0.36 / 0.31 / 0.14
+    # against 0.34 / 0.27 / 0.18 on 2026-12-17)
+    steps = next(line for line in result.output.splitlines() if "smoothed steps" in line)
+    smooth = [c.strip() for c in steps.strip("|").split("|")]
+    assert float(smooth[5]) > float(cells[5]) and float(smooth[8]) > float(cells[8]), (model, steps)
+    assert float(smooth[12]) < float(cells[12]), (model, steps)
     records = rows(preds)
-    assert len(records) == 2 and all(len(v) == 229 for v in records.values())
+    assert len(records) == 3 and all(len(v) == 229 for v in records.values())
     per_video = Counter(r["video"] for r in next(iter(records.values())))
     slow = {"clips/fp3_franka_pour_bottle_cup.mp4": 28, "clips/ssi_arm_lid_on_pot.mp4": 39, "clips/human_rgb.gif": 7}
     assert {v: per_video[v] for v in slow} == slow
     assert sum(n for v, n in per_video.items() if v not in slow) == 155
     text = page.read_text()
     assert "![" not in text and "realvideo/clips" not in text
+
+
+def test_steps_rows_judge_each_clip_by_its_smoothed_step(labelled, tmp_path):
+    preds, page = tmp_path / "p.jsonl", tmp_path / "page.md"
+    result = run("--real", labelled["labels"], "--checkpoint", labelled["pour"], "--steps", "--no-meteor", "-q",
+                 "--predictions", preds, "--markdown", page)
+    assert result.exit_code == 0, result.output
+    pour = "seq2seq-concat (pour.pt)"
+    names = [line.split("|")[1].strip() for line in result.output.splitlines()[2:] if line.startswith("|")]
+    assert names == [pour, f"{pour}, smoothed steps", "constant `robot move centric_mug`"]
+    by_model = rows(preds)
+    clips, steps = by_model[pour], by_model[f"{pour}, smoothed steps"]
+    assert [(r["video"], r["end_frame"]) for r in steps] == [(r["video"], r["end_frame"]) for r in clips]
+    # every clip says the same pour, so the video is one step saying it (tests/kb/evaluation/test_steps.py
+    # has clips that the steps correct)
+    assert {r["prediction"] for r in clips} == {r["prediction"] for r in steps} == {
+        "human pour cold_water from glass_cup to centric_bowl"}
+    assert f"### {pour}, smoothed steps" in page.read_text()
+    result = run(tmp_path, "--steps")
+    assert result.exit_code == 2 and "--steps judges real clips" in result.output
