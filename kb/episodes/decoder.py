@@ -660,7 +660,7 @@ def next_steps(history: Sequence[Step], grammar: TaskGrammar, agents: Iterable[s
 
 
 def _agent_share(grammar: TaskGrammar, phase: str) -> dict[bool, float]:
-    row, _ = grammar.learned(phase)
+    row = grammar.counts.get(phase, {})
     other = sum(v for k, v in row.items() if k.startswith("other:")) + 0.5
     same = sum(v for k, v in row.items() if not k.startswith("other:")) + 0.5
     return {True: same / (same + other), False: other / (same + other)}

@@ -88,18 +88,17 @@ class TaskGrammar:
         return f"{name}/poured" if poured and self.holds_object(action) and action != "pour" else name
 
     def next_phases(self, phase: str, same_agent: bool = True) -> dict[str, float]:
-        """P(next phase | phase) from the learned counts, smoothed over what the grammar allows; a phase
-        training never showed is read from its action's counts in the other pour state (`learned`)."""
+        """P(next phase | phase) from the learned counts, smoothed over what the grammar allows."""
         action = self._action_of(phase)
         out: dict[str, float] = {}
         poured = phase.endswith("/poured") or action == "pour"
-        row, by_action = self.learned(phase)
+        row = self.counts.get(phase, {})
         prefix = "" if same_agent else "other:"
         for nxt in self.successors.get(action, ()):
             if not same_agent and self.hand_before.get(nxt) == HOLDING:
                 continue  # another agent cannot go on holding what this one holds
             name = self.phase(nxt, poured and same_agent and self.holds_object(nxt) and action != "release")
-            out[name] = row.get(prefix + (nxt if by_action else name), 0.0)
+            out[name] = row.get(prefix + name, 0.0)
         total = sum(out.values())
         if not out:
             return {}
@@ -112,25 +111,6 @@ class TaskGrammar:
         `other:` when another agent took it, or `^` at the start) in training videos with this workcell's
         agents (`+`-joined words); None where training never showed it."""
         return self.contexts.get(workcell, {}).get(f"{before} {phase}") or None
-
-    def learned(self, phase: str) -> tuple[dict[str, float], bool]:
-        """The learned counts of what followed `phase` (next phase -> count, `other:` for the other agent),
-        and False. Where training never showed the phase, e.g. a release with no pour before it (every
-        training video pours; a pick-and-place does not), the counts of its action in every pour state,
-        summed and keyed by the next step's action word (`other:` kept), and True: what follows a release
-        does not depend on whether the object was poured from. ({}, True) for an action never seen."""
-        row = self.counts.get(phase)
-        if row:
-            return row, False
-        action = self._action_of(phase)
-        pooled: dict[str, float] = {}
-        for seen, counts in self.counts.items():
-            if seen != phase and self._action_of(seen) == action:
-                for nxt, n in counts.items():
-                    other = nxt.startswith("other:")
-                    word = ("other:" if other else "") + self._action_of(nxt.removeprefix("other:"))
-                    pooled[word] = pooled.get(word, 0.0) + n
-        return pooled, True
 
     def stay(self, phase: str, hop: float) -> float:
         """Probability that the next clip (hop seconds later) is still in this step."""

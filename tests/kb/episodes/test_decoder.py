@@ -196,23 +196,3 @@ def test_a_workcell_names_manipulator_words_only(text):
     with pytest.raises(UsageError, match="--agents"):
         parse_workcell(text)
     assert parse_workcell("wam, human,wam") == ("wam", "human")
-
-
-def test_after_a_pick_and_place_the_hand_withdraws(grammar):
-    """Every training video pours before it releases, so a release with no pour before it (a pick-and-place)
-    has no learned successors: the table of the same action in the other pour state stands in for it
-    (before, the five steps the grammar allows tied at 0.1 each, and the tie named `none`)."""
-    assert grammar.phase("release") not in grammar.counts and grammar.phase("release", True) in grammar.counts
-    placed = decode(clips(("wam empty_move", 3, 0.95), ("wam grasp glass_cup", 3, 0.95),
-                          ("wam move glass_cup", 4, 0.95), ("wam release glass_cup", 3, 0.95)), grammar)
-    assert [s.key.action for s in placed] == ["empty_move", "grasp", "move", "release"] and not placed[-1].poured
-    poured = decode(clips(("wam grasp glass_cup", 3, 0.95), ("wam pour cold_water from glass_cup to centric_bowl", 3, 0.95),
-                          ("wam release glass_cup", 3, 0.95)), grammar)
-    assert poured[-1].poured
-    after_place, after_pour = expect_next(placed, grammar), expect_next(poured, grammar)
-    assert (after_place.key.agent, after_place.key.action) == ("wam", "empty_move")
-    assert after_place.probability == pytest.approx(after_pour.probability) and after_place.probability > 0.5
-    # the counts stand in by action word, the other agent's share with them
-    row, by_action = grammar.learned(grammar.phase("release"))
-    assert by_action and row.get("empty_move", 0) > 0 and not any(k.endswith("/poured") for k in row)
-    assert grammar.learned(grammar.phase("release", True)) == (grammar.counts[grammar.phase("release", True)], False)
