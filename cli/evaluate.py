@@ -113,6 +113,10 @@ def _evaluate_real(labels: Path, checkpoints: List[Path], variants: Optional[Pat
             runs = [r for run in runs for r in (run, smoothed_run(run))]
         report = score_runs(videos, runs, baseline=baseline.strip() or None, bins=bins, labels=str(labels), tail=tail,
                             text_scores=partial(score_captions, meteor=jar or False))
+        if steps:
+            from rsk.kb.evaluation.steps import StepRun, score_next_steps
+
+            report.next_steps = {r.name: score_next_steps(videos, r) for r in runs if isinstance(r, StepRun)}
     write_output(score_table(report), out)
     if sheet is not None:
         write_output(contact_sheet(sheet_picks(report)), sheet)

@@ -94,7 +94,7 @@ class TaskGrammar:
         poured = phase.endswith("/poured") or action == "pour"
         row = self.counts.get(phase, {})
         prefix = "" if same_agent else "other:"
-        for nxt in self.successors.get(action, ()):
+        for nxt in sorted(self.successors.get(action, ())):  # a tie is then broken alike in every run
             if not same_agent and self.hand_before.get(nxt) == HOLDING:
                 continue  # another agent cannot go on holding what this one holds
             name = self.phase(nxt, poured and same_agent and self.holds_object(nxt) and action != "release")

@@ -505,6 +505,8 @@ class RealReport:
     tail: bool = True
     shared_object_classes: frozenset = frozenset()  # classes every labelled object lies under
     coarse_groups: tuple = ()  # the taxonomy's (name, classes) groups the coarse column used
+    # row name -> rsk.kb.evaluation.steps.NextSteps, for the rows of smoothed steps (`rsk evaluate --steps`)
+    next_steps: dict = field(default_factory=dict)
 
     @property
     def models(self) -> list[Row]:

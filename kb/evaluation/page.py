@@ -221,6 +221,15 @@ def real_video_page(report: RealReport, command: str = "", previous: str | None 
                      f"{arms}, object clips {r.object_clips}.")
     if models:
         lines.append("")
+    if report.next_steps:
+        lines += ["What `rsk episodes` expects after each smoothed step, against the labelled segment after the one the",
+                  "step overlaps most (steps overlapping only the last segment are not scored; the transition table is",
+                  "the one learned from the synthetic training videos):", "",
+                  "| Steps | Steps scored | Next step: kind and action right | Action right |", "|---|---:|---:|---:|"]
+        for name, n in report.next_steps.items():
+            share = (lambda k: f"{k} ({fmt(k / n.scored)})" if n.scored else str(k))  # noqa: E731
+            lines.append(f"| {name} | {n.scored} | {share(n.right)} | {share(n.action_right)} |")
+        lines.append("")
     lines += ["## Calibration", "", "Clips per confidence bin, with their mean confidence and the share whose sentence is right.", ""]
     for r in models:
         cells = [(k, b) for k, b in enumerate(r.calibration()) if b[0]]

@@ -172,6 +172,10 @@ def test_the_real_clips(tmp_path):
     smooth = [c.strip() for c in steps.strip("|").split("|")]
     assert float(smooth[5]) > float(cells[5]) and float(smooth[8]) > float(cells[8]), (model, steps)
     assert float(smooth[12]) < float(cells[12]), (model, steps)
+    nxt = next(line for line in page.read_text().splitlines()
+               if line.startswith(f"| {smooth[0]} | ") and line.count("|") == 5)  # the next-step table
+    scored, right = (int(c.split()[0]) for c in nxt.strip("|").split("|")[1:3])
+    assert scored >= 40 and 0 < right < scored / 2, nxt  # 7 of 45 on 2026-12-17: the synthetic script's table
     records = rows(preds)
     assert len(records) == 3 and all(len(v) == 229 for v in records.values())
     per_video = Counter(r["video"] for r in next(iter(records.values())))
@@ -197,6 +201,9 @@ def test_steps_rows_judge_each_clip_by_its_smoothed_step(labelled, tmp_path):
     # has clips that the steps correct)
     assert {r["prediction"] for r in clips} == {r["prediction"] for r in steps} == {
         "human pour cold_water from glass_cup to centric_bowl"}
-    assert f"### {pour}, smoothed steps" in page.read_text()
+    text = page.read_text()
+    assert f"### {pour}, smoothed steps" in text
+    # one step per video, each overlapping its last segment or none after it: nothing to score next
+    assert f"| {pour}, smoothed steps | 0 | 0 | 0 |" in text
     result = run(tmp_path, "--steps")
     assert result.exit_code == 2 and "--steps judges real clips" in result.output

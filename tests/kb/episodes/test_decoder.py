@@ -196,3 +196,27 @@ def test_a_workcell_names_manipulator_words_only(text):
     with pytest.raises(UsageError, match="--agents"):
         parse_workcell(text)
     assert parse_workcell("wam, human,wam") == ("wam", "human")
+
+
+def test_a_tie_between_next_steps_is_broken_alike_in_every_run():
+    """After a release with no pour before it (every training video pours first) the grammar's five
+    successors tie; the expectation named whichever the string hashes of that process listed first
+    (`grasp`, `empty_move`, `none` or `intend` across PYTHONHASHSEED values), so one video's graph
+    differed from run to run."""
+    import os
+    import subprocess
+    import sys
+
+    code = ("from rsk.kb.episodes.decoder import decode, expect_next, observation\n"
+            "from rsk.kb.episodes.grammar import TaskGrammar\n"
+            "g = TaskGrammar.load()\n"
+            "said = ['wam grasp glass_cup'] * 3 + ['wam move glass_cup'] * 4 + ['wam release glass_cup'] * 3\n"
+            "obs = [observation(t, k / 2, k / 2 + 1, [0.95] * len(t.split()), 0.95) for k, t in enumerate(said)]\n"
+            "e = expect_next(decode(obs, g), g)\n"
+            "print(e.key.sentence, e.probability)\n")
+    said = set()
+    for seed in range(6):
+        env = {**os.environ, "PYTHONHASHSEED": str(seed)}
+        said.add(subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True,
+                                timeout=300).stdout.strip())
+    assert said == {"wam empty_move 0.1"}, said

@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 from rsk.kb.evaluation.judge import read_labels, score_runs
-from rsk.kb.evaluation.steps import STEPS_SUFFIX, smoothed_run
+from rsk.kb.evaluation.steps import STEPS_SUFFIX, score_next_steps, smoothed_run
 
 
 @dataclass(frozen=True)
@@ -86,3 +86,28 @@ def test_the_steps_row_beside_the_clips_row(tmp_path):
     # the grasp clip and the flicker are right as steps and wrong as clips; nothing else changes
     assert steps.action == pytest.approx(clips.action + 2 / 13)
     assert steps.sentence == pytest.approx(clips.sentence + 2 / 13)
+
+
+def test_each_steps_expectation_is_judged_against_the_next_labelled_segment(tmp_path):
+    (tmp_path / "a.mp4").write_bytes(b"not read here")
+    labels = tmp_path / "labels.jsonl"
+    labels.write_text(json.dumps({"clip": "a.mp4", "segments": [
+        {"from_s": 0.0, "to_s": 2.0, "command": "franka empty_move"},
+        {"from_s": 2.0, "to_s": 2.9, "command": "franka grasp plastic_bottle"},
+        {"from_s": 2.9, "to_s": 5.0, "command": "franka move plastic_bottle"},
+        {"from_s": 5.0, "to_s": 6.0, "command": "franka release plastic_bottle"},
+        {"from_s": 6.0, "to_s": 8.0, "command": "franka empty_move"}]}) + "\n")
+    steps = smoothed_run(Run("m", "m.pt", clips_of(str(tmp_path / "a.mp4"), CARRY)))
+    assert [(s.sentence, s.expected) for s in steps.steps] == [
+        ("robot empty_move", "robot grasp something"),            # the reach: a grasp, object unknown
+        ("robot grasp plastic_bottle", "robot hold plastic_bottle"),  # the training script holds after a grasp
+        ("robot move plastic_bottle", "robot pour something from plastic_bottle"),  # and pours after a move
+        # training always pours before it releases: after a release with no pour, a five-way tie (0.1 each),
+        # broken alike in every run (the first of the action words in order)
+        ("robot release plastic_bottle", "robot empty_move"),
+        ("robot empty_move", "robot grasp something")]
+    assert [round(s.probability, 2) for s in steps.steps] == [0.45, 0.77, 0.8, 0.1, 0.45]
+    n = score_next_steps(read_labels(labels), steps)
+    # the last step overlaps the last segment most: not scored; the reach's grasp (robot right as a kind)
+    # and the withdrawal after the release are right
+    assert (n.scored, n.right, n.action_right) == (4, 2, 2)
