@@ -29,6 +29,9 @@ def ask(
     agents: Optional[str] = typer.Option(
         None, "--agents", help="The agents that work where the camera is (e.g. human,wam), for what comes next "
                                "when the steps are derived here (as `rsk episodes --agents`)."),
+    transitions: Optional[Path] = typer.Option(
+        None, "--transitions", help="A transition table of your own tasks (tools/learn_transitions.py -o FILE), "
+                                    "used where the steps are derived here (as `rsk episodes --transitions`)."),
 ) -> None:
     """Answer a question about what happened, when, to what, and what comes next.
 
@@ -45,15 +48,20 @@ def ask(
     from rsk.kb.episodes.question import compile_question
     from rsk.kb.graph.store import open_store
 
+    from rsk.kb.episodes.grammar import TaskGrammar
+
     compile_question(question)  # an unreadable question fails before the source is read
     workcell = parse_workcell(agents)
+    grammar = TaskGrammar.from_file(transitions) if transitions is not None else None
     check_writable(out)
     store = open_store(source, read_only=True)
     if not has_steps(store):
-        store = with_episodes(store, causal=False, workcell=workcell).store
-    elif workcell is not None:
-        typer.echo(f"rsk: note: {source} holds its steps already, with their expectations; --agents applies where "
-                   "rsk derives them (`rsk episodes SOURCE --write --agents ...` derives them again)", err=True)
+        store = with_episodes(store, grammar, causal=False, workcell=workcell).store
+    elif workcell is not None or grammar is not None:
+        given = " and ".join(o for o, v in (("--agents", workcell), ("--transitions", grammar)) if v is not None)
+        typer.echo(f"rsk: note: {source} holds its steps already, with their expectations; {given} applies where "
+                   f"rsk derives them (`rsk episodes SOURCE --write {given.split(' and ')[0]} ...` derives them again)",
+                   err=True)
     try:
         # --show-sparql answers by the SPARQL it prints (the reference path); otherwise a store folder is
         # answered from its step table, the same rows

@@ -2,6 +2,7 @@
 
     rsk episodes examples/demo_graph.trig
     rsk episodes run.trig --emit trig -o run-episodes.trig      # clips and steps in one file
+    rsk episodes run.trig --transitions my-tasks.json           # the step statistics of your own tasks
 """
 from __future__ import annotations
 
@@ -30,6 +31,10 @@ def episodes(
                                          "(e.g. human,wam): the expected next steps follow what training showed "
                                          "with those agents present (a human who shares the cell with a robot "
                                          "hands over after pointing)."),
+    transitions: Optional[Path] = typer.Option(None, "--transitions", help="A transition table (JSON, from "
+                                               "tools/learn_transitions.py -o FILE) learned from annotated runs of "
+                                               "your own tasks, instead of the bundled one (the synthetic training "
+                                               "script: grasp, hold, move, pour, move, release)."),
 ) -> None:
     """Smooth the clips of SOURCE into steps under the ontology's task grammar, group them into tasks.
 
@@ -42,9 +47,12 @@ def episodes(
     from rsk.kb.episodes.episode import episodes_json, narrative, with_episodes
     from rsk.kb.graph.sources import serialize
 
+    from rsk.kb.episodes.grammar import TaskGrammar
+
     workcell = parse_workcell(agents)
+    grammar = TaskGrammar.from_file(transitions) if transitions is not None else None  # before the source is read
     check_writable(out)
-    result = with_episodes(source, smooth=not raw, write=write, workcell=workcell)
+    result = with_episodes(source, grammar, smooth=not raw, write=write, workcell=workcell)
     try:
         if emit is EpisodesEmit.text:
             write_output(narrative(result.episodes), out)

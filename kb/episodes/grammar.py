@@ -19,7 +19,7 @@ from functools import lru_cache
 from rdflib import OWL, RDF, RDFS, Graph, URIRef
 from rdflib.collection import Collection
 
-from rsk.errors import OntologyLoadError
+from rsk.errors import DatasetError, OntologyLoadError
 from rsk.kb.ontology.command import ACTIONS
 from rsk.kb.ontology.index import Ontology
 from rsk.kb.rdf import RS_NS
@@ -71,6 +71,28 @@ class TaskGrammar:
 
             transitions = json.loads(transitions_resource().read_text(encoding="utf-8"))
         return _grammar(ontology, json.dumps(transitions, sort_keys=True))
+
+    @classmethod
+    def from_file(cls, path: "str | Path", ontology: Graph | None = None) -> "TaskGrammar":
+        """The grammar with the transition table of FILE (what tools/learn_transitions.py -o writes), every
+        phase in it checked against the ontology's action classes; DatasetError names what is wrong."""
+        table = read_transitions(path)
+        grammar = cls.load(ontology, table)
+        known = {iri.rsplit("#", 1)[-1] for iri in grammar.classes.values()}
+
+        def check(phase: str, where: str) -> None:
+            name = phase.removeprefix("other:").split("/", 1)[0]
+            if name not in known or phase.removeprefix("other:") not in (name, f"{name}/poured"):
+                raise DatasetError(f"{path}: {where} names the phase {phase!r}, which is no action class of the "
+                                   f"ontology (known: {', '.join(sorted(known))}, each optionally /poured)")
+
+        for phase, row in table.get("counts", {}).items():
+            check(phase, "counts")
+            for nxt in row:
+                check(nxt, f"counts[{phase!r}]")
+        for phase in (*table.get("durations", {}), *table.get("spreads", {})):
+            check(phase, "durations")
+        return grammar
 
     # --- the grammar ---------------------------------------------------------------------------------
 
@@ -129,6 +151,44 @@ class TaskGrammar:
         matching = [t for t in self.tasks if t.requires <= actions]
         specific = [t for t in matching if not any(t.iri in o.parents for o in matching if o is not t)]
         return max(specific, key=lambda t: len(t.requires), default=None)
+
+
+def read_transitions(path: "str | Path") -> dict:
+    """A transition table from a JSON file, its shape checked: `counts` phase -> next phase -> a count
+    of at least 0; `durations`, `spreads` phase -> seconds; `contexts` workcell -> "<before> <phase>" ->
+    next phase -> count. DatasetError (one line: the file and what is wrong) otherwise."""
+    from pathlib import Path
+
+    path = Path(path)
+    try:
+        table = json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise DatasetError(f"{path}: no such transition table (write one with tools/learn_transitions.py -o FILE)") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise DatasetError(f"{path}: cannot read the transition table ({exc})") from None
+    except json.JSONDecodeError as exc:
+        raise DatasetError(f"{path}:{exc.lineno}: not JSON ({exc.msg}); a transition table is the JSON object "
+                           "tools/learn_transitions.py writes") from None
+    if not isinstance(table, dict) or not isinstance(table.get("counts"), dict) or not table["counts"]:
+        raise DatasetError(f"{path}: a transition table is a JSON object whose \"counts\" maps each phase to the "
+                           "phases that followed it, with their counts (tools/learn_transitions.py writes one)")
+
+    def number(v) -> bool:
+        return isinstance(v, (int, float)) and not isinstance(v, bool) and v == v and 0 <= v < float("inf")
+
+    for phase, row in table["counts"].items():
+        if not isinstance(row, dict) or not all(number(n) for n in row.values()):
+            raise DatasetError(f"{path}: counts[{phase!r}] must map next phases to counts of at least 0")
+    for name in ("durations", "spreads"):
+        values = table.get(name, {})
+        if not isinstance(values, dict) or not all(number(v) for v in values.values()):
+            raise DatasetError(f"{path}: {name} must map phases to seconds (numbers of at least 0)")
+    contexts = table.get("contexts", {})
+    if not isinstance(contexts, dict) or not all(
+            isinstance(rows, dict) and all(isinstance(r, dict) and all(number(n) for n in r.values())
+                                           for r in rows.values()) for rows in contexts.values()):
+        raise DatasetError(f"{path}: contexts must map each workcell to \"<before> <phase>\" -> next phase -> count")
+    return table
 
 
 @lru_cache(maxsize=8)

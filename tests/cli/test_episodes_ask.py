@@ -100,3 +100,63 @@ def test_episodes_and_caption_take_the_workcell(tmp_path):
                           for line in out.read_text().splitlines()]
     assert expected[None][1] == "grasp" and expected["human,wam"][1] == "point"
     assert expected[None][2:] == expected["human,wam"][2:]
+
+
+def test_a_transition_table_learned_from_your_own_labels(tmp_path):
+    """tools/learn_transitions.py on a labels file of pick-and-place runs (grasp, move, release: no pour,
+    no hold) writes a table; `rsk episodes --transitions` and `rsk ask --transitions` then expect what those
+    runs did, where the bundled table (the synthetic script) expects a hold after the grasp and a pour after
+    the move. A table that is not one is refused in one line, before the source is read."""
+    import subprocess
+    import sys
+
+    from rsk.kb.graph.dynamic_graph import DynamicGraph
+
+    (tmp_path / "clips").mkdir()
+    lines = []
+    for i in range(3):
+        (tmp_path / "clips" / f"run{i}.mp4").write_bytes(b"not read here")
+        lines.append(json.dumps({"clip": f"clips/run{i}.mp4", "segments": [
+            {"from_s": 0.0, "to_s": 1.5, "command": "ur_arm empty_move"},
+            {"from_s": 1.5, "to_s": 3.0, "command": "ur_arm grasp centric_mug"},
+            {"from_s": 3.0, "to_s": 5.0 + i, "command": "ur_arm move centric_mug"},
+            {"from_s": 5.0 + i, "to_s": 6.0 + i, "command": "ur_arm release centric_mug"},
+            {"from_s": 6.0 + i, "to_s": 8.0 + i, "command": "ur_arm empty_move"}]}))
+    labels = tmp_path / "labels.jsonl"
+    labels.write_text("\n".join(lines) + "\n")
+    table = tmp_path / "pick-and-place.json"
+    r = subprocess.run([sys.executable, str(ROOT / "tools" / "learn_transitions.py"), str(labels), "-o", str(table)],
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    learned = json.loads(table.read_text())
+    assert learned["counts"]["Grasping"] == {"ObjectMoving": 3} and learned["counts"]["ObjectMoving"] == {"Releasing": 3}
+    assert "hand labels of 3 runs" in learned["source"]
+
+    dg = DynamicGraph(None, base="urn:rsk:run:place/", fps=30.0)
+    for k, text in enumerate(("robot empty_move",) * 3 + ("robot grasp centric_mug",) * 3 + ("robot move centric_mug",) * 4):
+        dg.add_clip(text, 15 * k, 15 * k + 29, 30.0, confidence=0.95, token_probs=[0.95] * len(text.split()))
+    saved = tmp_path / "run.nq"
+    saved.write_bytes(dg.store.dump())
+
+    def expected(*extra):
+        r = runner.invoke(app, ["episodes", str(saved), "--emit", "json", *extra])
+        assert r.exit_code == 0, r.output
+        return [(s["action"], (s["expected_next"] or {}).get("action")) for s in json.loads(r.output)["episodes"][0]["steps"]]
+
+    assert expected() == [("empty_move", "grasp"), ("grasp", "hold"), ("move", "pour")]
+    assert expected("--transitions", str(table)) == [("empty_move", "grasp"), ("grasp", "move"), ("move", "release")]
+    r = runner.invoke(app, ["ask", str(saved), "what happens next?", "--emit", "csv", "--transitions", str(table)])
+    assert r.exit_code == 0 and r.output.splitlines()[1].startswith("robot release centric_mug,"), r.output
+
+    bad = tmp_path / "bad.json"
+    for text, message in (("{not json", "not JSON"), ('{"counts": {}}', "whose \"counts\" maps each phase"),
+                          ('{"counts": {"Grasping": {"Moving": 1}}}', "'Moving', which is no action class"),
+                          ('{"counts": {"Grasping": {"ObjectMoving": -1}}}', "counts of at least 0")):
+        bad.write_text(text)
+        r = runner.invoke(app, ["episodes", str(tmp_path / "no-such-source.trig"), "--transitions", str(bad)])
+        assert r.exit_code == 3 and r.output.count("\n") == 1 and message in r.output, (text, r.output)
+    r = runner.invoke(app, ["episodes", str(saved), "--transitions", str(tmp_path / "missing.json")])
+    assert r.exit_code == 3 and "no such transition table" in r.output
+    r = subprocess.run([sys.executable, str(ROOT / "tools" / "learn_transitions.py"), str(tmp_path / "none.jsonl")],
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 3 and "no such dataset folder or labels file" in r.stderr
