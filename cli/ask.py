@@ -45,10 +45,9 @@ def ask(
     from rsk.kb.episodes.decoder import parse_workcell
     from rsk.kb.episodes.episode import has_steps, with_episodes
     from rsk.kb.episodes.question import ask as ask_question
+    from rsk.kb.episodes.grammar import TaskGrammar
     from rsk.kb.episodes.question import compile_question
     from rsk.kb.graph.store import open_store
-
-    from rsk.kb.episodes.grammar import TaskGrammar
 
     compile_question(question)  # an unreadable question fails before the source is read
     workcell = parse_workcell(agents)
@@ -60,8 +59,7 @@ def ask(
     elif workcell is not None or grammar is not None:
         given = " and ".join(o for o, v in (("--agents", workcell), ("--transitions", grammar)) if v is not None)
         typer.echo(f"rsk: note: {source} holds its steps already, with their expectations; {given} applies where "
-                   f"rsk derives them (`rsk episodes SOURCE --write {given.split(' and ')[0]} ...` derives them again)",
-                   err=True)
+                   f"rsk derives them (`rsk episodes SOURCE --write` with {given} derives them again)", err=True)
     try:
         # --show-sparql answers by the SPARQL it prints (the reference path); otherwise a store folder is
         # answered from its step table, the same rows

@@ -45,9 +45,8 @@ def episodes(
     """
     from rsk.kb.episodes.decoder import parse_workcell
     from rsk.kb.episodes.episode import episodes_json, narrative, with_episodes
-    from rsk.kb.graph.sources import serialize
-
     from rsk.kb.episodes.grammar import TaskGrammar
+    from rsk.kb.graph.sources import serialize
 
     workcell = parse_workcell(agents)
     grammar = TaskGrammar.from_file(transitions) if transitions is not None else None  # before the source is read

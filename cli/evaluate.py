@@ -53,8 +53,9 @@ def evaluate(
     ontology), whole sentence, BLEU-4 / METEOR, and the ECE and AUROC of the
     confidence. One row per --checkpoint, one for the constant --baseline;
     with --steps, one more per checkpoint judging each clip by its smoothed
-    step (`rsk episodes`). --markdown writes the page (docs/real-video.md), keeping its block of
-    hand-written failure modes.
+    step (`rsk episodes`), and how often the step expected next was the
+    labelled one. --markdown writes the page (docs/real-video.md), keeping
+    its block of hand-written failure modes.
     """
     check_writable(markdown, "--markdown")
     check_writable(predictions, "--predictions")
