@@ -178,7 +178,7 @@ def _payload(data, scene: Scene, clips: list[ClipInfo], facts: dict[str, ClipFac
             edges.add(ids.get((sid, p, oid), ""))
             said.append([labels.get(s, sid[2:]), p, labels.get(o, oid[2:])])
         edges.discard("")
-        for i in nodes | edges:
+        for i in sorted(nodes | edges):  # in order: the page is the same bytes for the same graph in every run
             first.setdefault(i, pos)
         att = None
         if clip.attention:

@@ -107,6 +107,22 @@ def test_cli_view(tmp_path: Path):
     assert "demo run" in out.read_text()  # the earlier report is left alone
 
 
+def test_the_page_is_the_same_bytes_in_every_run(tmp_path: Path):
+    """The clip at which each node first shows was filled in set order, so the page's bytes changed with
+    the process's string hashes (PYTHONHASHSEED) for the same graph: a viewer under version control
+    showed a diff on every rebuild."""
+    import sys
+
+    src = ROOT / "examples" / "demo_graph.trig"
+    pages = []
+    for seed in ("1", "2", "3"):
+        out = tmp_path / f"page{seed}.html"
+        subprocess.run([sys.executable, "-m", "rsk.cli", "view", str(src), "-o", str(out)], check=True,
+                       env={**os.environ, "PYTHONHASHSEED": seed}, capture_output=True, timeout=600)
+        pages.append(out.read_bytes())
+    assert pages[0] == pages[1] == pages[2]
+
+
 @needs_dot
 def test_steps_and_tasks_lie_over_their_clips(tmp_path: Path):
     data = page_data(build_report(write_demo(tmp_path / "r.trig", 12)))
