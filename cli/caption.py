@@ -31,10 +31,10 @@ def caption(
     perception: bool = typer.Option(True, "--perception/--no-perception", help="Name what the model finds unfamiliar (real cameras) from the ImageNet head, a hand detector and motion, through the ontology."),
     min_confidence: float | None = typer.Option(None, "--min-confidence", help="Leave out clips whose confidence is below P (0-1); the summary counts them."),
     agents: str | None = typer.Option(None, "--agents", help="The agents that work where the camera is, comma-separated (e.g. human,wam): the expected next step follows what training showed with those agents present."),
+    transitions: Path | None = typer.Option(None, "--transitions", help="A transition table of your own tasks (tools/learn_transitions.py -o FILE) for the expected next step and perception's action filter, instead of the bundled one (docs/episodes.md)."),
 ) -> None:
     """Caption a video stream into the time-stamped dynamic knowledge graph, clip by clip; Ctrl-C stops cleanly, every clip so far in the output (exit 130)."""
     from rsk.cli.wiring import caption_clips, record_run
-    clips = lambda: caption_clips(source, checkpoint, perception=perception, window=window, tail=tail, fps=fps, realtime=realtime, topic=topic, backbone_weights=backbone_weights, runtime=runtime.value, attention_video=attention_video, progress=sys.stderr if progress and sys.stderr.isatty() else None)  # noqa: E731 - opened once the outputs are checked
-    run = record_run(clips, emit=emit.value if emit else None, out=out, store=store, validate=validate, expect=expect, base=base, sink=sys.stdout, on_result=lambda r: typer.echo(r.line(), err=True), min_confidence=min_confidence, on_notice=lambda line: typer.echo(line, err=True), agents=agents)
-    typer.echo(("interrupted: " if run.interrupted else "") + run.summary(), err=True)
+    clips = lambda: caption_clips(source, checkpoint, perception=perception, window=window, tail=tail, fps=fps, realtime=realtime, topic=topic, backbone_weights=backbone_weights, runtime=runtime.value, attention_video=attention_video, transitions=transitions, progress=sys.stderr if progress and sys.stderr.isatty() else None)  # noqa: E731 - opened once the outputs are checked
+    run = record_run(clips, emit=emit.value if emit else None, out=out, store=store, validate=validate, expect=expect, base=base, sink=sys.stdout, on_result=lambda r: typer.echo(r.line(), err=True), min_confidence=min_confidence, on_notice=lambda line: typer.echo(line, err=True), agents=agents, transitions=transitions, on_summary=lambda line: typer.echo(line, err=True))
     raise typer.Exit(130 if run.interrupted else 1 if run.violations else 0)

@@ -245,6 +245,8 @@ def record_run(
     min_confidence: float | None = None,
     on_notice: Callable[[str], Any] | None = None,
     agents: str | Sequence[str] | None = None,
+    transitions: Path | None = None,
+    on_summary: Callable[[str], Any] | None = None,
 ) -> RunReport:
     """Record a caption run into a file, stdout (`sink`) or a store; returns what was done.
 
@@ -262,12 +264,20 @@ def record_run(
     scene, or the first clip) and when it comes back, so that a covered lens is seen while it lasts.
     agents: the agents known to work where the camera is, for the expected next step: words, or the
     comma-separated text of `rsk caption --agents` (checked against the ontology before anything is written).
+    transitions: a transition table file of one's own tasks for the expected next step (TaskGrammar.from_file,
+    read before anything is opened). on_summary: handed the run's summary line when it ends (`interrupted: `
+    before it when Ctrl-C stopped it).
     """
     workcell = agents
     if isinstance(agents, str):
         from rsk.kb.episodes.decoder import parse_workcell
 
         workcell = parse_workcell(agents)
+    grammar = None
+    if transitions is not None:
+        from rsk.kb.episodes.grammar import TaskGrammar
+
+        grammar = TaskGrammar.from_file(transitions)
     if min_confidence is not None and not 0.0 <= min_confidence <= 1.0:
         raise UsageError(f"--min-confidence {min_confidence:g}: a probability, 0 to 1")
     emit = output_format(emit, out, store)
@@ -301,7 +311,7 @@ def record_run(
     if expect:
         from rsk.kb.episodes.expectation import Expectations
 
-        consumers.append(Expectations(graph, workcell=workcell))
+        consumers.append(Expectations(graph, grammar, workcell=workcell))
     if emit == "jsonl":
         consumers.append(JsonLines(text_sink, graph.base))
     if emit == "nquads":
@@ -356,6 +366,8 @@ def record_run(
             target.close()
         if out is not None and not out.exists():
             report.out = None  # nothing was written: never say it was
+    if on_summary is not None:
+        on_summary(("interrupted: " if report.interrupted else "") + report.summary())
     return report
 
 

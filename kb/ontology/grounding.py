@@ -252,10 +252,12 @@ class Grounder:
         self.linker = Linker.for_graph(ontology)
 
     @classmethod
-    def default(cls, hop: float = 0.5) -> "Grounder":
+    def default(cls, hop: float = 0.5, grammar=None) -> "Grounder":
+        """The bundled ontology's grounder; `grammar`: a TaskGrammar with a transition table of one's own
+        (TaskGrammar.from_file), else the bundled table."""
         from rsk.kb.ontology.index import load_graph
 
-        return cls(load_graph(None), hop=hop)
+        return cls(load_graph(None), grammar, hop=hop)
 
     def word(self, term: URIRef) -> str:
         return command_word(term, self.ontology) or str(term).rsplit("#", 1)[-1]
@@ -343,8 +345,9 @@ class GroundedStream:
     acts); every other clip keeps the model's words, each linked to the class it names.
     """
 
-    def __init__(self, stream: Any):
+    def __init__(self, stream: Any, grammar=None):
         self.stream = stream
+        self.grammar = grammar  # the action filter's task grammar (None: the bundled one)
         self.source, self.fps, self.model = stream.source, stream.fps, stream.model
         window = getattr(getattr(stream, "settings", None), "window", None) or 30
         self.step = max(1, window // 2)
@@ -358,21 +361,21 @@ class GroundedStream:
         return int(getattr(self.stream, "dropped", 0))
 
     def __iter__(self):
-        yield from ground_clips(self.stream, self.step)
+        yield from ground_clips(self.stream, self.step, self.grammar)
 
     def close(self) -> None:
         self.stream.close()
 
 
-def ground_clips(clips: Iterable[Any], step: int | None = 15) -> Iterator[Any]:
+def ground_clips(clips: Iterable[Any], step: int | None = 15, grammar=None) -> Iterator[Any]:
     """One run's clip observations named through the ontology (one grounder per run: its action filter
     follows the run); `step`: frames between clips (half the window), the action filter's clock; None:
-    half the first clip's frames."""
+    half the first clip's frames. `grammar`: the action filter's TaskGrammar (the bundled one if None)."""
     grounder = None
     for clip in clips:
         if grounder is None:
             hop = step or max(1, (clip.end_frame - clip.start_frame + 1) // 2)
-            grounder = Grounder.default(hop=hop / (clip.fps or 30.0))
+            grounder = Grounder.default(hop=hop / (clip.fps or 30.0), grammar=grammar)
         yield ground_observation(clip, grounder)
 
 

@@ -148,6 +148,18 @@ def test_a_transition_table_learned_from_your_own_labels(tmp_path):
     r = runner.invoke(app, ["ask", str(saved), "what happens next?", "--emit", "csv", "--transitions", str(table)])
     assert r.exit_code == 0 and r.output.splitlines()[1].startswith("robot release centric_mug,"), r.output
 
+    # while captioning: the expected next step (and perception's action filter) follow the table too
+    said = {}
+    for extra in ((), ("--transitions", str(table))):
+        out = tmp_path / f"pour{len(extra)}.jsonl"
+        r = runner.invoke(app, ["caption", str(ROOT / "examples" / "pour.mp4"), "--emit", "jsonl", "-o", str(out),
+                                "--no-progress", *extra])
+        assert r.exit_code == 0, r.output
+        said[bool(extra)] = [(json.loads(line)["caption"].split()[1], (json.loads(line)["expected_next"] or {}).get("action"))
+                             for line in out.read_text().splitlines()]
+    assert [c for c, _ in said[False]] == [c for c, _ in said[True]]  # the model's words: the same
+    grasp = [i for i, (c, _) in enumerate(said[False]) if c == "grasp"]
+    assert grasp and {said[False][i][1] for i in grasp} == {"hold"} and {said[True][i][1] for i in grasp} == {"move"}
     bad = tmp_path / "bad.json"
     for text, message in (("{not json", "not JSON"), ('{"counts": {}}', "whose \"counts\" maps each phase"),
                           ('{"counts": {"Grasping": {"Moving": 1}}}', "'Moving', which is no action class"),
@@ -157,6 +169,9 @@ def test_a_transition_table_learned_from_your_own_labels(tmp_path):
         assert r.exit_code == 3 and r.output.count("\n") == 1 and message in r.output, (text, r.output)
     r = runner.invoke(app, ["episodes", str(saved), "--transitions", str(tmp_path / "missing.json")])
     assert r.exit_code == 3 and "no such transition table" in r.output
+    out = tmp_path / "never.ttl"
+    r = runner.invoke(app, ["caption", str(ROOT / "examples" / "pour.mp4"), "-o", str(out), "--transitions", str(bad)])
+    assert r.exit_code == 3 and "counts of at least 0" in r.output and not out.exists()
     r = subprocess.run([sys.executable, str(ROOT / "tools" / "learn_transitions.py"), str(tmp_path / "none.jsonl")],
                        capture_output=True, text=True, timeout=300)
     assert r.returncode == 3 and "no such dataset folder or labels file" in r.stderr
