@@ -6,7 +6,9 @@
 
 Perception (rsk.captioner.perception) measures; this module names. Three decisions, each a
 probability; the sentence's confidence is their product times how sure perception is that the object it
-names is the one acted on (the share of the run's manipulation seen there, `Grounded.acted_share`):
+names is the one acted on (the share of the run's manipulation seen there, `Grounded.acted_share`) and
+that no more specific class is the object's (`Grounded.exact_share`: a label names the most specific
+class, so a generic word is right word for word only as often as the evidence lies on its class itself):
 
 - **The object** — the ImageNet head's probabilities of the acted-on region are synsets; the ontology's
   `skos:exactMatch` / `skos:closeMatch` turn each synset into the classes it is evidence for (its mass
@@ -78,6 +80,11 @@ class Grounded:
     # the share of the run's manipulation evidence (SceneObject.focus) on the object the sentence names:
     # how sure perception is that this is the object acted on (1 when it names none)
     acted_share: float = 1.0
+    # the share of the named class's evidence that lies on that class itself, not on a more specific one
+    # (NamedObject.exact): a label names the most specific class it can, so a generic word such as `bottle`,
+    # named because the evidence is split between plastic and hard bottles, is right word for word only
+    # this often (1 when the sentence names no object)
+    exact_share: float = 1.0
 
     @property
     def tokens(self) -> list[str]:
@@ -99,9 +106,9 @@ class Grounded:
 
     @property
     def confidence(self) -> float:
-        """Probability that the whole sentence is right: its decisions, and that its object is the one
-        acted on."""
-        return self.decisions * self.acted_share
+        """Probability that the whole sentence is right word for word: its decisions, that its object is the
+        one acted on, and that no more specific class than the one it names is the object's."""
+        return self.decisions * self.acted_share * self.exact_share
 
 
 @dataclass(frozen=True)
@@ -110,6 +117,7 @@ class NamedObject:
     token: str
     confidence: float
     share: float  # the class's share of the object evidence
+    exact: float = 1.0  # the share of that evidence on the class itself rather than on a subclass of it
 
 
 class ObjectNamer:
@@ -143,6 +151,12 @@ class ObjectNamer:
 
     def distribution(self, synsets: Mapping[str, float]) -> tuple[dict[URIRef, float], float]:
         """(P(class | a known object) for every class and ancestor, P(a known object))."""
+        total, _, mass = self._evidence(synsets)
+        return total, mass
+
+    def _evidence(self, synsets: Mapping[str, float]) -> tuple[dict[URIRef, float], dict[URIRef, float], float]:
+        """(P(class | a known object) with its subclasses, P(exactly that class | a known object), P(a known
+        object)): the synsets' evidence given to the classes they match, and passed up to every ancestor."""
         direct: dict[URIRef, float] = {}
         mass = 0.0
         for wnid, p in synsets.items():
@@ -153,22 +167,23 @@ class ObjectNamer:
             for term, share in terms.items():
                 direct[term] = direct.get(term, 0.0) + p * share
         if mass <= 0:
-            return {}, 0.0
+            return {}, {}, 0.0
         total: dict[URIRef, float] = {}
         for term, p in direct.items():
             for up in self.lineage(term):
                 total[up] = total.get(up, 0.0) + p / mass
-        return total, min(1.0, mass)
+        return total, {t: p / mass for t, p in direct.items()}, min(1.0, mass)
 
     def name(self, synsets: Mapping[str, float]) -> NamedObject | None:
-        dist, mass = self.distribution(synsets)
+        dist, exact, mass = self._evidence(synsets)
         if not dist:
             return None
         passing = [t for t, p in dist.items() if p > self.threshold]
         if not passing:  # split everywhere: the most supported class with a word (its share is honest)
             passing = [max(dist, key=dist.get)]
         term = max(passing, key=lambda t: (len(self.lineage(t)), dist[t], str(t)))
-        return NamedObject(term, command_word(term, self.ontology) or "", dist[term] * mass, dist[term])
+        return NamedObject(term, command_word(term, self.ontology) or "", dist[term] * mass, dist[term],
+                           min(1.0, exact.get(term, 0.0) / dist[term]))
 
 
 class ActionFilter:
@@ -291,10 +306,10 @@ class Grounder:
                       Word(named.token, "source", named.term, named.confidence)]
         elif action != "empty_move" and named is not None:
             words.append(Word(named.token, "patient", named.term, named.confidence))
-        share = 1.0
+        share = exact = 1.0
         if any(w.role in ("patient", "source") for w in words):
-            share = self.acted_share(scene, obj)
-        return Grounded(tuple(words), belief, seen=obj is not None, acted_share=share)
+            share, exact = self.acted_share(scene, obj), named.exact
+        return Grounded(tuple(words), belief, seen=obj is not None, acted_share=share, exact_share=exact)
 
     @staticmethod
     def acted_share(scene: Any, obj: Any) -> float:

@@ -167,7 +167,7 @@ def test_the_real_clips(tmp_path):
     assert cells[1] == "229" and float(cells[12]) <= 0.25 and float(cells[13]) >= 0.85, model
     # its clips judged by their smoothed steps: a move before any grasp is the grasp, a flicker the step
     # around it, and a step's confidence counts the clips that disagree with it (0.36 / 0.31 / 0.14
-    # against 0.34 / 0.27 / 0.18 on 2026-12-17)
+    # against 0.34 / 0.27 / 0.18 on 2026-12-17; ECE 0.12 against 0.15 once a generic object word counted)
     steps = next(line for line in result.output.splitlines() if "smoothed steps" in line)
     smooth = [c.strip() for c in steps.strip("|").split("|")]
     assert float(smooth[5]) > float(cells[5]) and float(smooth[8]) > float(cells[8]), (model, steps)

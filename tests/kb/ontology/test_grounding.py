@@ -40,6 +40,14 @@ def test_a_split_synset_backs_off_to_the_class_all_its_matches_share(namer):
     assert dist[RS.WaterBottle] == pytest.approx(0.5) and dist[RS.Container] == pytest.approx(1.0)
 
 
+def test_a_generic_word_is_exactly_its_class_only_as_far_as_the_evidence_lies_on_it(namer):
+    """A label names the most specific class it can; the share of a named class's evidence on the class
+    itself (not on a subclass) is how often a generic word is the label's word."""
+    assert namer.name({WATER_BOTTLE: 0.9}).exact == 0.0  # `bottle`: all of it on plastic and hard bottles
+    assert namer.name({COFFEE_MUG: 0.8}).exact == 1.0  # `coffee_mug`: no subclass has any of it
+    assert namer.name({TEAPOT: 0.7}).exact == 1.0
+
+
 def test_an_exact_match_with_most_of_the_evidence_is_named_specifically(namer):
     named = namer.name({COFFEE_MUG: 0.8})
     assert named.term == RS.CoffeeMug and named.share == pytest.approx(2 / 3)
@@ -99,7 +107,11 @@ def test_grounded_sentences_parse_and_carry_a_class_and_confidence_per_word():
     assert grasp.text == "robot grasp bottle"
     assert [w.role for w in grasp.words] == ["agent", "action", "patient"]
     assert grasp.words[2].term == RS.Bottle and 0 < grasp.words[2].confidence <= 1
-    assert grasp.confidence == pytest.approx(math.prod(w.confidence for w in grasp.words))
+    assert grasp.decisions == pytest.approx(math.prod(w.confidence for w in grasp.words))
+    # the water bottle's evidence lies on plastic and hard bottles, none on `bottle` itself: the word is sure
+    # the object is a bottle, but a label names the specific bottle, so the sentence is right word for word
+    # with probability 0
+    assert grasp.exact_share == 0.0 and grasp.confidence == 0.0
     assert parse(grasp.text).roles[RS.hasPatient].term == RS.Bottle
     human = Grounder.default().ground(scene(human=0.95))
     assert human.words[0].token == "human" and human.words[0].confidence == pytest.approx(0.95)
@@ -112,13 +124,13 @@ def test_a_sentence_is_as_sure_of_its_object_as_the_run_is_that_it_is_the_one_ac
     naming no object does not depend on it. The choice between perception's words and the model's is
     made on the decisions alone (ground_observation)."""
     def two(other_focus: float) -> Scene:
-        acted = SceneObject(0, (0.4, 0.4, 0.5, 0.5), {WATER_BOTTLE: 0.9}, 0.9, 1.0, 0.5, 0.2, True, False, 1.0)
+        acted = SceneObject(0, (0.4, 0.4, 0.5, 0.5), {TEAPOT: 0.9}, 0.9, 1.0, 0.5, 0.2, True, False, 1.0)
         other = SceneObject(1, (0.8, 0.8, 0.9, 0.9), {COFFEE_MUG: 0.9}, 0.9, 0.0, 0.0, 3.0, True, False, other_focus)
         return Scene((acted, other), 0.1, None, 0.0, 0.0, 0.1, 10)
 
-    alone = Grounder.default().ground(scene(displacement=1.0, surroundings=0.5, reach=0.2))
+    alone = Grounder.default().ground(scene(displacement=1.0, surroundings=0.5, reach=0.2, synsets={TEAPOT: 0.9}))
     shared = Grounder.default().ground(two(3.0))
-    assert alone.text == shared.text == "robot move bottle"
+    assert alone.text == shared.text == "robot move teapot" and alone.exact_share == shared.exact_share == 1.0
     assert alone.acted_share == pytest.approx(1.0) and shared.acted_share == pytest.approx(0.25)
     assert shared.decisions == pytest.approx(math.prod(w.confidence for w in shared.words))
     assert shared.confidence == pytest.approx(0.25 * shared.decisions) and shared.decisions == pytest.approx(alone.decisions)
@@ -135,7 +147,7 @@ def test_perception_keeps_its_words_on_its_decisions_and_reports_its_share():
     from rsk.kb.ontology.grounding import ground_observation
 
     def two() -> Scene:
-        acted = SceneObject(0, (0.4, 0.4, 0.5, 0.5), {WATER_BOTTLE: 0.9}, 0.9, 1.0, 0.5, 0.2, True, False, 1.0)
+        acted = SceneObject(0, (0.4, 0.4, 0.5, 0.5), {TEAPOT: 0.9}, 0.9, 1.0, 0.5, 0.2, True, False, 1.0)
         other = SceneObject(1, (0.8, 0.8, 0.9, 0.9), {COFFEE_MUG: 0.9}, 0.9, 0.0, 0.0, 3.0, True, False, 3.0)
         return Scene((acted, other), 0.1, None, 0.0, 0.0, 0.1, 10)
 
