@@ -41,6 +41,19 @@ CARRY = (["robot empty_move"] * 3 + ["robot move plastic_bottle"] * 3 + ["robot 
          + ["robot move plastic_bottle"] * 2 + ["robot release plastic_bottle"] * 2 + ["robot empty_move"] * 2)
 
 
+def carry_labels(folder: Path) -> Path:
+    """A labels file for CARRY's video `a.mp4` (in `folder`): what the arm really did, segment by segment."""
+    (folder / "a.mp4").write_bytes(b"not read here")
+    labels = folder / "labels.jsonl"
+    labels.write_text(json.dumps({"clip": "a.mp4", "segments": [
+        {"from_s": 0.0, "to_s": 2.0, "command": "franka empty_move"},
+        {"from_s": 2.0, "to_s": 2.9, "command": "franka grasp plastic_bottle"},
+        {"from_s": 2.9, "to_s": 5.0, "command": "franka move plastic_bottle"},
+        {"from_s": 5.0, "to_s": 6.0, "command": "franka release plastic_bottle"},
+        {"from_s": 6.0, "to_s": 8.0, "command": "franka empty_move"}]}) + "\n")
+    return labels
+
+
 def test_each_clip_is_judged_by_its_step_and_keeps_its_frames():
     a = clips_of("a.mp4", CARRY)
     b = clips_of("b.mp4", ["human grasp glass_cup"] * 3, confidence=0.5)
@@ -70,14 +83,7 @@ def test_clips_given_out_of_order_are_smoothed_in_time_order():
 
 
 def test_the_steps_row_beside_the_clips_row(tmp_path):
-    (tmp_path / "a.mp4").write_bytes(b"not read here")
-    labels = tmp_path / "labels.jsonl"
-    labels.write_text(json.dumps({"clip": "a.mp4", "segments": [
-        {"from_s": 0.0, "to_s": 2.0, "command": "franka empty_move"},
-        {"from_s": 2.0, "to_s": 2.9, "command": "franka grasp plastic_bottle"},
-        {"from_s": 2.9, "to_s": 5.0, "command": "franka move plastic_bottle"},
-        {"from_s": 5.0, "to_s": 6.0, "command": "franka release plastic_bottle"},
-        {"from_s": 6.0, "to_s": 8.0, "command": "franka empty_move"}]}) + "\n")
+    labels = carry_labels(tmp_path)
     run = Run("m", "m.pt", clips_of(str(tmp_path / "a.mp4"), CARRY))
     report = score_runs(read_labels(labels), [run, smoothed_run(run)], baseline="robot move centric_mug")
     clips, steps, constant = report.rows
@@ -89,14 +95,7 @@ def test_the_steps_row_beside_the_clips_row(tmp_path):
 
 
 def test_each_steps_expectation_is_judged_against_the_next_labelled_segment(tmp_path):
-    (tmp_path / "a.mp4").write_bytes(b"not read here")
-    labels = tmp_path / "labels.jsonl"
-    labels.write_text(json.dumps({"clip": "a.mp4", "segments": [
-        {"from_s": 0.0, "to_s": 2.0, "command": "franka empty_move"},
-        {"from_s": 2.0, "to_s": 2.9, "command": "franka grasp plastic_bottle"},
-        {"from_s": 2.9, "to_s": 5.0, "command": "franka move plastic_bottle"},
-        {"from_s": 5.0, "to_s": 6.0, "command": "franka release plastic_bottle"},
-        {"from_s": 6.0, "to_s": 8.0, "command": "franka empty_move"}]}) + "\n")
+    labels = carry_labels(tmp_path)
     steps = smoothed_run(Run("m", "m.pt", clips_of(str(tmp_path / "a.mp4"), CARRY)))
     assert [(s.sentence, s.expected) for s in steps.steps] == [
         ("robot empty_move", "robot grasp something"),            # the reach: a grasp, object unknown
