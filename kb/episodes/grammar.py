@@ -90,8 +90,9 @@ class TaskGrammar:
             check(phase, "counts")
             for nxt in row:
                 check(nxt, f"counts[{phase!r}]")
-        for phase in (*table.get("durations", {}), *table.get("spreads", {})):
-            check(phase, "durations")
+        for name in ("durations", "spreads"):
+            for phase in table.get(name, {}):
+                check(phase, name)
         return grammar
 
     # --- the grammar ---------------------------------------------------------------------------------
