@@ -122,7 +122,7 @@ def test_a_transition_table_learned_from_your_own_labels(tmp_path):
             {"from_s": 3.0, "to_s": 5.0 + i, "command": "ur_arm move centric_mug"},
             {"from_s": 5.0 + i, "to_s": 6.0 + i, "command": "ur_arm release centric_mug"},
             {"from_s": 6.0 + i, "to_s": 8.0 + i, "command": "ur_arm empty_move"}]}))
-    labels = tmp_path / "labels.jsonl"
+    labels = tmp_path / "pick_and_place_labels.jsonl"
     labels.write_text("\n".join(lines) + "\n")
     table = tmp_path / "pick-and-place.json"
     r = subprocess.run([sys.executable, str(ROOT / "tools" / "learn_transitions.py"), str(labels), "-o", str(table)],
@@ -131,6 +131,8 @@ def test_a_transition_table_learned_from_your_own_labels(tmp_path):
     learned = json.loads(table.read_text())
     assert learned["counts"]["Grasping"] == {"ObjectMoving": 3} and learned["counts"]["ObjectMoving"] == {"Releasing": 3}
     assert "hand labels of 3 runs" in learned["source"]
+    # examples/pick_and_place.json, which docs/episodes.md runs `rsk episodes` and `rsk caption` with, is this table
+    assert learned == json.loads((ROOT / "examples" / "pick_and_place.json").read_text())
 
     dg = DynamicGraph(None, base="urn:rsk:run:place/", fps=30.0)
     for k, text in enumerate(("robot empty_move",) * 3 + ("robot grasp centric_mug",) * 3 + ("robot move centric_mug",) * 4):
