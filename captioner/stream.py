@@ -73,6 +73,9 @@ def clips(frames: Iterable[T], L: int = 30, tail: bool = False) -> Iterator[Clip
         yield Clip(window[0].index, window[-1].index, tuple(window))
 
 
+WAIT_SLICE = 0.2  # seconds the consumer waits for a frame before it runs pending signal handlers
+
+
 class FrameSource:
     """An iterable of `Frame`s with `.fps`, `.name` and, when known, `.frame_count`; use once.
 
@@ -109,7 +112,11 @@ class FrameSource:
         self._thread.start()
         try:
             while True:
-                item = q.get()
+                try:  # in slices: a Ctrl-C or SIGTERM the kernel handed to the reader thread runs its
+                    # handler here within WAIT_SLICE, not only when a stalled camera sends its next frame
+                    item = q.get(timeout=WAIT_SLICE)
+                except queue.Empty:
+                    continue
                 if item is done:
                     return
                 if isinstance(item, BaseException):

@@ -71,6 +71,7 @@ QUERY_PATHS = ("/query", "/sparql")
 SPARQL_QUERY = "application/sparql-query"
 FORM = "application/x-www-form-urlencoded"
 CHUNK = 64 * 1024
+WAIT_SLICE = 0.2  # seconds the main thread waits on the Oxigraph server before it runs pending signal handlers
 LOOPBACK_NAMES = ("127.0.0.1", "localhost", "[::1]")
 
 
@@ -409,11 +410,19 @@ class Server:
         return {"Authorization": f"Bearer {self.token}"}
 
     def wait(self, seconds: float | None = None) -> int | None:
-        """Block until the Oxigraph server exits, or `seconds` pass; its exit code, or None if up."""
-        try:
-            return self.process.wait(seconds)
-        except subprocess.TimeoutExpired:
-            return None
+        """Block until the Oxigraph server exits, or `seconds` pass; its exit code, or None if up.
+
+        Waits in slices of WAIT_SLICE seconds: the kernel hands a SIGTERM or Ctrl-C to any thread of the
+        process, and one handed to a listener thread only trips Python's flag, while a main thread blocked
+        in waitpid() never returns to run the handler (`rsk serve` then ignored SIGTERM for good)."""
+        deadline = None if seconds is None else time.monotonic() + seconds
+        while True:
+            left = WAIT_SLICE if deadline is None else min(WAIT_SLICE, deadline - time.monotonic())
+            try:
+                return self.process.wait(max(0.0, left))
+            except subprocess.TimeoutExpired:
+                if deadline is not None and time.monotonic() >= deadline:
+                    return None
 
     def stopped_because(self) -> str:
         """Why the Oxigraph server stopped by itself: its exit code or signal and last line."""

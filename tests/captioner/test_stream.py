@@ -223,3 +223,50 @@ def test_undecodable_image_in_a_sequence(tmp_path: Path):
 def test_frame_is_the_contract_dataclass():
     f = Frame(3, frame_image(3), 0.1)
     assert (f.index, f.t, f.wallclock) == (3, 0.1, None)
+
+
+TGKILL = {"x86_64": 234, "aarch64": 131}.get(__import__("os").uname().machine)  # signals one thread
+
+
+@pytest.mark.skipif(TGKILL is None or not Path("/proc/self/task").exists(), reason="needs Linux's tgkill and /proc")
+def test_a_ctrl_c_handed_to_the_reader_thread_stops_a_stalled_source():
+    """The kernel hands Ctrl-C or SIGTERM to any thread of the process. One that lands on the reader
+    thread only trips Python's flag; a consumer blocked in the frame queue ran the handler only when the
+    next frame came, so a camera that stopped sending could not be stopped. Sent here to the reader."""
+    import ctypes
+    import os
+    import signal
+    import subprocess
+    import sys
+
+    code = ("import sys, time\n"
+            "from rsk.captioner.stream import FrameSource\n"
+            "class Stalled(FrameSource):\n"
+            "    live = True\n"
+            "    def _frames(self):\n"
+            "        while True:\n"
+            "            time.sleep(0.05)\n"
+            "            if False:\n"
+            "                yield None\n"
+            "print('ready', flush=True)\n"
+            "try:\n"
+            "    for _ in Stalled():\n"
+            "        pass\n"
+            "except KeyboardInterrupt:\n"
+            "    print('stopped', flush=True)\n")
+    proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        assert proc.stdout.readline().strip() == "ready"
+        deadline = time.monotonic() + 30
+        reader: list[int] = []
+        while time.monotonic() < deadline and not reader:
+            reader = [int(t) for t in os.listdir(f"/proc/{proc.pid}/task") if int(t) != proc.pid]
+            time.sleep(0.05)
+        assert reader, "the frames are read on a thread of their own"
+        assert ctypes.CDLL(None, use_errno=True).syscall(TGKILL, proc.pid, reader[0], signal.SIGINT) == 0
+        out, err = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert "stopped" in out, err

@@ -367,6 +367,42 @@ def test_a_sigterm_the_moment_the_server_is_up_stops_it_whole(tmp_path):
         assert not any(_alive(c) for c in children)
 
 
+TGKILL = {"x86_64": 234, "aarch64": 131}.get(os.uname().machine)  # the syscall that signals one thread
+
+
+@pytest.mark.skipif(TGKILL is None or not Path("/proc/self/task").exists(), reason="needs Linux's tgkill and /proc")
+def test_a_sigterm_handed_to_a_listener_thread_stops_the_server(tmp_path):
+    """The kernel hands a process-wide SIGTERM (or Ctrl-C) to any of its threads. One that lands on a
+    listener thread only trips Python's flag; the main thread sat in a blocking waitpid() on the Oxigraph
+    server and never ran the handler, so `rsk serve` ignored the SIGTERM for good (CI, 2026-12-18: 1 of 6
+    tries timed out after 120 s). Sent here to a listener thread on purpose."""
+    import ctypes
+
+    store = make_store(tmp_path / "s")
+    port_sock = socket.socket()
+    port_sock.bind(("127.0.0.1", 0))
+    port = port_sock.getsockname()[1]
+    port_sock.close()
+    proc = subprocess.Popen([str(RSK), "serve", str(store), "--port", str(port)],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    try:
+        assert "serving" in proc.stderr.readline()
+        deadline = time.monotonic() + 30
+        threads: list[int] = []
+        while time.monotonic() < deadline and not threads:
+            threads = [int(t) for t in os.listdir(f"/proc/{proc.pid}/task") if int(t) != proc.pid]
+            time.sleep(0.05)
+        assert threads, "rsk serve runs its listeners on threads of their own"
+        assert ctypes.CDLL(None, use_errno=True).syscall(TGKILL, proc.pid, threads[-1], signal.SIGTERM) == 0
+        _, err = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode in (0, 143), err
+    assert "Traceback" not in err and not (store / SERVE_FILE).exists()
+
+
 def _alive(pid: int) -> bool:
     try:
         with open(f"/proc/{pid}/stat") as f:
