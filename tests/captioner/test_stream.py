@@ -234,7 +234,6 @@ def test_a_ctrl_c_handed_to_the_reader_thread_stops_a_stalled_source():
     thread only trips Python's flag; a consumer blocked in the frame queue ran the handler only when the
     next frame came, so a camera that stopped sending could not be stopped. Sent here to the reader."""
     import ctypes
-    import os
     import signal
     import subprocess
     import sys
@@ -244,6 +243,8 @@ def test_a_ctrl_c_handed_to_the_reader_thread_stops_a_stalled_source():
             "class Stalled(FrameSource):\n"
             "    live = True\n"
             "    def _frames(self):\n"
+            "        import threading\n"
+            "        print('reader', threading.get_native_id(), flush=True)\n"
             "        while True:\n"
             "            time.sleep(0.05)\n"
             "            if False:\n"
@@ -257,13 +258,9 @@ def test_a_ctrl_c_handed_to_the_reader_thread_stops_a_stalled_source():
     proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         assert proc.stdout.readline().strip() == "ready"
-        deadline = time.monotonic() + 30
-        reader: list[int] = []
-        while time.monotonic() < deadline and not reader:
-            reader = [int(t) for t in os.listdir(f"/proc/{proc.pid}/task") if int(t) != proc.pid]
-            time.sleep(0.05)
-        assert reader, "the frames are read on a thread of their own"
-        assert ctypes.CDLL(None, use_errno=True).syscall(TGKILL, proc.pid, reader[0], signal.SIGINT) == 0
+        word, tid = proc.stdout.readline().split()  # the reader thread itself (numpy's BLAS threads block
+        assert word == "reader" and int(tid) != proc.pid  # signals: one sent there would never arrive)
+        assert ctypes.CDLL(None, use_errno=True).syscall(TGKILL, proc.pid, int(tid), signal.SIGINT) == 0
         out, err = proc.communicate(timeout=30)
     finally:
         if proc.poll() is None:

@@ -389,8 +389,9 @@ def test_a_sigterm_handed_to_a_listener_thread_stops_the_server(tmp_path):
         assert "serving" in proc.stderr.readline()
         deadline = time.monotonic() + 30
         threads: list[int] = []
-        while time.monotonic() < deadline and not threads:
-            threads = [int(t) for t in os.listdir(f"/proc/{proc.pid}/task") if int(t) != proc.pid]
+        while time.monotonic() < deadline and not threads:  # a thread that takes SIGTERM (none that block it)
+            threads = [int(t) for t in os.listdir(f"/proc/{proc.pid}/task")
+                       if int(t) != proc.pid and not _blocks(proc.pid, int(t), signal.SIGTERM)]
             time.sleep(0.05)
         assert threads, "rsk serve runs its listeners on threads of their own"
         assert ctypes.CDLL(None, use_errno=True).syscall(TGKILL, proc.pid, threads[-1], signal.SIGTERM) == 0
@@ -401,6 +402,13 @@ def test_a_sigterm_handed_to_a_listener_thread_stops_the_server(tmp_path):
             proc.wait()
     assert proc.returncode in (0, 143), err
     assert "Traceback" not in err and not (store / SERVE_FILE).exists()
+
+
+def _blocks(pid: int, tid: int, signum: int) -> bool:
+    """Whether thread `tid` of `pid` blocks `signum` (a signal sent to it would wait there for good)."""
+    with open(f"/proc/{pid}/task/{tid}/status") as f:
+        mask = next(int(line.split()[1], 16) for line in f if line.startswith("SigBlk:"))
+    return bool(mask >> (signum - 1) & 1)
 
 
 def _alive(pid: int) -> bool:
